@@ -1,0 +1,26 @@
+"""lerobot-advcurio: adversarial curiosity for LeRobot.
+
+Importing this package is light: it registers the gym id ``lerobot_advcurio/BinArm-v0`` (lazily,
+by entry point) and, when LeRobot is installed, the ``advcurio`` env config. MuJoCo and the torch
+models are imported only when used.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+
+def _register() -> None:
+    import gymnasium as gym
+
+    from .sim import GYM_ID
+
+    if GYM_ID not in gym.registry:
+        gym.register(id=GYM_ID, entry_point="lerobot_advcurio.sim.env:BinArmEnv")
+    try:
+        from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
+    except ImportError:  # lerobot not installed: the sim and gym id still work
+        pass
+
+
+_register()

@@ -1,0 +1,299 @@
+"""Roll out any policy in the bin-arm sim and write a LeRobotDataset (v3.0).
+
+A policy is any callable ``observation -> action`` (the env's observation dict, a (5,) action);
+if it has ``reset(seed=...)``, it is called at the start of each episode with that episode's seed.
+
+Collection is crash-safe and resumable in two phases:
+
+1. **Stage**: each finished episode is written atomically to ``<root>.partial/ep_XXXXXX.npz``
+   (episode ``i`` uses seed ``seed + i``, so a resumed run reproduces the same episodes).
+2. **Build**: when every requested episode is staged, the LeRobotDataset is written into a
+   sibling build folder (starting from a copy of ``root`` when extending one), finalised, and
+   swapped into place; then the staging folder is removed.
+
+A killed run therefore leaves either the previous complete dataset or none at ``root``, never a
+truncated one; ``resume=True`` continues from the staged episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..sim.domains import get_domain
+
+STATE_NAMES = ["ee_x", "ee_y", "ee_z", "yaw", "gripper_aperture"]
+ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "grip"]
+IMAGE_KEY = "observation.images.top"
+
+
+class CollectionError(ValueError):
+    """Bad collection input or an inconsistent resume; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class CollectionSpec:
+    """What is collected; a resumed run must match the interrupted one on every field."""
+
+    domain: str
+    policy: str
+    seed: int
+    image_size: tuple[int, int]
+    video: bool
+    episode_length: int
+    autograsp: bool
+    repo_id: str
+
+    def validate(self) -> None:
+        try:
+            get_domain(self.domain)
+        except ValueError as e:
+            raise CollectionError(str(e)) from None
+        h, w = self.image_size
+        if h < 8 or w < 8:
+            raise CollectionError(f"image_size must be at least 8x8, got {h}x{w}")
+        if self.episode_length < 2:
+            raise CollectionError(f"episode_length must be >= 2, got {self.episode_length}")
+        if "/" not in self.repo_id:
+            raise CollectionError(f"repo_id must look like 'user/name', got {self.repo_id!r}")
+
+
+def dataset_features(image_size: tuple[int, int], video: bool) -> dict:
+    h, w = image_size
+    return {
+        IMAGE_KEY: {
+            "dtype": "video" if video else "image",
+            "shape": (h, w, 3),
+            "names": ["height", "width", "channels"],
+        },
+        "observation.state": {"dtype": "float32", "shape": (5,), "names": STATE_NAMES},
+        "action": {"dtype": "float32", "shape": (5,), "names": ACTION_NAMES},
+        "gripper_force": {"dtype": "float32", "shape": (1,), "names": ["newton"]},
+        "grasped": {"dtype": "bool", "shape": (1,), "names": ["grasped"]},
+    }
+
+
+def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, np.ndarray]:
+    """One episode: ``steps`` frames, frame t = (observation_t, action applied at t, force and grasp at t).
+
+    The observation after the last action is not stored (LeRobot pairs every frame with an action).
+    """
+    obs, info = env.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset(seed=seed)
+    images, states, actions, forces, grasps = [], [], [], [], []
+    for _ in range(steps):
+        action = policy(obs)
+        images.append(obs["pixels"]["top"])
+        states.append(obs["agent_pos"])
+        forces.append(info["gripper_force"])
+        grasps.append(info["grasped"])
+        obs, _, terminated, truncated, info = env.step(action)
+        actions.append(info["action"])
+        if terminated:
+            break
+    return {
+        "images": np.stack(images).astype(np.uint8),
+        "state": np.stack(states).astype(np.float32),
+        "action": np.stack(actions).astype(np.float32),
+        "gripper_force": np.asarray(forces, dtype=np.float32)[:, None],
+        "grasped": np.asarray(grasps, dtype=bool)[:, None],
+    }
+
+
+def is_dataset(path: Path) -> bool:
+    return (path / "meta" / "info.json").is_file()
+
+
+def _siblings(root: Path) -> tuple[Path, Path, Path]:
+    return (
+        root.with_name(root.name + ".partial"),
+        root.with_name(root.name + ".building"),
+        root.with_name(root.name + ".old"),
+    )
+
+
+def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _check_existing(root: Path, spec: CollectionSpec) -> int:
+    """Episodes already in the dataset at ``root`` (which must match ``spec``)."""
+    info = json.loads((root / "meta" / "info.json").read_text())
+    expected = dataset_features(spec.image_size, spec.video)
+    have = info.get("features", {})
+    for key, ft in expected.items():
+        got = have.get(key)
+        if got is None or got["dtype"] != ft["dtype"] or tuple(got["shape"]) != tuple(ft["shape"]):
+            raise CollectionError(
+                f"dataset at {root} has feature {key}={got} but this collection writes {ft}; "
+                "choose another --root or matching --image_size/--video"
+            )
+    robot = get_domain(spec.domain).robot_type
+    if info.get("robot_type") != robot:
+        raise CollectionError(
+            f"dataset at {root} is from robot {info.get('robot_type')!r}, not {robot!r} (domain "
+            f"{spec.domain}); choose another --root"
+        )
+    return int(info["total_episodes"])
+
+
+def _jsonable(spec: CollectionSpec) -> dict:
+    return json.loads(json.dumps(asdict(spec)))
+
+
+def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> int:
+    """Check inputs and on-disk state before anything is written; return episodes already done."""
+    spec.validate()
+    if episodes < 1:
+        raise CollectionError(f"--episodes must be >= 1, got {episodes}")
+    staging, building, old = _siblings(root)
+    if old.exists():  # a previous run died while swapping the new dataset in
+        if is_dataset(root):
+            shutil.rmtree(old)
+        else:
+            os.replace(old, root)
+    if root.exists() and not root.is_dir():
+        raise CollectionError(f"--root {root} is a file, not a folder; choose a folder path")
+    done = 0
+    if root.exists() and is_dataset(root):
+        if not resume:
+            raise CollectionError(
+                f"a dataset already exists at {root}; pass --resume=true to continue it or choose another --root"
+            )
+        done = _check_existing(root, spec)
+    elif root.exists() and any(root.iterdir()):
+        raise CollectionError(
+            f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); "
+            "choose an empty or new folder"
+        )
+    if staging.exists():
+        if not resume:
+            raise CollectionError(
+                f"an interrupted collection is staged at {staging}; pass --resume=true to continue it "
+                "or delete that folder"
+            )
+        manifest = json.loads((staging / "manifest.json").read_text())
+        if manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
+            shutil.rmtree(staging)
+        elif manifest["spec"] != _jsonable(spec):
+            diff = {k: (manifest["spec"].get(k), v) for k, v in _jsonable(spec).items()
+                    if manifest["spec"].get(k) != v}
+            raise CollectionError(
+                f"cannot resume: the staged collection at {staging} was made with other settings "
+                f"(staged, requested): {diff}"
+            )
+    return done
+
+
+def collect(
+    env,
+    policy: Callable,
+    spec: CollectionSpec,
+    root: str | Path,
+    episodes: int,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict:
+    """Collect ``episodes`` episodes into the LeRobotDataset at ``root``; returns a summary dict."""
+    root = Path(root)
+    done = prepare(root, spec, episodes, resume)
+    if done >= episodes:
+        return {"root": str(root), "episodes": done, "new_episodes": 0, "up_to_date": True}
+
+    staging, building, _ = _siblings(root)
+    staging.mkdir(parents=True, exist_ok=True)
+    manifest = staging / "manifest.json"
+    if not manifest.exists():
+        manifest.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
+    start = json.loads(manifest.read_text())["start_episode"]
+    if start != done:
+        raise CollectionError(
+            f"staged episodes at {staging} continue a dataset of {start} episodes, but {root} has {done}; "
+            "delete the staging folder"
+        )
+
+    todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
+    bar = tqdm(total=episodes - done, initial=episodes - done - len(todo), desc=f"collect {spec.domain}",
+               unit="ep", disable=not progress)
+    for i in todo:
+        arrays = rollout_episode(env, policy, seed=spec.seed + i, steps=spec.episode_length)
+        _write_atomic(staging / f"ep_{i:06d}.npz", arrays)
+        bar.update(1)
+    bar.close()
+
+    stats = _build(root, staging, building, spec, done, episodes, progress)
+    shutil.rmtree(staging)
+    return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False,
+            **stats}
+
+
+def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int,
+           progress: bool) -> dict:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    if building.exists():
+        shutil.rmtree(building)
+    domain = get_domain(spec.domain)
+    if done > 0:
+        shutil.copytree(root, building)
+        ds = LeRobotDataset.resume(spec.repo_id, root=building)
+    else:
+        ds = LeRobotDataset.create(
+            spec.repo_id,
+            fps=_env_fps(),
+            features=dataset_features(spec.image_size, spec.video),
+            root=building,
+            robot_type=domain.robot_type,
+            use_videos=spec.video,
+        )
+    frames = grasped = 0
+    force_sum = 0.0
+    for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
+        with np.load(staging / f"ep_{i:06d}.npz") as ep:
+            arrays = {k: ep[k] for k in ep.files}
+        for t in range(len(arrays["action"])):
+            ds.add_frame(
+                {
+                    IMAGE_KEY: arrays["images"][t],
+                    "observation.state": arrays["state"][t],
+                    "action": arrays["action"][t],
+                    "gripper_force": arrays["gripper_force"][t],
+                    "grasped": arrays["grasped"][t],
+                    "task": domain.task,
+                }
+            )
+        ds.save_episode()
+        frames += len(arrays["action"])
+        grasped += int(arrays["grasped"].sum())
+        force_sum += float(arrays["gripper_force"].sum())
+    ds.finalize()
+    old = root.with_name(root.name + ".old")
+    if root.exists():
+        os.replace(root, old)
+    os.replace(building, root)
+    if old.exists():
+        shutil.rmtree(old)
+    return {
+        "frames": frames,
+        "grasp_fraction": grasped / max(frames, 1),
+        "mean_gripper_force": force_sum / max(frames, 1),
+    }
+
+
+def _env_fps() -> int:
+    from ..sim.env import FPS
+
+    return FPS

@@ -1,0 +1,150 @@
+"""``advcurio-collect``: roll out a policy in the bin-arm sim and write a LeRobotDataset.
+
+Examples::
+
+    advcurio-collect --domain=A --policy=random --episodes=100 --repo_id=local/advcurio_a_random
+    advcurio-collect --config_path=datasets_cfg/domain_b_control.json --root=/tmp/b_control
+    advcurio-collect --config_path=datasets_cfg/domain_a_random.json --resume=true   # after a crash
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import draccus
+
+POLICIES = ("random",)
+
+
+@dataclass
+class CollectConfig:
+    """Collection settings (every field is a ``--flag``; ``--config_path=FILE.json`` loads a recipe).
+
+    Args:
+        domain: sim domain, ``A`` (Sawyer-like) or ``B`` (Baxter-like).
+        policy: ``random`` (RoboNet's Gaussian deltas + autograsp). ``curious`` arrives with the
+            advcurio policy.
+        policy_path: pretrained policy folder (for learned policies).
+        episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
+        repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``.
+        root: dataset folder; default ``outputs/datasets/<repo_id>``.
+        seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data.
+        video: store the camera as MP4 video (``false``: PNG images).
+        image_size: camera image ``[height, width]`` (RoboNet: 48 x 64).
+        episode_length: steps (= frames) per episode (RoboNet: 30).
+        autograsp: RoboNet's autograsp primitive drives the gripper.
+        push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
+        resume: continue an interrupted collection, or extend a finished dataset to ``episodes``.
+        progress: show tqdm progress bars.
+    """
+
+    domain: str = "A"
+    policy: str = "random"
+    policy_path: str | None = None
+    episodes: int = 10
+    repo_id: str | None = None
+    root: str | None = None
+    seed: int = 0
+    video: bool = True
+    image_size: tuple[int, int] = (48, 64)
+    episode_length: int = 30
+    autograsp: bool = True
+    push_to_hub: bool = False
+    resume: bool = False
+    progress: bool = True
+
+    def resolved(self) -> tuple[str, Path]:
+        repo_id = self.repo_id or f"local/advcurio_{self.domain.lower()}_{self.policy}"
+        root = Path(self.root) if self.root else Path("outputs/datasets") / repo_id
+        return repo_id, root
+
+
+class PushError(RuntimeError):
+    pass
+
+
+def build_policy(cfg: CollectConfig):
+    from ..data.collect import CollectionError
+
+    if cfg.policy not in POLICIES:
+        raise CollectionError(f"unknown policy {cfg.policy!r}: valid policies are {', '.join(POLICIES)}")
+    from ..data.random_policy import RandomPolicy
+
+    return RandomPolicy(seed=cfg.seed)
+
+
+def run(cfg: CollectConfig) -> dict:
+    from ..data.collect import CollectionSpec, collect, prepare
+
+    repo_id, root = cfg.resolved()
+    spec = CollectionSpec(
+        domain=cfg.domain,
+        policy=cfg.policy,
+        seed=cfg.seed,
+        image_size=tuple(cfg.image_size),
+        video=cfg.video,
+        episode_length=cfg.episode_length,
+        autograsp=cfg.autograsp,
+        repo_id=repo_id,
+    )
+    prepare(root, spec, cfg.episodes, cfg.resume)  # fail fast, before the sim starts
+    policy = build_policy(cfg)
+
+    from ..sim.env import BinArmEnv
+
+    env = BinArmEnv(
+        domain=cfg.domain,
+        image_size=spec.image_size,
+        autograsp=cfg.autograsp,
+        episode_length=cfg.episode_length,
+    )
+    try:
+        summary = collect(env, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress)
+    finally:
+        env.close()
+    summary["repo_id"] = repo_id
+    if cfg.push_to_hub:
+        push(repo_id, root)
+        summary["pushed"] = True
+    return summary
+
+
+def push(repo_id: str, root: Path) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    try:
+        LeRobotDataset(repo_id, root=root).push_to_hub()
+    except Exception as e:  # offline, no token, no permission, ...
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise PushError(
+            f"push to the hub failed ({type(e).__name__}: {reason}); nothing was uploaded. The local "
+            f"dataset at {root} is complete: push it later with --resume=true --push_to_hub=true"
+        ) from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    from ..data.collect import CollectionError
+
+    cfg = draccus.parse(CollectConfig, args=sys.argv[1:] if argv is None else argv)
+    try:
+        summary = run(cfg)
+    except (CollectionError, PushError) as e:
+        print(f"advcurio-collect: error: {e}", file=sys.stderr)
+        sys.exit(2 if isinstance(e, CollectionError) else 3)
+    if summary.get("up_to_date"):
+        print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
+    else:
+        print(
+            f"collected {summary['new_episodes']} new episodes ({summary['episodes']} in total) of domain "
+            f"{cfg.domain} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
+            f"grasping in {100 * summary['grasp_fraction']:.1f}% of frames, "
+            f"mean gripper force {summary['mean_gripper_force']:.2f} N"
+        )
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
