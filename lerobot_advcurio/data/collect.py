@@ -244,12 +244,15 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
            progress: bool) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from .lerobot_io import quiet_writers, video_backend
+
+    quiet_writers()
     if building.exists():
         shutil.rmtree(building)
     domain = get_domain(spec.domain)
     if done > 0:
         shutil.copytree(root, building)
-        ds = LeRobotDataset.resume(spec.repo_id, root=building)
+        ds = LeRobotDataset.resume(spec.repo_id, root=building, video_backend=video_backend())
     else:
         ds = LeRobotDataset.create(
             spec.repo_id,
@@ -258,6 +261,7 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
             root=building,
             robot_type=domain.robot_type,
             use_videos=spec.video,
+            video_backend=video_backend(),
         )
     frames = grasped = 0
     force_sum = 0.0

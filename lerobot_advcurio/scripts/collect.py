@@ -115,8 +115,10 @@ def run(cfg: CollectConfig) -> dict:
 def push(repo_id: str, root: Path) -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from ..data.lerobot_io import video_backend
+
     try:
-        LeRobotDataset(repo_id, root=root).push_to_hub()
+        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub()
     except Exception as e:  # offline, no token, no permission, ...
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise PushError(

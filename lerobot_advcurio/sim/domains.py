@@ -164,7 +164,7 @@ DOMAINS: dict[str, DomainSpec] = {
             style="torso",
             body_rgba=(0.2, 0.2, 0.22, 1.0),
         ),
-        camera=CameraSpec(azimuth_deg=28.0, elevation_deg=50.0, distance=0.66, fovy_deg=46.0),
+        camera=CameraSpec(azimuth_deg=40.0, elevation_deg=50.0, distance=0.66, fovy_deg=46.0),
         light=LightSpec(
             direction=(-0.6, 0.5, -0.8), diffuse=(0.6, 0.68, 0.8), ambient=(0.22, 0.24, 0.28),
             headlight=(0.3, 0.3, 0.32),

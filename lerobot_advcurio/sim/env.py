@@ -68,7 +68,11 @@ class BinArmEnv(gym.Env):
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict({"top": spaces.Box(0, 255, (height, width, 3), dtype=np.uint8)}),
-                "agent_pos": spaces.Box(-np.inf, np.inf, (5,), dtype=np.float32),
+                "agent_pos": spaces.Box(
+                    low=np.array([-0.3, -0.3, -0.1, -math.pi, -0.01], dtype=np.float32),
+                    high=np.array([0.3, 0.3, 0.5, math.pi, 2 * FINGER_TRAVEL + 0.01], dtype=np.float32),
+                    dtype=np.float32,
+                ),
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, (5,), dtype=np.float32)

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# lerobot-advcurio: one entry point that sets everything up on a brand-new machine.
+#   ./run.sh main   create .venv (Python 3.12) if missing, install, run the main job
+#   ./run.sh test   create .venv (Python 3.12) if missing, install, run the test suite
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")"
+
+export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"   # nothing is downloaded at run time
+export MUJOCO_GL="${MUJOCO_GL:-egl}"           # headless rendering
+export SVT_LOG="${SVT_LOG:-1}"
+
+find_python() {
+  for cand in python3.12 "$(command -v pyenv >/dev/null 2>&1 && pyenv prefix 3.12 2>/dev/null)/bin/python3.12" \
+              "$HOME"/.pyenv/versions/3.12*/bin/python3.12 /usr/bin/python3.12 /usr/local/bin/python3.12; do
+    if [ -n "$cand" ] && command -v "$cand" >/dev/null 2>&1 && "$cand" -c 'import sys; assert sys.version_info[:2] == (3, 12)' 2>/dev/null; then
+      echo "$cand"; return 0
+    fi
+  done
+  echo "run.sh: error: Python 3.12 not found; install it (e.g. 'pyenv install 3.12') and rerun" >&2
+  return 1
+}
+
+setup() {
+  if [ ! -x .venv/bin/python ]; then
+    py=$(find_python)
+    echo "[setup] creating .venv with $py"
+    "$py" -m venv .venv
+  fi
+  # Reinstall only when the project's dependencies changed.
+  stamp=".venv/.advcurio-installed"
+  want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+  if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -c 'import lerobot_advcurio' 2>/dev/null; then
+    echo "[setup] installing lerobot_policy_advcurio and its dependencies into .venv (first time: a few minutes)"
+    .venv/bin/python -m pip install --quiet --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
+    .venv/bin/python -m pip install --quiet -e ".[test]" 2>&1 | grep -v "^WARNING: Location" || true
+    .venv/bin/python -c 'import lerobot_advcurio, lerobot, mujoco, torch' || { echo "run.sh: error: install failed" >&2; exit 1; }
+    echo "$want" > "$stamp"
+  fi
+}
+
+cmd="${1:-}"
+shift || true
+case "$cmd" in
+  main)
+    setup
+    # Main job (until the experiment lands): a random domain-A collection and its summary.
+    .venv/bin/advcurio-collect --config_path=datasets_cfg/domain_a_random.json --episodes=20 \
+      --root=outputs/datasets/advcurio_a_random --resume=true "$@"
+    ;;
+  test)
+    setup
+    set +e
+    .venv/bin/python -m pytest -q "$@"
+    rc=$?
+    set -e
+    if [ "$rc" -eq 5 ]; then echo "run.sh: error: no tests were collected" >&2; exit 1; fi
+    exit "$rc"
+    ;;
+  *)
+    echo "usage: ./run.sh main|test [extra args]" >&2
+    exit 2
+    ;;
+esac

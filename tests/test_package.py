@@ -1,0 +1,36 @@
+"""Installability and plugin discovery: what `lerobot-*` commands rely on."""
+
+import importlib.metadata
+import subprocess
+import sys
+
+
+def test_distribution_name_is_lerobot_plugin():
+    dist = importlib.metadata.distribution("lerobot_policy_advcurio")
+    assert dist.metadata["Name"] == "lerobot_policy_advcurio"
+    scripts = {ep.name for ep in dist.entry_points if ep.group == "console_scripts"}
+    assert {"advcurio-collect", "advcurio-benchmark"} <= scripts
+
+
+def test_import_is_light():
+    code = (
+        "import sys, lerobot_advcurio; "
+        "heavy = [m for m in ('mujoco', 'lerobot_advcurio.sim.env', 'lerobot_advcurio.models') if m in sys.modules]; "
+        "print(heavy); sys.exit(1 if heavy else 0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_lerobot_plugin_discovery_registers_env_type_and_gym_id():
+    code = (
+        "import gymnasium as gym\n"
+        "from lerobot.utils.import_utils import register_third_party_plugins\n"
+        "register_third_party_plugins()\n"
+        "from lerobot.envs.configs import EnvConfig\n"
+        "cfg = EnvConfig.get_choice_class('advcurio')(domain='A')\n"
+        "assert cfg.type == 'advcurio' and cfg.gym_id == 'lerobot_advcurio/BinArm-v0'\n"
+        "assert 'lerobot_advcurio/BinArm-v0' in gym.registry\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
