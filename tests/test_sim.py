@@ -39,7 +39,7 @@ def test_check_env_passes(domain):
 
 
 @pytest.mark.parametrize("domain", ["A", "B"])
-def test_observation_and_200_random_steps(envs, domain):
+def test_observation_and_600_random_steps(envs, domain):
     env = envs[domain]
     obs, info = env.reset(seed=3)
     assert obs["pixels"]["top"].shape == (48, 64, 3) and obs["pixels"]["top"].dtype == np.uint8
@@ -47,9 +47,10 @@ def test_observation_and_200_random_steps(envs, domain):
     assert set(info) >= {"ee_xy", "gripper_force", "grasped"}
     assert info["ee_xy"].shape == (2,)
     rng = np.random.default_rng(0)
+    env.action_space.seed(0)
     low, high = np.array(WORKSPACE_LOW), np.array(WORKSPACE_HIGH)
     steps = 0
-    while steps < 200:
+    while steps < 600:  # >= 200 asked; more episodes catch rare contact blow-ups
         obs, info = env.reset(seed=steps)
         for _ in range(env.episode_length):
             obs, reward, terminated, truncated, info = env.step(env.action_space.sample() if steps % 2 else rng.normal(size=5))

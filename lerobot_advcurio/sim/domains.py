@@ -100,7 +100,7 @@ class DomainSpec:
 
 # Workspace of the grasp point (shared by every domain, so actions mean the same everywhere).
 # The bin's inner floor is the table plane z = 0; the inner walls are at |x|, |y| = BIN_HALF.
-BIN_HALF = 0.17
+BIN_HALF = 0.19  # open fingers (grasp point at the workspace edge) stay inside the walls
 BIN_WALL_HEIGHT = 0.07
 WORKSPACE_LOW = (-0.13, -0.13, 0.012)
 WORKSPACE_HIGH = (0.13, 0.13, 0.22)
@@ -126,7 +126,7 @@ DOMAINS: dict[str, DomainSpec] = {
             style="pedestal",
             body_rgba=(0.08, 0.08, 0.08, 1.0),
         ),
-        camera=CameraSpec(azimuth_deg=0.0, elevation_deg=58.0, distance=0.62, fovy_deg=48.0),
+        camera=CameraSpec(azimuth_deg=0.0, elevation_deg=58.0, distance=0.68, fovy_deg=48.0),
         light=LightSpec(
             direction=(0.3, 0.2, -1.0), diffuse=(0.85, 0.8, 0.7), ambient=(0.35, 0.33, 0.3),
             headlight=(0.25, 0.25, 0.25),
@@ -164,7 +164,7 @@ DOMAINS: dict[str, DomainSpec] = {
             style="torso",
             body_rgba=(0.2, 0.2, 0.22, 1.0),
         ),
-        camera=CameraSpec(azimuth_deg=40.0, elevation_deg=50.0, distance=0.66, fovy_deg=46.0),
+        camera=CameraSpec(azimuth_deg=40.0, elevation_deg=50.0, distance=0.72, fovy_deg=46.0),
         light=LightSpec(
             direction=(-0.6, 0.5, -0.8), diffuse=(0.6, 0.68, 0.8), ambient=(0.22, 0.24, 0.28),
             headlight=(0.3, 0.3, 0.32),

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .domains import BIN_HALF, BIN_WALL_HEIGHT, ArmSpec, CameraSpec, DomainSpec
+from .domains import BIN_HALF, BIN_WALL_HEIGHT, WORKSPACE_HIGH, ArmSpec, CameraSpec, DomainSpec
 
 # Simulation constants shared by every domain.
 TIMESTEP = 0.004
@@ -75,7 +75,7 @@ def sample_objects(domain: DomainSpec, rng: np.random.Generator) -> list[ObjectS
             size = (float(rng.uniform(lo, hi)),)
         rgba = tuple(float(c) for c in spec.palette[int(rng.integers(len(spec.palette)))])
         candidate = ObjectSpec(shape, size, rgba, 0.0, 0.0, (0.0, 0.0, 0.0), 0.0)
-        margin = BIN_HALF - candidate.footprint - 0.01
+        margin = min(BIN_HALF - candidate.footprint - 0.01, WORKSPACE_HIGH[0])
         for _attempt in range(50):
             xy = rng.uniform(-margin, margin, size=2)
             if all(
@@ -146,7 +146,7 @@ def _arm_xml(arm: ArmSpec) -> str:
         pads += (
             f'<body name="finger_{side}" gravcomp="1">'
             f'<joint name="finger_{side}" type="slide" axis="0 {sign:g} 0" range="0 {FINGER_TRAVEL}" '
-            f'limited="true" damping="8" armature="0.01"/>'
+            f'limited="true" solreflimit="0.008 1" damping="8" armature="0.01"/>'
             f'<geom name="pad_{side}" type="box" size="{_fmt(PAD_HALF)}" '
             f'pos="0 {sign * pad_y:.4g} {PAD_CENTER_Z}" rgba="{_fmt(arm.pad_rgba)}" '
             f'friction="1.6 0.02 0.0005" condim="4" mass="0.03" {_GRIPPER}/>'
