@@ -1,7 +1,7 @@
 """lerobot-advcurio: adversarial curiosity for LeRobot.
 
 Importing this package is light: it registers the gym id ``lerobot_advcurio/BinArm-v0`` (lazily,
-by entry point) and, when LeRobot is installed, the ``advcurio`` env config. MuJoCo and the torch
+by entry point) and, when LeRobot is installed, the ``advcurio`` policy and env configs. MuJoCo and the torch
 models are imported only when used.
 """
 
@@ -18,6 +18,7 @@ def _register() -> None:
     if GYM_ID not in gym.registry:
         gym.register(id=GYM_ID, entry_point="lerobot_advcurio.sim.env:BinArmEnv")
     try:
+        from .policy import configuration_advcurio  # noqa: F401  (registers policy type "advcurio")
         from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
     except ImportError:  # lerobot not installed: the sim and gym id still work
         pass

@@ -1,0 +1,38 @@
+"""Pure-PyTorch models: the flow video predictor M and the trajectory discriminator D.
+
+Nothing in this package imports LeRobot; ``lerobot_advcurio.policy`` adapts these modules.
+"""
+
+from .discriminator import (
+    DISCRIMINATOR_PRESETS,
+    DiscriminatorConfig,
+    TrajectoryDiscriminator,
+    call_detached,
+    discriminator_loss,
+    generator_adversarial_loss,
+    realism,
+)
+from .predictor import (
+    PREDICTOR_PRESETS,
+    FlowPredictor,
+    PredictorConfig,
+    count_parameters,
+    scheduled_sampling_prob,
+    warp,
+)
+
+__all__ = [
+    "DISCRIMINATOR_PRESETS",
+    "PREDICTOR_PRESETS",
+    "DiscriminatorConfig",
+    "FlowPredictor",
+    "PredictorConfig",
+    "TrajectoryDiscriminator",
+    "call_detached",
+    "count_parameters",
+    "discriminator_loss",
+    "generator_adversarial_loss",
+    "realism",
+    "scheduled_sampling_prob",
+    "warp",
+]

@@ -1,0 +1,96 @@
+"""Batched, bounded cross-entropy method over action sequences.
+
+The objective is minimised. Every candidate of every batch element is scored in one flat batch
+(split into ``chunk_size`` pieces only to bound memory, which does not change the result).
+Actions are sampled in blocks held for ``repeat`` steps (visual_foresight: 5 actions x repeat 3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+# objective(candidates (N, H, A), batch_index (N,)) -> scores (N,); lower is better
+Objective = Callable[[Tensor, Tensor], Tensor]
+
+
+@dataclass(frozen=True)
+class CEMConfig:
+    samples: int = 200
+    iterations: int = 3
+    elites: int = 10
+    init_std: float = 0.5
+    min_std: float = 0.05
+    repeat: int = 1
+    chunk_size: int = 256
+
+    def __post_init__(self):
+        if not 1 <= self.elites <= self.samples:
+            raise ValueError(f"elites ({self.elites}) must be in [1, samples={self.samples}]")
+        if self.iterations < 1 or self.repeat < 1 or self.chunk_size < 1:
+            raise ValueError("iterations, repeat and chunk_size must be >= 1")
+
+
+def score_chunked(objective: Objective, candidates: Tensor, index: Tensor, chunk_size: int) -> Tensor:
+    """Score (N, H, A) candidates in pieces of ``chunk_size``."""
+    scores = [
+        objective(candidates[i : i + chunk_size], index[i : i + chunk_size])
+        for i in range(0, candidates.shape[0], chunk_size)
+    ]
+    return torch.cat(scores).float()
+
+
+def cem_plan(
+    objective: Objective,
+    batch_size: int,
+    horizon: int,
+    action_dim: int,
+    config: CEMConfig,
+    low: float | Tensor = -1.0,
+    high: float | Tensor = 1.0,
+    device: torch.device | str = "cpu",
+    dtype: torch.dtype = torch.float32,
+    generator: torch.Generator | None = None,
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """Return the plan (B, H, A) = the final sampling mean, within [low, high], and diagnostics.
+
+    ``info``: ``initial_mean_score`` (B,) mean score of the first iteration's candidates,
+    ``plan_score`` (B,) score of the returned plan, ``best_score`` (B,) best candidate seen.
+    """
+    if horizon % config.repeat:
+        raise ValueError(f"horizon ({horizon}) must be a multiple of repeat ({config.repeat})")
+    blocks = horizon // config.repeat
+    low_t = torch.as_tensor(low, device=device, dtype=dtype)
+    high_t = torch.as_tensor(high, device=device, dtype=dtype)
+    mean = ((low_t + high_t) / 2).expand(batch_size, blocks, action_dim).clone()
+    std = torch.full_like(mean, config.init_std) * ((high_t - low_t) / 2)
+    n = config.samples
+    index = torch.arange(batch_size, device=device).repeat_interleave(n)
+    info: dict[str, Tensor] = {}
+    best = torch.full((batch_size,), float("inf"), device=device)
+
+    def expand(blocks_: Tensor) -> Tensor:
+        return blocks_.repeat_interleave(config.repeat, dim=-2)
+
+    for it in range(config.iterations):
+        noise = torch.randn(batch_size, n, blocks, action_dim, device=device, dtype=dtype, generator=generator)
+        samples = mean[:, None] + std[:, None] * noise
+        if it > 0:
+            samples[:, 0] = mean  # keep the current mean in the race
+        samples = torch.maximum(torch.minimum(samples, high_t), low_t)
+        flat = expand(samples).reshape(batch_size * n, horizon, action_dim)
+        scores = score_chunked(objective, flat, index, config.chunk_size).view(batch_size, n)
+        if it == 0:
+            info["initial_mean_score"] = scores.mean(dim=1)
+        best = torch.minimum(best, scores.min(dim=1).values)
+        elite_idx = scores.topk(config.elites, dim=1, largest=False).indices
+        elites = torch.gather(samples, 1, elite_idx[:, :, None, None].expand(-1, -1, blocks, action_dim))
+        mean = elites.mean(dim=1)
+        std = elites.std(dim=1, unbiased=False).clamp_min(config.min_std) if config.elites > 1 else std
+    plan = expand(mean)
+    info["plan_score"] = score_chunked(objective, plan, torch.arange(batch_size, device=device), config.chunk_size)
+    info["best_score"] = torch.minimum(best, info["plan_score"])
+    return plan, info

@@ -1,0 +1,185 @@
+"""``AdvCurioConfig``: the ``advcurio`` policy type (video predictor + discriminator + curiosity CEM)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+
+PRESETS = ("tiny", "small", "paper")
+GAN_LOSSES = ("log", "lsgan")
+
+
+@PreTrainedConfig.register_subclass("advcurio")
+@dataclass
+class AdvCurioConfig(PreTrainedConfig):
+    """Configuration of :class:`AdvCurioPolicy`.
+
+    The policy holds an action-conditioned flow video predictor M and a trajectory discriminator D,
+    trained jointly by ``lerobot-train`` (one loss: D's GAN loss on detached predictions + M's
+    ``l1_weight`` * L1 + ``adv_weight`` * adversarial loss through a parameter-detached D). Acting,
+    it runs CEM over action sequences and executes the one whose predicted future D finds least
+    realistic (adversarial curiosity).
+
+    Fields a user usually changes: ``preset`` (model size), ``horizon``, ``l1_weight`` /
+    ``adv_weight``, the learning rates, and the CEM budget (``cem_samples``, ``cem_iterations``).
+    Input/output features come from the dataset (one camera, optional ``observation.state``,
+    ``action``).
+
+    Args:
+        preset: model size of M and D: ``tiny`` (tests, CPU seconds), ``small`` (CPU hours),
+            ``paper`` (RoboNet base scale, for a GPU).
+        context_frames: C, ground-truth frames the predictor conditions on (RoboNet: 2).
+        horizon: H, future frames predicted and scored (RoboNet training clips: 15 = 2 + 13; here 10).
+        num_flows: flow fields per step (``None``: the preset's).
+        predictor_widths: channel widths of the predictor's three levels (``None``: the preset's).
+        discriminator_ndf: base width of D (``None``: the preset's; SAVP uses 32).
+        l1_weight: weight of M's L1 reconstruction loss (SAVP: 100).
+        adv_weight: weight of M's adversarial loss (SAVP: 0.1); 0 trains M with L1 only.
+        discriminator_weight: weight of D's GAN loss; 0 stops training D.
+        gan_loss: ``log`` (the paper's GAN objective, with logits) or ``lsgan``.
+        scheduled_sampling_k: inverse-sigmoid decay constant of the probability of feeding
+            ground-truth frames during training (RoboNet: 900 steps); 0 disables scheduled sampling.
+        predictor_lr / predictor_betas: Adam settings of M's parameter group.
+        discriminator_lr / discriminator_betas: Adam settings of D's group (SAVP: 2e-4, (0.5, 0.999)).
+        grad_clip_norm: gradient clipping over all parameters (lerobot-train applies it).
+        cem_samples: candidate action sequences per CEM iteration (visual_foresight: 200).
+        cem_iterations: CEM refits (visual_foresight: 3).
+        cem_elites: candidates kept to refit mean and std (visual_foresight: 10).
+        cem_init_std: initial std of the sampling distribution, in normalised action units ([-1, 1]).
+        cem_min_std: floor of the std after each refit.
+        action_repeat: each sampled action is held this many steps (H must be a multiple).
+        replan_interval: actions executed from each plan before replanning.
+        cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
+        cem_bf16: score candidates under bf16 autocast (faster on CPUs with AMX and on GPUs).
+        channels_last: run convolutions in channels_last memory format when planning.
+    """
+
+    # Inputs / normalisation
+    n_obs_steps: int = 1
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MIN_MAX,
+        }
+    )
+
+    # Models
+    preset: str = "small"
+    context_frames: int = 2
+    horizon: int = 10
+    num_flows: int | None = None
+    predictor_widths: tuple[int, int, int] | None = None
+    discriminator_ndf: int | None = None
+
+    # Losses
+    l1_weight: float = 100.0
+    adv_weight: float = 0.1
+    discriminator_weight: float = 1.0
+    gan_loss: str = "log"
+    scheduled_sampling_k: float = 900.0
+
+    # Optimisation (two parameter groups)
+    predictor_lr: float = 1e-3
+    predictor_betas: tuple[float, float] = (0.9, 0.999)
+    discriminator_lr: float = 2e-4
+    discriminator_betas: tuple[float, float] = (0.5, 0.999)
+    grad_clip_norm: float = 10.0
+
+    # Curiosity planning (CEM)
+    cem_samples: int = 200
+    cem_iterations: int = 3
+    cem_elites: int = 10
+    cem_init_std: float = 0.5
+    cem_min_std: float = 0.05
+    action_repeat: int = 2
+    replan_interval: int = 2
+    cem_chunk_size: int = 256
+    cem_bf16: bool = False
+    channels_last: bool = True
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.preset not in PRESETS:
+            raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(PRESETS)}")
+        if self.gan_loss not in GAN_LOSSES:
+            raise ValueError(f"unknown gan_loss {self.gan_loss!r}: valid are {', '.join(GAN_LOSSES)}")
+        if self.context_frames < 1 or self.horizon < 1:
+            raise ValueError(
+                f"context_frames and horizon must be >= 1, got {self.context_frames} and {self.horizon}"
+            )
+        if self.action_repeat < 1 or self.horizon % self.action_repeat:
+            raise ValueError(
+                f"horizon ({self.horizon}) must be a multiple of action_repeat ({self.action_repeat})"
+            )
+        if not 1 <= self.replan_interval <= self.horizon:
+            raise ValueError(f"replan_interval must be in [1, horizon={self.horizon}], got {self.replan_interval}")
+        if not 1 <= self.cem_elites <= self.cem_samples:
+            raise ValueError(
+                f"cem_elites ({self.cem_elites}) must be in [1, cem_samples={self.cem_samples}]"
+            )
+        if self.cem_iterations < 1 or self.cem_chunk_size < 1:
+            raise ValueError("cem_iterations and cem_chunk_size must be >= 1")
+        for name in ("l1_weight", "adv_weight", "discriminator_weight"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+    # ------------------------------------------------------------------ features
+    def validate_features(self) -> None:
+        images = self.image_features
+        if len(images) != 1:
+            found = ", ".join(images) or "none"
+            raise ValueError(
+                f"the advcurio policy needs exactly one camera feature (observation.images.*) in the "
+                f"dataset, found {found}; collect with advcurio-collect or select one camera"
+            )
+        shape = next(iter(images.values())).shape
+        if len(shape) != 3 or shape[0] != 3:
+            raise ValueError(f"the camera feature must be an RGB image (3, H, W), got shape {tuple(shape)}")
+        if self.action_feature is None:
+            raise ValueError("the dataset has no 'action' feature; the advcurio policy is action-conditioned")
+        for key, ft in (self.input_features or {}).items():
+            if ft.type is FeatureType.STATE and key != "observation.state":
+                raise ValueError(f"unsupported state feature {key!r}: only 'observation.state' is used")
+
+    @property
+    def image_key(self) -> str:
+        return next(iter(self.image_features))
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        shape = next(iter(self.image_features.values())).shape
+        return int(shape[1]), int(shape[2])
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.action_feature.shape[0])
+
+    @property
+    def state_dim(self) -> int:
+        ft = self.robot_state_feature
+        return int(ft.shape[0]) if ft is not None else 0
+
+    # ------------------------------------------------------------------ LeRobot hooks
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        # context frames t-(C-1) .. t, then the H future frames t+1 .. t+H
+        return list(range(-(self.context_frames - 1), self.horizon + 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        # action i drives frame i -> i+1: C-1 context transitions + H future ones
+        return list(range(-(self.context_frames - 1), self.horizon))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        # The per-group lr/betas come from get_optim_params(); this sets the defaults and clipping.
+        return AdamConfig(lr=self.predictor_lr, betas=self.predictor_betas, grad_clip_norm=self.grad_clip_norm)
+
+    def get_scheduler_preset(self) -> None:
+        return None

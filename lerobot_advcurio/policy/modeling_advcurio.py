@@ -1,0 +1,314 @@
+"""``AdvCurioPolicy``: LeRobot adapter around the pure-torch predictor, discriminator and CEM planner.
+
+Training (``forward``) returns one loss for lerobot-train's single optimizer::
+
+    loss = discriminator_weight * D_loss(real, M(c, a).detach())
+         + l1_weight * L1(M(c, a), future) + adv_weight * G_adv(D_detached(c, a, M(c, a)))
+
+where ``D_detached`` is D called with detached parameters (``torch.func.functional_call``), so one
+backward gives D exactly the gradient of its own loss and M exactly the gradient of its own loss.
+
+Acting (``select_action``) is adversarial curiosity: CEM over action sequences minimising D's
+realism score of M's predicted future, gradient-free (lerobot-eval runs it under inference mode).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from pathlib import Path
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from torch import Tensor
+
+from ..models import (
+    DISCRIMINATOR_PRESETS,
+    DiscriminatorConfig,
+    FlowPredictor,
+    PredictorConfig,
+    TrajectoryDiscriminator,
+    call_detached,
+    discriminator_loss,
+    generator_adversarial_loss,
+    realism,
+    scheduled_sampling_prob,
+)
+from ..planning.cem import CEMConfig, cem_plan
+from .configuration_advcurio import AdvCurioConfig
+
+STATE_KEY = "observation.state"
+ACTION_KEY = "action"
+
+
+class AdvCurioPolicy(PreTrainedPolicy):
+    config_class = AdvCurioConfig
+    name = "advcurio"
+
+    def __init__(self, config: AdvCurioConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        overrides = {}
+        if config.num_flows is not None:
+            overrides["num_flows"] = config.num_flows
+        if config.predictor_widths is not None:
+            overrides["widths"] = tuple(config.predictor_widths)
+        self.predictor = FlowPredictor(
+            PredictorConfig.from_preset(
+                config.preset,
+                image_size=config.image_size,
+                action_dim=config.action_dim,
+                state_dim=config.state_dim,
+                context_frames=config.context_frames,
+                **overrides,
+            )
+        )
+        d_kwargs = dict(DISCRIMINATOR_PRESETS[config.preset])
+        if config.discriminator_ndf is not None:
+            d_kwargs["ndf"] = config.discriminator_ndf
+        d_kwargs["loss"] = config.gan_loss
+        self.discriminator = TrajectoryDiscriminator(
+            DiscriminatorConfig(
+                image_size=config.image_size,
+                action_dim=config.action_dim,
+                context_frames=config.context_frames,
+                horizon=config.horizon,
+                **d_kwargs,
+            )
+        )
+        # Training steps seen (drives scheduled sampling); saved with the weights so resuming continues.
+        self.register_buffer("train_steps", torch.zeros((), dtype=torch.long))
+        self.last_plan_info: dict[str, float] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ LeRobot API
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """Load weights strictly: a checkpoint that does not fit this policy is a clear error."""
+        from safetensors import safe_open
+        from safetensors.torch import load_file
+
+        with safe_open(model_file, framework="pt") as f:
+            saved = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+        own = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        if saved != own:
+            ckpt_cfg = Path(model_file).with_name("config.json")
+            ckpt_dim = None
+            if ckpt_cfg.is_file():
+                ckpt_dim = json.loads(ckpt_cfg.read_text()).get("output_features", {}).get(ACTION_KEY, {})
+                ckpt_dim = (ckpt_dim.get("shape") or [None])[0]
+            if ckpt_dim is not None and ckpt_dim != model.config.action_dim:
+                raise ValueError(
+                    f"action dimension mismatch: the checkpoint {Path(model_file).parent} was trained with "
+                    f"{ckpt_dim}-D actions but this dataset/config has {model.config.action_dim}-D actions; "
+                    "fine-tune on data with the same action space (or convert it, e.g. --target_adim)"
+                )
+            diff = sorted(set(saved) ^ set(own)) or [k for k in own if saved[k] != own[k]]
+            raise ValueError(
+                f"checkpoint {model_file} does not fit this policy (preset/image size/widths differ), "
+                f"first mismatching tensors: {diff[:3]}"
+            )
+        device = "cpu" if map_location in (None, "mps") else map_location
+        model.load_state_dict(load_file(model_file, device=str(device)), strict=True)
+        return model
+
+    def get_optim_params(self) -> list[dict]:
+        c = self.config
+        return [
+            {"params": list(self.predictor.parameters()), "lr": c.predictor_lr, "betas": tuple(c.predictor_betas),
+             "name": "predictor"},
+            {"params": list(self.discriminator.parameters()), "lr": c.discriminator_lr,
+             "betas": tuple(c.discriminator_betas), "name": "discriminator"},
+        ]
+
+    def reset(self) -> None:
+        """Clear the frame/state/action history and the action queue (call at episode start)."""
+        c = self.config
+        self._frames: deque[Tensor] = deque(maxlen=c.context_frames)
+        self._states: deque[Tensor] = deque(maxlen=c.context_frames)
+        self._past_actions: deque[Tensor] = deque(maxlen=max(c.context_frames - 1, 1))
+        self._queue: deque[Tensor] = deque()
+
+    # ------------------------------------------------------------------ training
+    def _split(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
+        c = self.config
+        frames = batch[c.image_key]
+        n_frames = c.context_frames + c.horizon
+        if frames.ndim != 5 or frames.shape[1] != n_frames:
+            raise ValueError(
+                f"expected {c.image_key} of shape (B, {n_frames}, 3, H, W) (context + horizon frames from "
+                f"the policy's delta_timestamps), got {tuple(frames.shape)}"
+            )
+        actions = batch[ACTION_KEY]
+        if actions.shape[-1] != c.action_dim:
+            raise ValueError(f"batch actions have dimension {actions.shape[-1]}, the policy expects {c.action_dim}")
+        b = frames.shape[0]
+        states = batch.get(STATE_KEY)
+        if c.state_dim == 0 or states is None:
+            states = frames.new_zeros(b, n_frames, 0)
+        future_pad = batch.get(f"{c.image_key}_is_pad")
+        future_valid = (
+            ~future_pad[:, c.context_frames :] if future_pad is not None
+            else torch.ones(b, c.horizon, dtype=torch.bool, device=frames.device)
+        )
+        action_pad = batch.get(f"{ACTION_KEY}_is_pad")
+        if action_pad is not None:  # a padded action makes the step it drives invalid
+            future_valid = future_valid & ~action_pad[:, c.context_frames - 1 :]
+        return {
+            "context": frames[:, : c.context_frames],
+            "future": frames[:, c.context_frames :],
+            "actions": actions,
+            "states": states[:, : c.context_frames],
+            "valid": future_valid,
+        }
+
+    def _d_detached(self, frames: Tensor, actions: Tensor) -> Tensor:
+        """D's logits with D's parameters detached: gradients reach only the inputs (M's predictions).
+
+        D runs in eval mode here so spectral norm does not take a second power-iteration step
+        (it already took one on the real/fake pass of this training step).
+        """
+        was_training = self.discriminator.training
+        self.discriminator.eval()
+        try:
+            return call_detached(self.discriminator, frames, actions)
+        finally:
+            self.discriminator.train(was_training)
+
+    def compute_losses(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> dict:
+        """All loss terms as tensors (``d_loss`` and ``predictor_loss`` carry the gradients)."""
+        c = self.config
+        x = self._split(batch)
+        step = int(self.train_steps)
+        sample_prob = (
+            scheduled_sampling_prob(step, c.scheduled_sampling_k)
+            if self.training and c.scheduled_sampling_k > 0 else 0.0
+        )
+        pred = self.predictor(
+            x["context"], x["actions"], x["states"], future_frames=x["future"], sample_prob=sample_prob,
+            generator=generator,
+        )
+        valid = x["valid"].to(pred.dtype)  # (B, H)
+        per_step = valid[:, :, None, None, None]
+        denom = per_step.sum().clamp_min(1.0) * pred[0, 0].numel()
+        err = pred - x["future"]
+        l1 = (err.abs() * per_step).sum() / denom
+        mse = (err.square() * per_step).sum() / denom
+        # D sees whole trajectories only: samples with a padded step are masked out.
+        traj_weight = valid.all(dim=1).to(pred.dtype)
+        zero = pred.new_zeros(())
+        d_loss = g_adv = zero
+        d_real = d_fake = float("nan")
+        if c.discriminator_weight > 0 or c.adv_weight > 0:
+            real_frames = torch.cat([x["context"], x["future"]], dim=1)
+            fake_frames = torch.cat([x["context"], pred], dim=1)
+            if c.discriminator_weight > 0:
+                logits = self.discriminator(
+                    torch.cat([real_frames, fake_frames.detach()]), torch.cat([x["actions"], x["actions"]])
+                )
+                real_logits, fake_logits = logits.chunk(2)
+                d_loss = discriminator_loss(
+                    real_logits, fake_logits, kind=c.gan_loss, real_weight=traj_weight, fake_weight=traj_weight
+                )
+                with torch.no_grad():
+                    d_real = float(realism(real_logits, c.gan_loss).mean())
+                    d_fake = float(realism(fake_logits, c.gan_loss).mean())
+            if c.adv_weight > 0:
+                g_adv = generator_adversarial_loss(
+                    self._d_detached(fake_frames, x["actions"]), kind=c.gan_loss, weight=traj_weight
+                )
+        predictor_loss = c.l1_weight * l1 + c.adv_weight * g_adv
+        return {
+            "l1": l1, "mse": mse, "d_loss": d_loss, "g_adv": g_adv, "d_real": d_real, "d_fake": d_fake,
+            "predictor_loss": predictor_loss, "sample_prob": sample_prob, "pred": pred,
+        }
+
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        losses = self.compute_losses(batch)
+        for name in ("l1", "d_loss", "g_adv"):
+            value = losses[name]
+            if not torch.isfinite(value):
+                raise FloatingPointError(
+                    f"non-finite {name} loss ({float(value)}) at training step {int(self.train_steps)}; "
+                    "check the data for NaNs or lower the learning rates"
+                )
+        loss = self.config.discriminator_weight * losses["d_loss"] + losses["predictor_loss"]
+        if self.training:
+            self.train_steps += 1
+        info = {k: float(torch.as_tensor(losses[k]).detach()) for k in ("l1", "mse", "d_loss", "g_adv", "d_real", "d_fake", "sample_prob")}
+        return loss, info
+
+    # ------------------------------------------------------------------ scoring
+    @torch.no_grad()
+    def score(self, context: Tensor, actions: Tensor, states: Tensor) -> Tensor:
+        """D's realism score (lower = less realistic = more curious) of M's predictions, (N,)."""
+        c = self.config
+        if c.channels_last and not getattr(self, "_channels_last", False):
+            self.predictor.to(memory_format=torch.channels_last)  # 4-D conv weights
+            self._channels_last = True
+        use_bf16 = c.cem_bf16 and context.device.type in ("cpu", "cuda")
+        with torch.autocast(context.device.type, dtype=torch.bfloat16, enabled=use_bf16):
+            pred = self.predictor(context, actions, states)
+            logits = self.discriminator(torch.cat([context, pred.to(context.dtype)], dim=1), actions)
+        return realism(logits.float(), c.gan_loss)
+
+    # ------------------------------------------------------------------ acting
+    def _observe(self, batch: dict[str, Tensor]) -> None:
+        c = self.config
+        frame = batch[c.image_key]
+        if frame.ndim == 5:  # (B, T, 3, H, W) from a loader: keep the newest
+            frame = frame[:, -1]
+        state = batch.get(STATE_KEY)
+        if state is None or c.state_dim == 0:
+            state = frame.new_zeros(frame.shape[0], 0)
+        elif state.ndim == 3:
+            state = state[:, -1]
+        if not self._frames:
+            for _ in range(c.context_frames):  # start of an episode: repeat the first frame
+                self._frames.append(frame)
+                self._states.append(state)
+            for _ in range(self._past_actions.maxlen):
+                self._past_actions.append(frame.new_zeros(frame.shape[0], c.action_dim))
+        else:
+            self._frames.append(frame)
+            self._states.append(state)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Curiosity plan (B, H, A) in normalised action units for the current history."""
+        c = self.config
+        if not self._frames:
+            self._observe(batch)
+        context = torch.stack(list(self._frames), dim=1)  # (B, C, 3, H, W)
+        states = torch.stack(list(self._states), dim=1)  # (B, C, S)
+        past = torch.stack(list(self._past_actions), dim=1)[:, : c.context_frames - 1]  # (B, C-1, A)
+        b = context.shape[0]
+        cem = CEMConfig(
+            samples=c.cem_samples, iterations=c.cem_iterations, elites=c.cem_elites,
+            init_std=c.cem_init_std, min_std=c.cem_min_std, repeat=c.action_repeat, chunk_size=c.cem_chunk_size,
+        )
+
+        def objective(candidates: Tensor, index: Tensor) -> Tensor:
+            # candidates (N, H, A) for the batch elements ``index`` (N,)
+            acts = torch.cat([past[index], candidates], dim=1)
+            return self.score(context[index], acts, states[index])
+
+        plan, info = cem_plan(
+            objective, batch_size=b, horizon=c.horizon, action_dim=c.action_dim, config=cem,
+            low=-1.0, high=1.0, device=context.device, dtype=context.dtype,
+        )
+        self.last_plan_info = info
+        return plan
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """Next action (B, A): replans every ``replan_interval`` steps."""
+        self._observe(batch)
+        if not self._queue:
+            plan = self.predict_action_chunk(batch)
+            for t in range(self.config.replan_interval):
+                self._queue.append(plan[:, t])
+        action = self._queue.popleft()
+        self._past_actions.append(action)
+        return action
