@@ -95,11 +95,14 @@ def _sn_conv3d(in_ch: int, out_ch: int, kernel, stride) -> nn.Module:
 class TrajectoryDiscriminator(nn.Module):
     """Video discriminator over (frames, actions) trajectories.
 
-    Input layout: frame ``t`` is concatenated with action ``t`` tiled over space (the last frame
-    has no outgoing action and gets zeros), giving ``3 + A`` channels per frame. Frames are
-    shifted from [0, 1] to [-1, 1]. Layers (time, height, width)::
+    Input layout: frames are shifted from [0, 1] to [-1, 1]; a per-frame (spatial-only) conv
+    first halves the resolution, then action ``t`` is tiled over space and concatenated to frame
+    ``t``'s features (the last frame has no outgoing action and gets zeros). Tiling the actions
+    after the first layer instead of onto the full-resolution pixels gives the same conditioning
+    at a fraction of the cost. Layers (time, height, width)::
 
-        conv k(3,4,4) s(1,2,2)  -> ndf      LeakyReLU(0.2)
+        conv k(1,4,4) s(1,2,2)  -> ndf      LeakyReLU(0.2)   per frame
+        [+ A action channels]
         conv k(3,4,4) s(2,2,2)  -> 2 ndf    LeakyReLU(0.2)
         conv k(3,4,4) s(2,2,2)  -> 4 ndf    LeakyReLU(0.2)
         conv k(3,3,3) s(1,1,1)  -> 8 ndf    LeakyReLU(0.2)
@@ -112,11 +115,10 @@ class TrajectoryDiscriminator(nn.Module):
         super().__init__()
         self.cfg = cfg
         ndf = cfg.ndf
-        in_ch = 3 + cfg.action_dim
+        self.frame_conv = _sn_conv3d(3, ndf, (1, 4, 4), (1, 2, 2))
         self.convs = nn.ModuleList(
             [
-                _sn_conv3d(in_ch, ndf, (3, 4, 4), (1, 2, 2)),
-                _sn_conv3d(ndf, 2 * ndf, (3, 4, 4), (2, 2, 2)),
+                _sn_conv3d(ndf + cfg.action_dim, 2 * ndf, (3, 4, 4), (2, 2, 2)),
                 _sn_conv3d(2 * ndf, 4 * ndf, (3, 4, 4), (2, 2, 2)),
                 _sn_conv3d(4 * ndf, 8 * ndf, (3, 3, 3), (1, 1, 1)),
             ]
@@ -126,12 +128,13 @@ class TrajectoryDiscriminator(nn.Module):
     def forward(self, frames: Tensor, actions: Tensor) -> Tensor:
         """Logits (B,) for frames (B, C + H, 3, h, w) in [0, 1] and actions (B, C - 1 + H, A)."""
         self._check_inputs(frames, actions)
-        b, t, _, h, w = frames.shape
+        b = frames.shape[0]
+        x = frames.transpose(1, 2) * 2.0 - 1.0  # (B, 3, T, h, w)
+        x = F.leaky_relu(self.frame_conv(x), 0.2)  # (B, ndf, T, h/2, w/2)
         last = actions.new_zeros(b, 1, actions.shape[2])
-        per_frame_actions = torch.cat((actions, last), dim=1).to(frames.dtype)  # (B, T, A)
-        tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, h, w)
-        x = torch.cat((frames * 2.0 - 1.0, tiled), dim=2)  # (B, T, 3 + A, h, w)
-        x = x.transpose(1, 2)  # (B, 3 + A, T, h, w)
+        per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
+        tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])
+        x = torch.cat((x, tiled), dim=1)
         for conv in self.convs:
             x = F.leaky_relu(conv(x), 0.2)
         return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)

@@ -246,8 +246,8 @@ class FlowPredictor(nn.Module):
         e1 = LSTM1(conv_s2(x_t))                       h/2   widths[0]
         e2 = LSTM2(conv_s2(e1))                        h/4   widths[1]
         e3 = LSTM3([conv_s2(e2), tile(a_t, s_last)])   h/8   widths[2]
-        d2 = conv([up(e3), e2]); d1 = conv([up(d2), e1]); d0 = conv([up(d1), x_t])
-        flows (2K ch), masks (K + 1 ch, softmax) = heads(d0)
+        d2 = conv([up(e3), e2]); d1 = conv([up(d2), e1])                       h/2
+        flows (2K ch), masks (K + 1 ch) = head(d1), upsampled bilinearly to h; softmax over masks
         x_{t+1} = sum_k mask_k * warp(x_t, flow_k) + mask_K * context_frame_0
 
     Conditioning: the bottleneck sees the action ``a_t`` and the state of the *last context
@@ -272,10 +272,11 @@ class FlowPredictor(nn.Module):
 
         self.dec2 = ConvBlock(w3 + w2, w2)
         self.dec1 = ConvBlock(w2 + w1, w1)
-        self.dec0 = ConvBlock(w1 + 3, w1)
 
-        # One conv for both heads: channels [0, 2K) are flows (x, y per flow, in pixels),
-        # [2K, 3K + 1) the mask logits (K flow masks, then the first-context-frame mask).
+        # One conv for both heads at half resolution (flows and masks are smooth; a full-resolution
+        # decoder level costs ~30 % of the FLOPs): channels [0, 2K) are flows (x, y per flow, in
+        # full-resolution pixels), [2K, 3K + 1) the mask logits (K flow masks, then the
+        # first-context-frame mask). Both are upsampled bilinearly before warping/compositing.
         self.head = nn.Conv2d(w1, 3 * cfg.num_flows + 1, 3, padding=1)
         with torch.no_grad():
             nn.init.normal_(self.head.weight, std=_HEAD_INIT_STD)
@@ -302,11 +303,10 @@ class FlowPredictor(nn.Module):
 
         d2 = self.dec2(torch.cat((_upsample(h3), h2.to(h3.dtype)), dim=1))
         d1 = self.dec1(torch.cat((_upsample(d2), h1.to(d2.dtype)), dim=1))
-        d0 = self.dec0(torch.cat((_upsample(d1), frame.to(d1.dtype)), dim=1))
 
         b, _, height, width = frame.shape
         n_flows = self.cfg.num_flows
-        head = self.head(d0)
+        head = F.interpolate(self.head(d1), size=(height, width), mode="bilinear", align_corners=False)
         flows = head[:, : 2 * n_flows].reshape(b * n_flows, 2, height, width)
         # (B, K + 1, 1, h, w), float32 so the composite stays accurate under autocast
         masks = torch.softmax(head[:, 2 * n_flows :].float(), dim=1).unsqueeze(2)

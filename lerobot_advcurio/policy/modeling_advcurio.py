@@ -230,7 +230,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
             value = losses[name]
             if not torch.isfinite(value):
                 raise FloatingPointError(
-                    f"non-finite {name} loss ({float(value)}) at training step {int(self.train_steps)}; "
+                    f"non-finite {name} loss ({float(value.detach())}) at training step {int(self.train_steps)}; "
                     "check the data for NaNs or lower the learning rates"
                 )
         loss = self.config.discriminator_weight * losses["d_loss"] + losses["predictor_loss"]

@@ -11,6 +11,14 @@ Sections (``--only`` takes a comma list):
   and the split into physics and rendering.
 - ``collect``: random collection of 100 episodes x 30 steps including the LeRobotDataset writing
   and video encoding (goal <= 30 s on 2 cores).
+- ``train``: one advcurio training step (forward + backward + Adam), L1 only vs L1 + GAN (goal:
+  ratio <= 1.35 in time and in memory). Memory = bytes of activations saved for backward (exact
+  and device independent); on CUDA also the allocator's peak.
+- ``planning``: one curiosity replan (CEM, 200 samples x 3 iterations, H = 10, 48x64) for the
+  ``tiny`` and ``small`` presets (goals <= 1 s and <= 5 s on 2 cores) against a bare predictor
+  rollout of the same candidates (goal: ratio <= 1.2), with FLOPs per replan (torch's
+  FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s, in fp32 and with bf16
+  autocast.
 """
 
 from __future__ import annotations
@@ -28,13 +36,13 @@ from pathlib import Path
 import draccus
 import numpy as np
 
-SECTIONS = ("env", "collect")
+SECTIONS = ("env", "collect", "train", "planning")
 
 
 @dataclass
 class BenchmarkConfig:
     """Args:
-    only: comma-separated sections to run (``env``, ``collect``); empty = all.
+    only: comma-separated sections to run (``env``, ``collect``, ``train``, ``planning``); empty = all.
     output: write the results as JSON to this file as well as printing them.
     env_episodes: episodes of 30 steps for the env section.
     collect_episodes: episodes for the collect section (the goal is stated for 100).
@@ -46,6 +54,10 @@ class BenchmarkConfig:
     env_episodes: int = 20
     collect_episodes: int = 100
     domain: str = "A"
+    presets: str = "tiny,small"
+    train_batch_size: int = 8
+    repeats: int = 5
+    device: str = "auto"
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
@@ -107,6 +119,168 @@ def bench_collect(cfg: BenchmarkConfig) -> dict:
     }
 
 
+def _device(cfg: BenchmarkConfig):
+    import torch
+
+    if cfg.device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(cfg.device)
+
+
+def _policy(preset: str, device, **overrides):
+    """An untrained advcurio policy for 48x64 frames, 5-D state and actions (no dataset needed)."""
+    from lerobot.configs import FeatureType, PolicyFeature
+
+    from ..policy.configuration_advcurio import AdvCurioConfig
+    from ..policy.modeling_advcurio import AdvCurioPolicy
+
+    cfg = AdvCurioConfig(preset=preset, device=str(device), **overrides)
+    cfg.input_features = {
+        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
+    }
+    cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    return AdvCurioPolicy(cfg).to(device)
+
+
+def _synthetic_batch(policy, batch_size: int, device) -> dict:
+    import torch
+
+    c = policy.config
+    t = c.context_frames + c.horizon
+    g = torch.Generator().manual_seed(0)
+    return {
+        "observation.images.top": torch.rand(batch_size, t, 3, 48, 64, generator=g).to(device),
+        "observation.state": torch.randn(batch_size, t, 5, generator=g).to(device),
+        "action": torch.rand(batch_size, c.context_frames - 1 + c.horizon, 5, generator=g).to(device) * 2 - 1,
+    }
+
+
+def _best_time(fn, repeats: int) -> float:
+    import torch
+
+    times = []
+    for _ in range(repeats):
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        fn()
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_train(cfg: BenchmarkConfig) -> dict:
+    import torch
+
+    device = _device(cfg)
+    out: dict = {"device": str(device), "batch_size": cfg.train_batch_size}
+    for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
+        row = {}
+        for name, overrides in (("l1_only", {"adv_weight": 0.0, "discriminator_weight": 0.0}), ("l1_gan", {})):
+            torch.manual_seed(0)
+            policy = _policy(preset, device, **overrides).train()
+            opt = torch.optim.Adam(policy.get_optim_params())
+            batch = _synthetic_batch(policy, cfg.train_batch_size, device)
+            saved = [0]
+
+            def pack(t):
+                saved[0] += t.numel() * t.element_size()
+                return t
+
+            def step():
+                loss, _ = policy.forward(batch)
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+
+            step()  # warm-up
+            with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+                saved[0] = 0
+                loss, _ = policy.forward(batch)
+            del loss
+            if device.type == "cuda":
+                torch.cuda.reset_peak_memory_stats()
+            row[f"{name}_step_s"] = _best_time(step, cfg.repeats)
+            row[f"{name}_saved_activation_mb"] = saved[0] / 2**20
+            if device.type == "cuda":
+                row[f"{name}_cuda_peak_mb"] = torch.cuda.max_memory_allocated() / 2**20
+        row["time_ratio"] = row["l1_gan_step_s"] / row["l1_only_step_s"]
+        row["memory_ratio"] = row["l1_gan_saved_activation_mb"] / row["l1_only_saved_activation_mb"]
+        row["goal_ratio"] = 1.35
+        out[preset] = row
+    return out
+
+
+def _matmul_gflops(device) -> dict:
+    import torch
+
+    res = {}
+    for dtype in (torch.float32, torch.bfloat16):
+        n = 2048
+        a = torch.randn(n, n, device=device, dtype=dtype)
+        b = torch.randn(n, n, device=device, dtype=dtype)
+        a @ b
+        secs = _best_time(lambda: a @ b, 5)
+        res[str(dtype).replace("torch.", "")] = 2 * n**3 / secs / 1e9
+    return res
+
+
+def bench_planning(cfg: BenchmarkConfig) -> dict:
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    device = _device(cfg)
+    out: dict = {"device": str(device), "matmul_gflops": _matmul_gflops(device), "threads": torch.get_num_threads()}
+    for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
+        row: dict = {}
+        for mode in ("fp32", "bf16"):
+            policy = _policy(preset, device, cem_bf16=(mode == "bf16")).eval()
+            c = policy.config
+            obs = {
+                "observation.images.top": torch.rand(1, 3, 48, 64, device=device),
+                "observation.state": torch.randn(1, 5, device=device),
+            }
+            policy.reset()
+            policy._observe(obs)
+
+            def replan():
+                with torch.inference_mode():
+                    policy.predict_action_chunk(obs)
+
+            n = c.cem_samples * c.cem_iterations
+            context = torch.rand(n, c.context_frames, 3, 48, 64, device=device)
+            acts = torch.rand(n, c.context_frames - 1 + c.horizon, 5, device=device) * 2 - 1
+            states = torch.randn(n, c.context_frames, 5, device=device)
+
+            def rollout():
+                with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=mode == "bf16"):
+                    for i in range(0, n, c.cem_chunk_size):
+                        sl = slice(i, i + c.cem_chunk_size)
+                        policy.predictor(context[sl], acts[sl], states[sl])
+
+            replan()
+            rollout()
+            # FlopCounterMode cannot see through spectral norm under inference_mode: count with no_grad
+            with torch.no_grad(), FlopCounterMode(display=False) as counter:
+                policy.predict_action_chunk(obs)
+            flops = counter.get_total_flops()
+            t_replan = _best_time(replan, cfg.repeats)
+            t_rollout = _best_time(rollout, cfg.repeats)
+            row[mode] = {
+                "replan_s": t_replan,
+                "bare_rollout_s": t_rollout,
+                "curiosity_over_rollout": t_replan / t_rollout,
+                "gflop_per_replan": flops / 1e9,
+                "achieved_gflops": flops / 1e9 / t_replan,
+            }
+        row["goal_replan_s"] = {"tiny": 1.0, "small": 5.0}.get(preset)
+        row["goal_curiosity_over_rollout"] = 1.2
+        out[preset] = row
+    return out
+
+
 def run(cfg: BenchmarkConfig) -> dict:
     chosen = [s.strip() for s in cfg.only.split(",") if s.strip()] or list(SECTIONS)
     unknown = [s for s in chosen if s not in SECTIONS]
@@ -119,12 +293,15 @@ def run(cfg: BenchmarkConfig) -> dict:
             "python": platform.python_version(),
         }
     }
-    runners = {"env": bench_env, "collect": bench_collect}
+    runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning}
     for name in chosen:
         results[name] = runners[name](cfg)
-        print(f"[{name}] " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                                       for k, v in results[name].items()), flush=True)
+        print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)
     return results
+
+
+def _short(value):
+    return round(value, 4) if isinstance(value, float) else str(value)
 
 
 def main(argv: list[str] | None = None) -> None:

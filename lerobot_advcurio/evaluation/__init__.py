@@ -1,0 +1,1 @@
+"""Evaluation: prediction metrics (and, later, exploration statistics, control and the report)."""

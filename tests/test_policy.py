@@ -1,0 +1,250 @@
+"""The advcurio policy with stock LeRobot tooling: lerobot-train, from_pretrained, gradients, CEM."""
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.datasets.factory import resolve_delta_timestamps
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+from lerobot_advcurio.data.collect import CollectionSpec, collect
+from lerobot_advcurio.data.random_policy import RandomPolicy
+from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
+from lerobot_advcurio.sim.env import BinArmEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+BATCH_KEYS = ["observation.images.top", "observation.state", "action", "observation.images.top_is_pad", "action_is_pad"]
+
+
+def make_dataset(root: Path, domain: str, episodes: int, repo_id: str, seed: int = 0) -> Path:
+    spec = CollectionSpec(domain, "random", seed, (48, 64), False, 30, True, repo_id)
+    env = BinArmEnv(domain)
+    collect(env, RandomPolicy(seed), spec, root, episodes, progress=False)
+    env.close()
+    return root
+
+
+@pytest.fixture(scope="module")
+def data_a(tmp_path_factory):
+    """24 random domain-A episodes (PNG frames): 20 to train on, 4 held out."""
+    return make_dataset(tmp_path_factory.mktemp("a") / "ds", "A", 24, "local/a")
+
+
+def tiny_config(**kw) -> AdvCurioConfig:
+    defaults = dict(preset="tiny", device="cpu", scheduled_sampling_k=50.0)
+    return AdvCurioConfig(**{**defaults, **kw})
+
+
+def setup(root: Path, cfg: AdvCurioConfig, repo_id="local/a"):
+    meta = LeRobotDataset(repo_id, root=root, video_backend="pyav").meta
+    ds = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend="pyav")
+    torch.manual_seed(0)
+    policy = make_policy(cfg, ds_meta=ds.meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=ds.meta.stats)
+    return ds, policy, pre, post
+
+
+def batch_of(items, pre):
+    return pre({k: torch.stack([it[k] for it in items]) for k in BATCH_KEYS})
+
+
+def lerobot_train(*args, timeout=600):
+    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--policy.device=cpu", "--wandb.enable=false",
+           "--num_workers=0", *args]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    return out
+
+
+def test_config_delta_indices_and_optimizer_groups():
+    cfg = tiny_config()
+    assert cfg.observation_delta_indices == list(range(-1, 11))
+    assert cfg.action_delta_indices == list(range(-1, 10))
+    with pytest.raises(ValueError, match="valid presets are tiny, small, paper"):
+        AdvCurioConfig(preset="huge", device="cpu")
+    with pytest.raises(ValueError, match="multiple of action_repeat"):
+        AdvCurioConfig(horizon=9, action_repeat=2, device="cpu")
+
+
+def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
+    out = tmp_path / "pretrain"
+    lerobot_train("--policy.type=advcurio", "--policy.preset=tiny", "--dataset.repo_id=local/a",
+                  f"--dataset.root={data_a}", "--steps=4", "--batch_size=2", "--policy.push_to_hub=false",
+                  f"--output_dir={out}", "--save_freq=2", "--log_freq=2")
+    last = out / "checkpoints" / "last"
+    assert (out / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
+    groups = json.loads((last / "training_state" / "optimizer_param_groups.json").read_text())
+    assert [(g["name"], g["lr"], tuple(g["betas"])) for g in groups] == [
+        ("predictor", 1e-3, (0.9, 0.999)), ("discriminator", 2e-4, (0.5, 0.999))]
+
+    lerobot_train(f"--config_path={last}/pretrained_model/train_config.json", "--resume=true", "--steps=6")
+    assert json.loads((last / "training_state" / "training_step.json").read_text())["step"] == 6
+    groups = json.loads((last / "training_state" / "optimizer_param_groups.json").read_text())
+    assert [g["name"] for g in groups] == ["predictor", "discriminator"]
+    resumed = AdvCurioPolicy.from_pretrained(last / "pretrained_model")
+    assert int(resumed.train_steps) == 6  # the scheduled-sampling clock continued
+
+    data_b = make_dataset(tmp_path / "b", "B", 2, "local/b", seed=50)
+    ft = tmp_path / "finetune"
+    lerobot_train(f"--policy.path={last}/pretrained_model", "--dataset.repo_id=local/b", f"--dataset.root={data_b}",
+                  "--steps=2", "--batch_size=2", "--policy.push_to_hub=false", f"--output_dir={ft}", "--save_freq=2")
+    tuned = AdvCurioPolicy.from_pretrained(ft / "checkpoints" / "last" / "pretrained_model")
+    before = dict(resumed.named_parameters())
+    assert any(not torch.equal(p, before[k]) for k, p in tuned.named_parameters())
+
+
+def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
+    ds, policy, pre, _ = setup(data_a, tiny_config())
+    batch = batch_of([ds[i] for i in (3, 40, 95)], pre)
+    opt = torch.optim.Adam(policy.get_optim_params())
+    for _ in range(2):  # move away from the initialisation
+        loss, _ = policy.forward(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    policy.eval()
+    policy.save_pretrained(tmp_path / "saved")
+    loaded = AdvCurioPolicy.from_pretrained(tmp_path / "saved")
+    x = policy._split(batch)
+    with torch.no_grad():
+        a = policy.predictor(x["context"], x["actions"], x["states"])
+        b = loaded.predictor(x["context"], x["actions"], x["states"])
+        frames = torch.cat([x["context"], a], dim=1)
+        da, db = policy.discriminator(frames, x["actions"]), loaded.discriminator(frames, x["actions"])
+    assert torch.equal(a, b) and torch.equal(da, db)
+    assert int(loaded.train_steps) == int(policy.train_steps) == 2
+
+
+def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config(adv_weight=1.0))
+    batch = batch_of([ds[i] for i in (5, 50, 100, 200)], pre)
+    state = copy.deepcopy(policy.state_dict())
+
+    def grads(which: str):
+        policy.load_state_dict(state)  # same spectral-norm vectors for every run
+        policy.zero_grad(set_to_none=True)
+        losses = policy.compute_losses(batch, generator=torch.Generator().manual_seed(0))
+        total = policy.config.discriminator_weight * losses["d_loss"] + losses["predictor_loss"]
+        {"total": total, "d": losses["d_loss"], "m": losses["predictor_loss"]}[which].backward()
+        return ({k: None if p.grad is None else p.grad.clone() for k, p in policy.predictor.named_parameters()},
+                {k: None if p.grad is None else p.grad.clone() for k, p in policy.discriminator.named_parameters()})
+
+    total_m, total_d = grads("total")
+    only_d_m, only_d_d = grads("d")
+    only_m_m, only_m_d = grads("m")
+    assert all(g is None for g in only_d_m.values())  # D's loss does not reach the predictor
+    assert all(g is None for g in only_m_d.values())  # M's loss does not reach D
+    for k, g in total_d.items():
+        assert torch.allclose(g, only_d_d[k], atol=1e-7), k
+    for k, g in total_m.items():
+        assert torch.allclose(g, only_m_m[k], atol=1e-7), k
+    assert any(g.abs().sum() > 0 for g in total_d.values()) and any(g.abs().sum() > 0 for g in total_m.values())
+
+
+def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config())
+    items = [ds[i] for i in range(len(ds))]
+    train = [it for it in items if int(it["episode_index"]) < 20]
+    held_out = [it for it in items if int(it["episode_index"]) >= 20]
+    opt = torch.optim.Adam(policy.get_optim_params())
+    g = torch.Generator().manual_seed(0)
+    policy.train()
+    first = None
+    for _ in range(250):
+        idx = torch.randint(len(train), (8,), generator=g)
+        loss, info = policy.forward(batch_of([train[i] for i in idx], pre))
+        first = first if first is not None else info["l1"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    policy.eval()
+    with torch.no_grad():
+        x = policy._split(batch_of(held_out, pre))
+        pred = policy.predictor(x["context"], x["actions"], x["states"])
+        valid = x["valid"][:, :, None, None, None].float()
+        mse = float(((pred - x["future"]) ** 2 * valid).sum() / valid.sum())
+        copy_last = x["context"][:, -1:].expand_as(x["future"])
+        baseline = float(((copy_last - x["future"]) ** 2 * valid).sum() / valid.sum())
+        full = x["valid"].all(dim=1)
+        real = policy.discriminator(torch.cat([x["context"], x["future"]], 1)[full], x["actions"][full])
+        fake = policy.discriminator(torch.cat([x["context"], pred], 1)[full], x["actions"][full])
+    assert mse < 0.9 * baseline, (mse, baseline)
+    auc = float((real[:, None] > fake[None, :]).float().mean())  # P(D ranks a real above a predicted)
+    assert auc > 0.6, auc
+
+
+def test_select_action_batches_bounds_and_lowers_realism(data_a):
+    ds, policy, pre, post = setup(data_a, tiny_config(cem_samples=32, cem_elites=4, cem_iterations=3))
+    policy.eval()
+    for b in (1, 3):
+        policy.reset()
+        obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in range(b)]),
+                   "observation.state": torch.stack([ds[i]["observation.state"][1] for i in range(b)])})
+        with torch.inference_mode():
+            actions = [policy.select_action(obs) for _ in range(3)]
+        for a in actions:
+            assert a.shape == (b, 5) and torch.all(a.abs() <= 1.0 + 1e-6)
+            env_action = post(a)
+            low, high = ds.meta.stats["action"]["min"], ds.meta.stats["action"]["max"]
+            assert torch.all(env_action >= torch.as_tensor(low) - 1e-5) and torch.all(env_action <= torch.as_tensor(high) + 1e-5)
+        info = policy.last_plan_info
+        assert torch.all(info["plan_score"] < info["initial_mean_score"]), info
+        assert len(policy._queue) == 1  # replan_interval=2: planned at calls 1 and 3, one action left
+    policy.reset()
+    assert not policy._queue and not policy._frames
+
+
+def test_chunked_scoring_matches_one_batch(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5))
+    policy.eval()
+    obs = pre({"observation.images.top": ds[0]["observation.images.top"][1][None],
+               "observation.state": ds[0]["observation.state"][1][None]})
+    torch.manual_seed(3)
+    chunked = policy.predict_action_chunk(obs)
+    policy.config.cem_chunk_size = 1000
+    policy.reset()
+    torch.manual_seed(3)
+    whole = policy.predict_action_chunk(obs)
+    assert torch.allclose(chunked, whole, atol=1e-6)
+
+
+def test_bad_inputs_give_clear_errors(data_a, tmp_path):
+    meta = LeRobotDataset("local/a", root=data_a, video_backend="pyav").meta
+    no_image = tiny_config()
+    no_image.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    no_image.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    with pytest.raises(ValueError, match="exactly one camera feature"):
+        AdvCurioPolicy(no_image)
+    odd = tiny_config()
+    odd.input_features = {"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 45, 64)),
+                          "observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    odd.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    with pytest.raises(ValueError, match="divisible by 8"):
+        AdvCurioPolicy(odd)
+    # a checkpoint trained on 5-D actions cannot be fine-tuned on 4-D actions
+    policy = make_policy(tiny_config(), ds_meta=meta)
+    policy.save_pretrained(tmp_path / "ckpt")
+    cfg4 = AdvCurioConfig.from_pretrained(tmp_path / "ckpt")
+    cfg4.output_features = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
+    with pytest.raises(ValueError, match="action dimension mismatch: .* 5-D actions .* 4-D actions"):
+        AdvCurioPolicy.from_pretrained(tmp_path / "ckpt", config=cfg4)
+
+
+def test_non_finite_loss_raises_before_any_step(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config())
+    batch = batch_of([ds[i] for i in (5, 6)], pre)
+    batch["observation.images.top"][0, 3] = float("nan")
+    before = {k: v.detach().clone() for k, v in policy.named_parameters()}
+    steps = int(policy.train_steps)
+    with pytest.raises(FloatingPointError, match="non-finite l1 loss"):
+        policy.forward(batch)
+    assert all(p.grad is None and torch.equal(p, before[k]) for k, p in policy.named_parameters())
+    assert int(policy.train_steps) == steps
