@@ -16,7 +16,7 @@ from pathlib import Path
 
 import draccus
 
-POLICIES = ("random",)
+POLICIES = ("random", "curious")
 
 
 @dataclass
@@ -25,9 +25,11 @@ class CollectConfig:
 
     Args:
         domain: sim domain, ``A`` (Sawyer-like) or ``B`` (Baxter-like).
-        policy: ``random`` (RoboNet's Gaussian deltas + autograsp). ``curious`` arrives with the
-            advcurio policy.
-        policy_path: pretrained policy folder (for learned policies).
+        policy: ``random`` (RoboNet's Gaussian deltas + autograsp) or ``curious`` (the advcurio
+            policy's adversarial-curiosity CEM; needs ``policy_path``).
+        policy_path: pretrained advcurio checkpoint folder (``.../checkpoints/last/pretrained_model``).
+        cem_samples / cem_iterations: override the checkpoint's CEM budget (curious only).
+        device: torch device of the curious policy.
         episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
         repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``.
         root: dataset folder; default ``outputs/datasets/<repo_id>``.
@@ -44,6 +46,9 @@ class CollectConfig:
     domain: str = "A"
     policy: str = "random"
     policy_path: str | None = None
+    cem_samples: int | None = None
+    cem_iterations: int | None = None
+    device: str = "cpu"
     episodes: int = 10
     repo_id: str | None = None
     root: str | None = None
@@ -66,14 +71,47 @@ class PushError(RuntimeError):
     pass
 
 
+def policy_id(cfg: CollectConfig) -> str:
+    """What the resume check compares: the policy and, for ``curious``, its checkpoint and CEM budget."""
+    if cfg.policy != "curious":
+        return cfg.policy
+    path = Path(cfg.policy_path).resolve() if cfg.policy_path else None
+    return f"curious:{path}:samples={cfg.cem_samples}:iterations={cfg.cem_iterations}"
+
+
 def build_policy(cfg: CollectConfig):
     from ..data.collect import CollectionError
 
     if cfg.policy not in POLICIES:
         raise CollectionError(f"unknown policy {cfg.policy!r}: valid policies are {', '.join(POLICIES)}")
-    from ..data.random_policy import RandomPolicy
+    if cfg.policy == "random":
+        from ..data.random_policy import RandomPolicy
 
-    return RandomPolicy(seed=cfg.seed)
+        return RandomPolicy(seed=cfg.seed)
+    if not cfg.policy_path:
+        raise CollectionError("--policy=curious needs --policy_path=<checkpoint>/pretrained_model")
+    path = Path(cfg.policy_path)
+    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
+        raise CollectionError(
+            f"--policy_path {path} is not a saved policy (no config.json + model.safetensors); "
+            "point it at .../checkpoints/last/pretrained_model"
+        )
+    from ..evaluation.prediction import load_policy
+    from ..policy.runner import EnvPolicy
+    from ..sim.domains import get_domain
+
+    try:
+        policy, pre, post = load_policy(path, device=cfg.device)
+    except ValueError as e:
+        raise CollectionError(f"cannot load --policy_path {path}: {e}") from None
+    if policy.config.type != "advcurio":
+        raise CollectionError(f"--policy=curious needs an advcurio checkpoint, {path} is {policy.config.type!r}")
+    if cfg.cem_samples is not None:
+        policy.config.cem_samples = cfg.cem_samples
+        policy.config.cem_elites = min(policy.config.cem_elites, cfg.cem_samples)
+    if cfg.cem_iterations is not None:
+        policy.config.cem_iterations = cfg.cem_iterations
+    return EnvPolicy(policy, pre, post, task=get_domain(cfg.domain).task)
 
 
 def run(cfg: CollectConfig) -> dict:
@@ -82,7 +120,7 @@ def run(cfg: CollectConfig) -> dict:
     repo_id, root = cfg.resolved()
     spec = CollectionSpec(
         domain=cfg.domain,
-        policy=cfg.policy,
+        policy=policy_id(cfg),
         seed=cfg.seed,
         image_size=tuple(cfg.image_size),
         video=cfg.video,

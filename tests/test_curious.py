@@ -1,0 +1,82 @@
+"""Curious collection in domain B and lerobot-eval with a tiny pretrained advcurio checkpoint."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_advcurio.data.collect import CollectionSpec, collect
+from lerobot_advcurio.data.random_policy import RandomPolicy
+from lerobot_advcurio.sim.env import BinArmEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+CEM = ["--cem_samples=8", "--cem_iterations=2"]
+
+
+def run(module, *args, check=True, timeout=600):
+    out = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout,
+                         cwd=ROOT)
+    if check:
+        assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A tiny advcurio model pretrained for a few steps on domain A with stock lerobot-train."""
+    tmp = tmp_path_factory.mktemp("ckpt")
+    spec = CollectionSpec("A", "random", 0, (48, 64), False, 30, True, "local/a")
+    env = BinArmEnv("A")
+    collect(env, RandomPolicy(0), spec, tmp / "a", 4, progress=False)
+    env.close()
+    run("lerobot.scripts.lerobot_train", "--policy.type=advcurio", "--policy.preset=tiny", "--policy.device=cpu",
+        "--dataset.repo_id=local/a", f"--dataset.root={tmp / 'a'}", "--steps=3", "--batch_size=2",
+        "--policy.push_to_hub=false", f"--output_dir={tmp / 'train'}", "--wandb.enable=false", "--num_workers=0",
+        "--save_freq=3")
+    return tmp / "train" / "checkpoints" / "last" / "pretrained_model"
+
+
+def actions_of(root, repo_id="local/b"):
+    ds = LeRobotDataset(repo_id, root=root, video_backend="pyav")
+    return ds, np.asarray(ds.hf_dataset.with_format("numpy")["action"])
+
+
+def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkpoint, tmp_path):
+    args = ["--domain=B", "--policy=curious", f"--policy_path={checkpoint}", "--episodes=3", "--repo_id=local/b",
+            "--seed=7", "--video=false", "--progress=false", *CEM]
+    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'one'}")
+    ds, first = actions_of(tmp_path / "one")
+    assert ds.num_episodes == 3 and ds.num_frames == 90
+    assert ds.meta.robot_type == "advcurio_baxter_sim"
+    assert {"observation.images.top", "observation.state", "action", "gripper_force", "grasped"} <= set(ds.meta.features)
+    assert np.all(np.abs(first) <= 1.0 + 1e-6)
+    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'two'}")
+    _, second = actions_of(tmp_path / "two")
+    assert np.array_equal(first, second)  # same seed + checkpoint -> same actions
+    # the curious policy does not act like the random one
+    run("lerobot_advcurio.scripts.collect", "--domain=B", "--episodes=3", "--repo_id=local/b", "--seed=7",
+        "--video=false", "--progress=false", f"--root={tmp_path / 'random'}")
+    assert not np.allclose(actions_of(tmp_path / "random")[1][:, :4], first[:, :4])
+
+
+def test_curious_needs_a_checkpoint(tmp_path):
+    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--policy=curious", "--episodes=1",
+              f"--root={tmp_path / 'x'}", check=False)
+    assert out.returncode != 0 and "--policy=curious needs --policy_path" in out.stderr
+    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--policy=curious", f"--policy_path={tmp_path}",
+              "--episodes=1", f"--root={tmp_path / 'x'}", check=False)
+    assert out.returncode != 0 and "is not a saved policy" in out.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_lerobot_eval_runs_the_policy_in_the_sim(checkpoint, tmp_path):
+    run("lerobot.scripts.lerobot_eval", f"--policy.path={checkpoint}", "--env.type=advcurio", "--env.domain=B",
+        "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu", "--policy.cem_samples=8",
+        "--policy.cem_elites=4", "--policy.cem_iterations=2", f"--output_dir={tmp_path / 'eval'}")
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2
+    assert info["overall"]["pc_success"] == 0.0  # exploration env: no success criterion (documented)
