@@ -1,0 +1,49 @@
+"""CEM planner (pure torch): convergence, bounds, chunking."""
+
+import torch
+
+from lerobot_advcurio.planning import CEMConfig, cem_plan
+
+
+def quadratic(target):
+    def objective(candidates, index):
+        return ((candidates - target[index]) ** 2).sum(dim=(1, 2))
+
+    return objective
+
+
+def test_cem_converges_to_the_minimum_of_a_quadratic():
+    torch.manual_seed(0)
+    target = torch.tensor([[[0.3, -0.5]] * 4, [[-0.7, 0.1]] * 4])  # (B=2, H=4, A=2)
+    cfg = CEMConfig(samples=300, iterations=8, elites=20, init_std=0.5, min_std=0.01)
+    plan, info = cem_plan(quadratic(target), batch_size=2, horizon=4, action_dim=2, config=cfg)
+    assert torch.allclose(plan, target, atol=0.05)
+    assert torch.all(info["plan_score"] < info["initial_mean_score"])
+
+
+def test_bounds_are_never_exceeded_even_when_the_optimum_lies_outside():
+    torch.manual_seed(0)
+    seen = []
+    target = torch.full((1, 6, 3), 5.0)
+
+    def objective(candidates, index):
+        seen.append(candidates.clone())
+        return ((candidates - target[index]) ** 2).sum(dim=(1, 2))
+
+    cfg = CEMConfig(samples=64, iterations=4, elites=8, init_std=2.0, repeat=2)
+    plan, _ = cem_plan(objective, batch_size=1, horizon=6, action_dim=3, config=cfg, low=-0.5, high=0.25)
+    everything = torch.cat(seen)
+    assert everything.min() >= -0.5 and everything.max() <= 0.25
+    assert plan.max() <= 0.25 and plan.min() > 0.15  # pushed from the centre (-0.125) to the bound
+    # action_repeat: each block of 2 steps holds one action
+    assert torch.equal(everything[:, 0::2], everything[:, 1::2])
+
+
+def test_chunked_scoring_gives_the_same_plan_as_one_batch():
+    target = torch.randn(3, 4, 2, generator=torch.Generator().manual_seed(1)).clamp(-1, 1)
+    plans = []
+    for chunk in (7, 10_000):
+        torch.manual_seed(5)
+        cfg = CEMConfig(samples=50, iterations=3, elites=5, chunk_size=chunk)
+        plans.append(cem_plan(quadratic(target), batch_size=3, horizon=4, action_dim=2, config=cfg)[0])
+    assert torch.equal(plans[0], plans[1])
