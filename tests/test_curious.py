@@ -80,3 +80,18 @@ def test_lerobot_eval_runs_the_policy_in_the_sim(checkpoint, tmp_path):
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
     assert info["overall"]["pc_success"] == 0.0  # exploration env: no success criterion (documented)
+
+
+def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path):
+    spec = CollectionSpec("B", "random", 3, (48, 64), False, 30, True, "local/b")
+    env = BinArmEnv("B")
+    collect(env, RandomPolicy(3), spec, tmp_path / "b", 2, progress=False)
+    env.close()
+    common = ["--steps=2", "--batch_size=2", "--save_freq=2", "--log_freq=1"]
+    run("lerobot.scripts.lerobot_train", "--config_path=train_configs/pretrain_domain_a.json", "--policy.preset=tiny",
+        "--dataset.repo_id=local/b", f"--dataset.root={tmp_path / 'b'}", f"--output_dir={tmp_path / 'pre'}", *common)
+    run("lerobot.scripts.lerobot_train", "--config_path=train_configs/finetune_domain_b.json",
+        f"--policy.path={checkpoint}", "--dataset.repo_id=local/b", f"--dataset.root={tmp_path / 'b'}",
+        f"--output_dir={tmp_path / 'ft'}", *common)
+    for out in ("pre", "ft"):
+        assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
