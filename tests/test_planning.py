@@ -47,3 +47,24 @@ def test_chunked_scoring_gives_the_same_plan_as_one_batch():
         cfg = CEMConfig(samples=50, iterations=3, elites=5, chunk_size=chunk)
         plans.append(cem_plan(quadratic(target), batch_size=3, horizon=4, action_dim=2, config=cfg)[0])
     assert torch.equal(plans[0], plans[1])
+
+
+def test_disagreement_is_zero_for_identical_members_and_negative_otherwise():
+    from lerobot_advcurio.planning import disagreement
+
+    member = torch.rand(5, 4, 3, 8, 8)
+    same = torch.stack([member, member, member])
+    assert torch.equal(disagreement(same), torch.zeros(5))
+    different = torch.stack([member, member.flip(0), member])
+    scores = disagreement(different)
+    assert torch.all(scores <= 0) and scores.min() < 0
+
+
+def test_goal_distance_is_minimal_at_the_goal():
+    from lerobot_advcurio.planning import goal_distance
+
+    goal = torch.rand(2, 3, 8, 8)
+    at_goal = goal[:, None].expand(2, 4, 3, 8, 8)
+    elsewhere = torch.rand(2, 4, 3, 8, 8)
+    assert torch.equal(goal_distance(at_goal, goal), torch.zeros(2))
+    assert torch.all(goal_distance(elsewhere, goal) > 0)

@@ -248,3 +248,23 @@ def test_non_finite_loss_raises_before_any_step(data_a):
         policy.forward(batch)
     assert all(p.grad is None and torch.equal(p, before[k]) for k, p in policy.named_parameters())
     assert int(policy.train_steps) == steps
+
+
+def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config(ensemble_size=2, planning_objective="disagreement",
+                                                  cem_samples=8, cem_elites=2, cem_iterations=1))
+    batch = batch_of([ds[i] for i in (5, 50)], pre)
+    loss, info = policy.forward(batch)
+    loss.backward()
+    for member in policy.ensemble:
+        assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in member.parameters())
+    policy.eval()
+    obs = pre({"observation.images.top": ds[0]["observation.images.top"][1][None],
+               "observation.state": ds[0]["observation.state"][1][None]})
+    with torch.inference_mode():
+        plan = policy.predict_action_chunk(obs)
+        assert plan.shape == (1, 10, 5) and policy.last_plan_info["plan_score"].item() < 0  # members differ
+        policy.extra_predictors[0].load_state_dict(policy.predictor.state_dict())
+        policy.reset()
+        policy.predict_action_chunk(obs)
+    assert policy.last_plan_info["plan_score"].abs().item() == 0.0

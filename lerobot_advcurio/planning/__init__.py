@@ -1,5 +1,6 @@
-"""Planning over action sequences (pure torch, no models, no LeRobot): batched bounded CEM."""
+"""Planning over action sequences (pure torch, no models, no LeRobot): batched bounded CEM and objectives."""
 
 from .cem import CEMConfig, cem_plan
+from .objectives import OBJECTIVES, curiosity, disagreement, goal_distance, random_scores
 
-__all__ = ["CEMConfig", "cem_plan"]
+__all__ = ["OBJECTIVES", "CEMConfig", "cem_plan", "curiosity", "disagreement", "goal_distance", "random_scores"]

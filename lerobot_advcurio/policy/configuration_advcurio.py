@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
+from ..planning.objectives import OBJECTIVES
+
 PRESETS = ("tiny", "small", "paper")
 GAN_LOSSES = ("log", "lsgan")
 
@@ -35,6 +37,8 @@ class AdvCurioConfig(PreTrainedConfig):
         num_flows: flow fields per step (``None``: the preset's).
         predictor_widths: channel widths of the predictor's three levels (``None``: the preset's).
         discriminator_ndf: base width of D (``None``: the preset's; SAVP uses 32).
+        ensemble_size: number of predictors K (differently initialised, trained on the same batches);
+            K >= 2 enables the ``disagreement`` objective (the video analogue of MAX).
         l1_weight: weight of M's L1 reconstruction loss (SAVP: 100).
         adv_weight: weight of M's adversarial loss (SAVP: 0.1); 0 trains M with L1 only.
         discriminator_weight: weight of D's GAN loss; 0 stops training D.
@@ -44,6 +48,9 @@ class AdvCurioConfig(PreTrainedConfig):
         predictor_lr / predictor_betas: Adam settings of M's parameter group.
         discriminator_lr / discriminator_betas: Adam settings of D's group (SAVP: 2e-4, (0.5, 0.999)).
         grad_clip_norm: gradient clipping over all parameters (lerobot-train applies it).
+        planning_objective: what ``select_action`` minimises: ``curiosity`` (D's realism of M's
+            prediction, the paper), ``disagreement`` (minus the ensemble's variance), ``goal_distance``
+            (pixel distance to the image set with ``policy.set_goal``) or ``random``.
         cem_samples: candidate action sequences per CEM iteration (visual_foresight: 200).
         cem_iterations: CEM refits (visual_foresight: 3).
         cem_elites: candidates kept to refit mean and std (visual_foresight: 10).
@@ -73,6 +80,7 @@ class AdvCurioConfig(PreTrainedConfig):
     num_flows: int | None = None
     predictor_widths: tuple[int, int, int] | None = None
     discriminator_ndf: int | None = None
+    ensemble_size: int = 1
 
     # Losses
     l1_weight: float = 100.0
@@ -89,6 +97,7 @@ class AdvCurioConfig(PreTrainedConfig):
     grad_clip_norm: float = 10.0
 
     # Curiosity planning (CEM)
+    planning_objective: str = "curiosity"
     cem_samples: int = 200
     cem_iterations: int = 3
     cem_elites: int = 10
@@ -106,6 +115,14 @@ class AdvCurioConfig(PreTrainedConfig):
             raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(PRESETS)}")
         if self.gan_loss not in GAN_LOSSES:
             raise ValueError(f"unknown gan_loss {self.gan_loss!r}: valid are {', '.join(GAN_LOSSES)}")
+        if self.planning_objective not in OBJECTIVES:
+            raise ValueError(
+                f"unknown planning_objective {self.planning_objective!r}: valid are {', '.join(OBJECTIVES)}"
+            )
+        if self.ensemble_size < 1:
+            raise ValueError(f"ensemble_size must be >= 1, got {self.ensemble_size}")
+        if self.planning_objective == "disagreement" and self.ensemble_size < 2:
+            raise ValueError("planning_objective=disagreement needs ensemble_size >= 2")
         if self.context_frames < 1 or self.horizon < 1:
             raise ValueError(
                 f"context_frames and horizon must be >= 1, got {self.context_frames} and {self.horizon}"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from torch import Tensor
+from torch import Tensor, nn
 
 from ..models import (
     DISCRIMINATOR_PRESETS,
@@ -34,7 +34,7 @@ from ..models import (
     realism,
     scheduled_sampling_prob,
 )
-from ..planning.cem import CEMConfig, cem_plan
+from ..planning import CEMConfig, cem_plan, curiosity, disagreement, goal_distance, random_scores
 from .configuration_advcurio import AdvCurioConfig
 
 STATE_KEY = "observation.state"
@@ -54,16 +54,17 @@ class AdvCurioPolicy(PreTrainedPolicy):
             overrides["num_flows"] = config.num_flows
         if config.predictor_widths is not None:
             overrides["widths"] = tuple(config.predictor_widths)
-        self.predictor = FlowPredictor(
-            PredictorConfig.from_preset(
-                config.preset,
-                image_size=config.image_size,
-                action_dim=config.action_dim,
-                state_dim=config.state_dim,
-                context_frames=config.context_frames,
-                **overrides,
-            )
+        predictor_cfg = PredictorConfig.from_preset(
+            config.preset,
+            image_size=config.image_size,
+            action_dim=config.action_dim,
+            state_dim=config.state_dim,
+            context_frames=config.context_frames,
+            **overrides,
         )
+        self.predictor = FlowPredictor(predictor_cfg)
+        # Further ensemble members (differently initialised); empty for ensemble_size=1.
+        self.extra_predictors = nn.ModuleList(FlowPredictor(predictor_cfg) for _ in range(config.ensemble_size - 1))
         d_kwargs = dict(DISCRIMINATOR_PRESETS[config.preset])
         if config.discriminator_ndf is not None:
             d_kwargs["ndf"] = config.discriminator_ndf
@@ -80,7 +81,16 @@ class AdvCurioPolicy(PreTrainedPolicy):
         # Training steps seen (drives scheduled sampling); saved with the weights so resuming continues.
         self.register_buffer("train_steps", torch.zeros((), dtype=torch.long))
         self.last_plan_info: dict[str, float] = {}
+        self._goal: Tensor | None = None
         self.reset()
+
+    @property
+    def ensemble(self) -> list[FlowPredictor]:
+        return [self.predictor, *self.extra_predictors]
+
+    def set_goal(self, goal_image: Tensor | None) -> None:
+        """Goal image (B, 3, H, W) in [0, 1] for ``planning_objective=goal_distance``."""
+        self._goal = goal_image
 
     # ------------------------------------------------------------------ LeRobot API
     @classmethod
@@ -116,8 +126,8 @@ class AdvCurioPolicy(PreTrainedPolicy):
     def get_optim_params(self) -> list[dict]:
         c = self.config
         return [
-            {"params": list(self.predictor.parameters()), "lr": c.predictor_lr, "betas": tuple(c.predictor_betas),
-             "name": "predictor"},
+            {"params": [p for m in self.ensemble for p in m.parameters()], "lr": c.predictor_lr,
+             "betas": tuple(c.predictor_betas), "name": "predictor"},
             {"params": list(self.discriminator.parameters()), "lr": c.discriminator_lr,
              "betas": tuple(c.discriminator_betas), "name": "discriminator"},
         ]
@@ -185,16 +195,18 @@ class AdvCurioPolicy(PreTrainedPolicy):
             scheduled_sampling_prob(step, c.scheduled_sampling_k)
             if self.training and c.scheduled_sampling_k > 0 else 0.0
         )
-        pred = self.predictor(
-            x["context"], x["actions"], x["states"], future_frames=x["future"], sample_prob=sample_prob,
-            generator=generator,
-        )
+        preds = [
+            member(x["context"], x["actions"], x["states"], future_frames=x["future"], sample_prob=sample_prob,
+                   generator=generator)
+            for member in self.ensemble
+        ]
+        pred = preds[0]
         valid = x["valid"].to(pred.dtype)  # (B, H)
         per_step = valid[:, :, None, None, None]
         denom = per_step.sum().clamp_min(1.0) * pred[0, 0].numel()
-        err = pred - x["future"]
-        l1 = (err.abs() * per_step).sum() / denom
-        mse = (err.square() * per_step).sum() / denom
+        l1s = [((p - x["future"]).abs() * per_step).sum() / denom for p in preds]
+        l1 = torch.stack(l1s).mean()
+        mse = ((pred - x["future"]).square() * per_step).sum() / denom
         # D sees whole trajectories only: samples with a padded step are masked out.
         traj_weight = valid.all(dim=1).to(pred.dtype)
         zero = pred.new_zeros(())
@@ -214,11 +226,15 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 with torch.no_grad():
                     d_real = float(realism(real_logits, c.gan_loss).mean())
                     d_fake = float(realism(fake_logits, c.gan_loss).mean())
-            if c.adv_weight > 0:
+            if c.adv_weight > 0:  # every ensemble member tries to fool D
+                k = len(preds)
+                all_fake = torch.cat([torch.cat([x["context"], p], dim=1) for p in preds])
                 g_adv = generator_adversarial_loss(
-                    self._d_detached(fake_frames, x["actions"]), kind=c.gan_loss, weight=traj_weight
+                    self._d_detached(all_fake, x["actions"].repeat(k, 1, 1)), kind=c.gan_loss,
+                    weight=traj_weight.repeat(k),
                 )
-        predictor_loss = c.l1_weight * l1 + c.adv_weight * g_adv
+        # summed over members, so each member gets the gradient it would get alone
+        predictor_loss = len(preds) * (c.l1_weight * l1 + c.adv_weight * g_adv)
         return {
             "l1": l1, "mse": mse, "d_loss": d_loss, "g_adv": g_adv, "d_real": d_real, "d_fake": d_fake,
             "predictor_loss": predictor_loss, "sample_prob": sample_prob, "pred": pred,
@@ -241,17 +257,32 @@ class AdvCurioPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ scoring
     @torch.no_grad()
-    def score(self, context: Tensor, actions: Tensor, states: Tensor) -> Tensor:
-        """D's realism score (lower = less realistic = more curious) of M's predictions, (N,)."""
+    def score(self, context: Tensor, actions: Tensor, states: Tensor, index: Tensor | None = None) -> Tensor:
+        """The planning objective (lower is better) of each candidate, (N,).
+
+        ``curiosity``: D's realism score of M's predictions (lower = less realistic = more curious).
+        ``index`` maps candidates to batch elements (for the goal image).
+        """
         c = self.config
+        if c.planning_objective == "random":
+            return random_scores(context.shape[0], device=context.device)
         if c.channels_last and not getattr(self, "_channels_last", False):
-            self.predictor.to(memory_format=torch.channels_last)  # 4-D conv weights
+            for member in self.ensemble:
+                member.to(memory_format=torch.channels_last)  # 4-D conv weights
             self._channels_last = True
         use_bf16 = c.cem_bf16 and context.device.type in ("cpu", "cuda")
         with torch.autocast(context.device.type, dtype=torch.bfloat16, enabled=use_bf16):
+            if c.planning_objective == "disagreement":
+                preds = torch.stack([member(context, actions, states) for member in self.ensemble])
+                return disagreement(preds)
             pred = self.predictor(context, actions, states)
+            if c.planning_objective == "goal_distance":
+                if self._goal is None:
+                    raise RuntimeError("planning_objective=goal_distance needs policy.set_goal(goal_image) first")
+                goal = self._goal if index is None else self._goal[index]
+                return goal_distance(pred, goal)
             logits = self.discriminator(torch.cat([context, pred.to(context.dtype)], dim=1), actions)
-        return realism(logits.float(), c.gan_loss)
+        return curiosity(realism(logits.float(), c.gan_loss))
 
     # ------------------------------------------------------------------ acting
     def _observe(self, batch: dict[str, Tensor]) -> None:
@@ -292,7 +323,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         def objective(candidates: Tensor, index: Tensor) -> Tensor:
             # candidates (N, H, A) for the batch elements ``index`` (N,)
             acts = torch.cat([past[index], candidates], dim=1)
-            return self.score(context[index], acts, states[index])
+            return self.score(context[index], acts, states[index], index=index)
 
         plan, info = cem_plan(
             objective, batch_size=b, horizon=c.horizon, action_dim=c.action_dim, config=cem,

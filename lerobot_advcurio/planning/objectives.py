@@ -1,0 +1,44 @@
+"""Planning objectives: scores to *minimise* over candidate action sequences (pure torch).
+
+Each takes tensors the caller produced with its models, so this module knows nothing of them:
+
+- :func:`curiosity` — the discriminator's realism of the predicted futures (adversarial
+  curiosity: prefer futures D finds least realistic).
+- :func:`disagreement` — minus the variance of K ensemble members' predicted frames (the video
+  analogue of MAX/TVAX: prefer futures the ensemble disagrees on); 0 for identical members.
+- :func:`goal_distance` — pixel distance of the predicted frames to a goal image (Finn & Levine
+  2016), for control.
+- :func:`random_scores` — i.i.d. uniform scores: CEM then samples actions without preference.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+OBJECTIVES = ("curiosity", "disagreement", "goal_distance", "random")
+
+
+def curiosity(realism: Tensor) -> Tensor:
+    """``realism`` (N,) from the discriminator; lower = less realistic = more interesting."""
+    return realism.float()
+
+
+def disagreement(predictions: Tensor) -> Tensor:
+    """``predictions`` (K, N, H, 3, h, w) of K ensemble members -> minus their variance (N,)."""
+    if predictions.ndim != 6:
+        raise ValueError(f"predictions must be (K, N, H, 3, h, w), got {tuple(predictions.shape)}")
+    if predictions.shape[0] < 2:
+        raise ValueError("disagreement needs an ensemble of at least 2 predictors (ensemble_size >= 2)")
+    var = predictions.float().var(dim=0, unbiased=False)  # (N, H, 3, h, w)
+    return -var.mean(dim=(1, 2, 3, 4))
+
+
+def goal_distance(predictions: Tensor, goal: Tensor, last_only: bool = False) -> Tensor:
+    """Mean squared pixel distance of predictions (N, H, 3, h, w) to ``goal`` (N, 3, h, w)."""
+    frames = predictions[:, -1:] if last_only else predictions
+    return (frames.float() - goal[:, None].float()).square().mean(dim=(1, 2, 3, 4))
+
+
+def random_scores(n: int, device: torch.device | str = "cpu", generator: torch.Generator | None = None) -> Tensor:
+    return torch.rand(n, device=device, generator=generator)
