@@ -60,7 +60,8 @@ class AdvCurioConfig(PreTrainedConfig):
         replan_interval: actions executed from each plan before replanning.
         cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
         cem_bf16: score candidates under bf16 autocast (faster on CPUs with AMX and on GPUs).
-        channels_last: run convolutions in channels_last memory format when planning.
+        channels_last: run the predictor in channels_last memory format when planning (measured: helps
+            only wide models in fp32 on CPU; the default layout with bf16 is faster, see the benchmark).
     """
 
     # Inputs / normalisation
@@ -107,7 +108,7 @@ class AdvCurioConfig(PreTrainedConfig):
     replan_interval: int = 2
     cem_chunk_size: int = 256
     cem_bf16: bool = False
-    channels_last: bool = True
+    channels_last: bool = False
 
     def __post_init__(self):
         super().__post_init__()

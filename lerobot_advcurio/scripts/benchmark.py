@@ -14,11 +14,12 @@ Sections (``--only`` takes a comma list):
 - ``train``: one advcurio training step (forward + backward + Adam), L1 only vs L1 + GAN (goal:
   ratio <= 1.35 in time and in memory). Memory = bytes of activations saved for backward (exact
   and device independent); on CUDA also the allocator's peak.
-- ``planning``: one curiosity replan (CEM, 200 samples x 3 iterations, H = 10, 48x64) for the
-  ``tiny`` and ``small`` presets (goals <= 1 s and <= 5 s on 2 cores) against a bare predictor
-  rollout of the same candidates (goal: ratio <= 1.2), with FLOPs per replan (torch's
-  FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s, in fp32 and with bf16
-  autocast.
+- ``planning``: one replan (CEM, 200 samples x 3 iterations, H = 10, 48x64) for a bare predictor
+  rollout of the same candidates, curiosity (goals <= 1 s tiny, <= 5 s small on 2 cores;
+  curiosity/rollout <= 1.2) and disagreement with K = 1, 2, 4, 8 (goal >= 0.8 K x rollout), with
+  FLOPs per replan (torch's FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s
+  against a measured matmul, in fp32 and with bf16 autocast, plus how often bf16 and fp32 scoring
+  pick the same elites. On a GPU the same runs use CUDA.
 """
 
 from __future__ import annotations
@@ -47,6 +48,12 @@ class BenchmarkConfig:
     env_episodes: episodes of 30 steps for the env section.
     collect_episodes: episodes for the collect section (the goal is stated for 100).
     domain: sim domain to measure.
+    presets: model presets for the train and planning sections.
+    train_batch_size: batch size of the train section.
+    repeats: timings are the best of this many runs.
+    device: ``auto`` (cuda if present), ``cpu`` or ``cuda``.
+    ensemble_sizes: K values of the disagreement objective.
+    disagreement_presets: presets for which disagreement is measured (K=8 small is slow on CPU).
     """
 
     only: str = ""
@@ -58,6 +65,8 @@ class BenchmarkConfig:
     train_batch_size: int = 8
     repeats: int = 5
     device: str = "auto"
+    ensemble_sizes: str = "1,2,4,8"
+    disagreement_presets: str = "tiny"
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
@@ -227,58 +236,128 @@ def _matmul_gflops(device) -> dict:
     return res
 
 
-def bench_planning(cfg: BenchmarkConfig) -> dict:
+def _replan_timer(policy, device):
+    import torch
+
+    obs = {
+        "observation.images.top": torch.rand(1, 3, 48, 64, device=device),
+        "observation.state": torch.randn(1, 5, device=device),
+    }
+    policy.reset()
+    policy._observe(obs)
+
+    def replan():
+        with torch.inference_mode():
+            policy.predict_action_chunk(obs)
+
+    return replan, obs
+
+
+def _replan_flops(policy, obs) -> float:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
+    # FlopCounterMode cannot see through spectral norm under inference_mode: count with no_grad
+    with torch.no_grad(), FlopCounterMode(display=False) as counter:
+        policy.predict_action_chunk(obs)
+    return counter.get_total_flops()
+
+
+def _elite_agreement(preset: str, device, n: int = 200, elites: int = 10) -> float:
+    """Fraction of the fp32 top-``elites`` candidates that bf16 autocast scoring also picks."""
+    import torch
+
+    torch.manual_seed(0)
+    policy = _policy(preset, device).eval()
+    c = policy.config
+    context = torch.rand(1, c.context_frames, 3, 48, 64, device=device).expand(n, -1, -1, -1, -1)
+    states = torch.randn(1, c.context_frames, 5, device=device).expand(n, -1, -1)
+    acts = torch.rand(n, c.context_frames - 1 + c.horizon, 5, device=device) * 2 - 1
+    picks = []
+    for bf16 in (False, True):
+        policy.config.cem_bf16 = bf16
+        with torch.inference_mode():
+            scores = policy.score(context, acts, states)
+        picks.append(set(scores.topk(elites, largest=False).indices.tolist()))
+    return len(picks[0] & picks[1]) / elites
+
+
+def bench_planning(cfg: BenchmarkConfig) -> dict:
+    """Replan latency per objective; disagreement with K ensemble members (tiny preset)."""
+    import torch
+
     device = _device(cfg)
-    out: dict = {"device": str(device), "matmul_gflops": _matmul_gflops(device), "threads": torch.get_num_threads()}
+    out: dict = {
+        "device": str(device),
+        "threads": torch.get_num_threads(),
+        "matmul_gflops": _matmul_gflops(device),
+        "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 256",
+    }
+    modes = ("fp32", "bf16")
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row: dict = {}
-        for mode in ("fp32", "bf16"):
-            policy = _policy(preset, device, cem_bf16=(mode == "bf16")).eval()
-            c = policy.config
-            obs = {
-                "observation.images.top": torch.rand(1, 3, 48, 64, device=device),
-                "observation.state": torch.randn(1, 5, device=device),
-            }
-            policy.reset()
-            policy._observe(obs)
-
-            def replan():
-                with torch.inference_mode():
-                    policy.predict_action_chunk(obs)
-
-            n = c.cem_samples * c.cem_iterations
-            context = torch.rand(n, c.context_frames, 3, 48, 64, device=device)
-            acts = torch.rand(n, c.context_frames - 1 + c.horizon, 5, device=device) * 2 - 1
-            states = torch.randn(n, c.context_frames, 5, device=device)
-
-            def rollout():
-                with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=mode == "bf16"):
-                    for i in range(0, n, c.cem_chunk_size):
-                        sl = slice(i, i + c.cem_chunk_size)
-                        policy.predictor(context[sl], acts[sl], states[sl])
-
-            replan()
-            rollout()
-            # FlopCounterMode cannot see through spectral norm under inference_mode: count with no_grad
-            with torch.no_grad(), FlopCounterMode(display=False) as counter:
-                policy.predict_action_chunk(obs)
-            flops = counter.get_total_flops()
-            t_replan = _best_time(replan, cfg.repeats)
-            t_rollout = _best_time(rollout, cfg.repeats)
-            row[mode] = {
-                "replan_s": t_replan,
-                "bare_rollout_s": t_rollout,
-                "curiosity_over_rollout": t_replan / t_rollout,
-                "gflop_per_replan": flops / 1e9,
-                "achieved_gflops": flops / 1e9 / t_replan,
-            }
-        row["goal_replan_s"] = {"tiny": 1.0, "small": 5.0}.get(preset)
-        row["goal_curiosity_over_rollout"] = 1.2
+        for mode in modes:
+            res: dict = {}
+            runs = [("rollout", {}), ("curiosity", {})]
+            if preset in cfg.disagreement_presets.split(","):
+                runs += [(f"disagreement_k{k}", {"ensemble_size": k}) for k in _ints(cfg.ensemble_sizes)]
+            for name, extra in runs:
+                objective = "curiosity" if name == "rollout" else name.split("_")[0]
+                k = extra.get("ensemble_size", 1)
+                torch.manual_seed(0)
+                policy = _policy(
+                    preset, device, cem_bf16=(mode == "bf16"),
+                    planning_objective="disagreement" if (objective == "disagreement" and k > 1) else "curiosity",
+                    **extra,
+                ).eval()
+                if name == "rollout":
+                    res[name] = {"replan_s": _best_time(_bare_rollout(policy, device, mode == "bf16"), cfg.repeats)}
+                    continue
+                if objective == "disagreement" and k == 1:  # one member: the variance is 0 by definition
+                    res[name] = {"replan_s": res["rollout"]["replan_s"], "note": "K=1 is a bare rollout"}
+                    continue
+                replan, obs = _replan_timer(policy, device)
+                replan()
+                flops = _replan_flops(policy, obs)
+                t = _best_time(replan, cfg.repeats)
+                res[name] = {"replan_s": t, "gflop_per_replan": flops / 1e9, "achieved_gflops": flops / 1e9 / t}
+            base = res["rollout"]["replan_s"]
+            for name, r in res.items():
+                r["over_rollout"] = r["replan_s"] / base
+            row[mode] = res
+        if device.type == "cpu" or device.type == "cuda":
+            row["bf16_elite_agreement"] = _elite_agreement(preset, device)
+        row["goals"] = {
+            "curiosity_replan_s": {"tiny": 1.0, "small": 5.0}.get(preset),
+            "curiosity_over_rollout_max": 1.2,
+            "disagreement_k_over_rollout_min": "0.8 * K",
+        }
         out[preset] = row
     return out
+
+
+def _ints(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v.strip()]
+
+
+def _bare_rollout(policy, device, bf16: bool):
+    """The predictor alone on the same number of candidates as one replan (samples x iterations)."""
+    import torch
+
+    c = policy.config
+    n = c.cem_samples * c.cem_iterations
+    context = torch.rand(n, c.context_frames, 3, 48, 64, device=device)
+    acts = torch.rand(n, c.context_frames - 1 + c.horizon, 5, device=device) * 2 - 1
+    states = torch.randn(n, c.context_frames, 5, device=device)
+
+    def rollout():
+        with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=bf16):
+            for i in range(0, n, c.cem_chunk_size):
+                sl = slice(i, i + c.cem_chunk_size)
+                policy.predictor(context[sl], acts[sl], states[sl])
+
+    rollout()
+    return rollout
 
 
 def run(cfg: BenchmarkConfig) -> dict:
