@@ -20,6 +20,7 @@ def _register() -> None:
     try:
         from .policy import configuration_advcurio  # noqa: F401  (registers policy type "advcurio")
         from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
+        from .sim import lerobot_robot  # noqa: F401  (registers RobotConfig type "advcurio_sim")
     except ImportError:  # lerobot not installed: the sim and gym id still work
         pass
 

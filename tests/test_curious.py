@@ -95,3 +95,20 @@ def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path)
         f"--output_dir={tmp_path / 'ft'}", *common)
     for out in ("pre", "ft"):
         assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
+    root = tmp_path / "rollout"
+    run("lerobot.scripts.lerobot_rollout", "--strategy.type=episodic", "--robot.type=advcurio_sim",
+        "--robot.domain=B", f"--policy.path={checkpoint}", "--policy.device=cpu", "--policy.cem_samples=8",
+        "--policy.cem_elites=2", "--policy.cem_iterations=1", "--fps=10", "--task=explore the bin",
+        "--dataset.repo_id=local/rollout_sim", f"--dataset.root={root}", "--dataset.num_episodes=2",
+        "--dataset.episode_time_s=2", "--dataset.reset_time_s=0", "--dataset.push_to_hub=false",
+        "--return_to_initial_position=false", "--play_sounds=false")
+    ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
+    assert ds.num_episodes == 2 and ds.num_frames > 10
+    assert tuple(ds.meta.features["observation.state"]["shape"]) == (5,)
+    assert tuple(ds.meta.features["action"]["shape"]) == (5,)
+    assert ds.meta.robot_type == "advcurio_sim"
+    actions = np.asarray(ds.hf_dataset.with_format("numpy")["action"])
+    assert np.all(np.isfinite(actions)) and np.abs(actions).max() <= 1.0 + 1e-6

@@ -291,8 +291,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
         if frame.ndim == 5:  # (B, T, 3, H, W) from a loader: keep the newest
             frame = frame[:, -1]
         state = batch.get(STATE_KEY)
-        if state is None or c.state_dim == 0:
+        if c.state_dim == 0:
             state = frame.new_zeros(frame.shape[0], 0)
+        elif state is None:
+            raise ValueError(
+                f"the observation has no '{STATE_KEY}' but the policy was trained with a "
+                f"{c.state_dim}-D state; got keys {sorted(batch)}"
+            )
         elif state.ndim == 3:
             state = state[:, -1]
         if not self._frames:

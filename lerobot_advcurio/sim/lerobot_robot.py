@@ -1,0 +1,118 @@
+"""LeRobot robot type ``advcurio_sim``: the bin-arm sim behind LeRobot's ``Robot`` interface.
+
+So that deployment tools meant for real arms (``lerobot-rollout``) drive the policy exactly as on
+hardware: ``get_observation`` returns the five state values and the ``top`` camera image,
+``send_action`` takes ``dx, dy, dz, dyaw, grip``. The sim resets itself (next seed) when an
+episode of ``episode_length`` steps ends.
+
+Feature names carry LeRobot's motor suffixes (``ee_x.pos`` ..., ``dx.vel`` ...): lerobot-rollout
+routes only ``*.pos`` / ``*.vel`` scalars to the policy as ``observation.state`` and from it as
+``action``. The order is the datasets' (``observation.state`` and ``action`` of advcurio-collect).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from lerobot.robots.config import RobotConfig
+from lerobot.robots.robot import Robot
+
+from ..data.collect import ACTION_NAMES, STATE_NAMES
+from .domains import get_domain
+
+STATE_KEYS = tuple(f"{n}.pos" for n in STATE_NAMES)
+ACTION_KEYS = tuple(f"{n}.vel" for n in ACTION_NAMES)
+
+
+@RobotConfig.register_subclass("advcurio_sim")
+@dataclass(kw_only=True)
+class AdvCurioSimRobotConfig(RobotConfig):
+    """Args:
+    domain: sim domain (``A`` or ``B``).
+    image_height / image_width: camera image size.
+    autograsp: RoboNet's autograsp primitive.
+    episode_length: steps before the sim resets to a new scene.
+    seed: seed of the first scene (then seed + 1, ...).
+    """
+
+    domain: str = "B"
+    image_height: int = 48
+    image_width: int = 64
+    autograsp: bool = True
+    episode_length: int = 30
+    seed: int = 0
+
+    def __post_init__(self):
+        super().__post_init__()
+        get_domain(self.domain)
+
+
+class AdvCurioSimRobot(Robot):
+    config_class = AdvCurioSimRobotConfig
+    name = "advcurio_sim"
+
+    def __init__(self, config: AdvCurioSimRobotConfig):
+        super().__init__(config)
+        self.config = config
+        self.env = None
+        self._obs = None
+        self._episode = 0
+
+    @cached_property
+    def observation_features(self) -> dict:
+        return {**{n: float for n in STATE_KEYS}, "top": (self.config.image_height, self.config.image_width, 3)}
+
+    @cached_property
+    def action_features(self) -> dict:
+        return {n: float for n in ACTION_KEYS}
+
+    @property
+    def is_connected(self) -> bool:
+        return self.env is not None
+
+    def connect(self, calibrate: bool = True) -> None:
+        from .env import BinArmEnv
+
+        c = self.config
+        self.env = BinArmEnv(domain=c.domain, image_size=(c.image_height, c.image_width), autograsp=c.autograsp,
+                             episode_length=c.episode_length)
+        self._reset()
+
+    def _reset(self) -> None:
+        self._obs, _ = self.env.reset(seed=self.config.seed + self._episode)
+        self._episode += 1
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def calibrate(self) -> None:  # a simulated arm needs no calibration
+        pass
+
+    def configure(self) -> None:
+        pass
+
+    def get_observation(self) -> dict:
+        if not self.is_connected:
+            raise ConnectionError("advcurio_sim is not connected; call connect() first")
+        state = self._obs["agent_pos"]
+        return {**{n: float(v) for n, v in zip(STATE_KEYS, state, strict=True)}, "top": self._obs["pixels"]["top"]}
+
+    def send_action(self, action: dict) -> dict:
+        if not self.is_connected:
+            raise ConnectionError("advcurio_sim is not connected; call connect() first")
+        missing = [n for n in ACTION_KEYS if n not in action]
+        if missing:
+            raise ValueError(f"action is missing {missing}; advcurio_sim expects {list(ACTION_KEYS)}")
+        vector = np.array([float(action[n]) for n in ACTION_KEYS], dtype=np.float32)
+        self._obs, _, terminated, truncated, info = self.env.step(vector)
+        if terminated or truncated:
+            self._reset()
+        return {n: float(v) for n, v in zip(ACTION_KEYS, info["action"], strict=True)}
+
+    def disconnect(self) -> None:
+        if self.env is not None:
+            self.env.close()
+            self.env = None
