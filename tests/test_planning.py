@@ -68,3 +68,20 @@ def test_goal_distance_is_minimal_at_the_goal():
     elsewhere = torch.rand(2, 4, 3, 8, 8)
     assert torch.equal(goal_distance(at_goal, goal), torch.zeros(2))
     assert torch.all(goal_distance(elsewhere, goal) > 0)
+
+
+def test_correlated_noise_option_correlates_consecutive_blocks():
+    torch.manual_seed(0)
+    seen = []
+
+    def objective(candidates, index):
+        seen.append(candidates.clone())
+        return candidates.sum(dim=(1, 2)) * 0
+
+    for rho in (0.0, 0.9):
+        seen.clear()
+        cem_plan(objective, batch_size=1, horizon=8, action_dim=1,
+                 config=CEMConfig(samples=4000, iterations=1, elites=10, init_std=0.2, noise_correlation=rho))
+        x = seen[0][:, :, 0]  # (N, H): actions well inside the bounds, so not clipped
+        corr = torch.corrcoef(torch.stack([x[:, 3], x[:, 4]]))[0, 1]
+        assert abs(corr - rho) < 0.05, (rho, corr)

@@ -3,6 +3,8 @@
 The objective is minimised. Every candidate of every batch element is scored in one flat batch
 (split into ``chunk_size`` pieces only to bound memory, which does not change the result).
 Actions are sampled in blocks held for ``repeat`` steps (visual_foresight: 5 actions x repeat 3).
+``noise_correlation`` > 0 draws temporally correlated noise (AR(1) over the blocks, unit marginal
+variance), visual_foresight's option for smoother, more exploratory sequences.
 """
 
 from __future__ import annotations
@@ -26,8 +28,11 @@ class CEMConfig:
     min_std: float = 0.05
     repeat: int = 1
     chunk_size: int = 256
+    noise_correlation: float = 0.0
 
     def __post_init__(self):
+        if not 0.0 <= self.noise_correlation < 1.0:
+            raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
         if not 1 <= self.elites <= self.samples:
             raise ValueError(f"elites ({self.elites}) must be in [1, samples={self.samples}]")
         if self.iterations < 1 or self.repeat < 1 or self.chunk_size < 1:
@@ -77,6 +82,10 @@ def cem_plan(
 
     for it in range(config.iterations):
         noise = torch.randn(batch_size, n, blocks, action_dim, device=device, dtype=dtype, generator=generator)
+        if config.noise_correlation > 0:
+            rho = config.noise_correlation
+            for t in range(1, blocks):  # AR(1): corr(noise_t, noise_t-1) = rho, variance stays 1
+                noise[:, :, t] = rho * noise[:, :, t - 1] + (1 - rho**2) ** 0.5 * noise[:, :, t]
         samples = mean[:, None] + std[:, None] * noise
         if it > 0:
             samples[:, 0] = mean  # keep the current mean in the race

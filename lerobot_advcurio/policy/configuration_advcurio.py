@@ -56,6 +56,8 @@ class AdvCurioConfig(PreTrainedConfig):
         cem_elites: candidates kept to refit mean and std (visual_foresight: 10).
         cem_init_std: initial std of the sampling distribution, in normalised action units ([-1, 1]).
         cem_min_std: floor of the std after each refit.
+        cem_noise_correlation: AR(1) correlation of the sampling noise across action blocks
+            (0 = independent; visual_foresight's correlated noise for smoother sequences).
         action_repeat: each sampled action is held this many steps (H must be a multiple).
         replan_interval: actions executed from each plan before replanning.
         cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
@@ -104,6 +106,7 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_elites: int = 10
     cem_init_std: float = 0.5
     cem_min_std: float = 0.05
+    cem_noise_correlation: float = 0.0
     action_repeat: int = 2
     replan_interval: int = 2
     cem_chunk_size: int = 256

@@ -323,6 +323,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         cem = CEMConfig(
             samples=c.cem_samples, iterations=c.cem_iterations, elites=c.cem_elites,
             init_std=c.cem_init_std, min_std=c.cem_min_std, repeat=c.action_repeat, chunk_size=c.cem_chunk_size,
+            noise_correlation=c.cem_noise_correlation,
         )
 
         def objective(candidates: Tensor, index: Tensor) -> Tensor:
