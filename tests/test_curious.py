@@ -112,3 +112,22 @@ def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path)
     assert ds.meta.robot_type == "advcurio_sim"
     actions = np.asarray(ds.hf_dataset.with_format("numpy")["action"])
     assert np.all(np.isfinite(actions)) and np.abs(actions).max() <= 1.0 + 1e-6
+
+
+def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, tmp_path):
+    spec = CollectionSpec("B", "random", 11, (48, 64), True, 30, True, "local/control")
+    env = BinArmEnv("B")
+    collect(env, RandomPolicy(11), spec, tmp_path / "control", 2, progress=False)
+    env.close()
+    out = tmp_path / "metrics.json"
+    run("lerobot_advcurio.scripts.evaluate", f"--policy_path={checkpoint}", "--dataset.repo_id=local/control",
+        f"--dataset.root={tmp_path / 'control'}", f"--output={out}", "--stride=3", "--progress=false")
+    metrics = json.loads(out.read_text())
+    # complete windows start at frames 1..19 of each 30-frame episode; every 3rd index: 6 per episode
+    assert metrics["windows"] == 12
+    assert len(metrics["per_step"]["model_l2"]) == metrics["horizon"] == 10
+    for key in ("l2", "copy_last_frame_l2", "psnr", "ssim", "copy_last_frame_psnr", "copy_last_frame_ssim"):
+        assert np.isfinite(metrics[key]), key
+    assert 0 < metrics["ssim"] <= 1 and metrics["copy_last_frame_l2"] > 0
+    bad = run("lerobot_advcurio.scripts.evaluate", f"--policy_path={tmp_path}", check=False)
+    assert bad.returncode == 2 and "is not a saved policy" in bad.stderr
