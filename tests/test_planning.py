@@ -85,3 +85,11 @@ def test_correlated_noise_option_correlates_consecutive_blocks():
         x = seen[0][:, :, 0]  # (N, H): actions well inside the bounds, so not clipped
         corr = torch.corrcoef(torch.stack([x[:, 3], x[:, 4]]))[0, 1]
         assert abs(corr - rho) < 0.05, (rho, corr)
+
+
+def test_disagreement_equals_the_ensemble_variance():
+    from lerobot_advcurio.planning import disagreement
+
+    x = torch.rand(4, 3, 2, 3, 8, 8, generator=torch.Generator().manual_seed(0))
+    expected = -x.var(dim=0, unbiased=False).mean(dim=(1, 2, 3, 4))
+    assert torch.allclose(disagreement(x), expected, atol=1e-6)

@@ -30,8 +30,15 @@ def disagreement(predictions: Tensor) -> Tensor:
         raise ValueError(f"predictions must be (K, N, H, 3, h, w), got {tuple(predictions.shape)}")
     if predictions.shape[0] < 2:
         raise ValueError("disagreement needs an ensemble of at least 2 predictors (ensemble_size >= 2)")
-    var = predictions.float().var(dim=0, unbiased=False)  # (N, H, 3, h, w)
-    return -var.mean(dim=(1, 2, 3, 4))
+    x = predictions.float()
+    # Variance over the members, shifted by member 0 (exactly 0 when members agree), with
+    # elementwise ops: torch's var over a leading dim of size K is a slow strided reduction on CPU
+    # (~3x the cost of the K rollouts themselves).
+    k = x.shape[0]
+    diffs = [member - x[0] for member in x[1:]]
+    mean_diff = sum(diffs) / k
+    var = sum(d.square() for d in diffs) / k - mean_diff.square()  # (N, H, 3, h, w)
+    return -var.clamp_min(0).mean(dim=(1, 2, 3, 4))
 
 
 def goal_distance(predictions: Tensor, goal: Tensor, last_only: bool = False) -> Tensor:
