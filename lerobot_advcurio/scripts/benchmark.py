@@ -293,25 +293,30 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         "matmul_gflops": _matmul_gflops(device),
         "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 256",
     }
-    modes = ("fp32", "bf16")
+    # fp32 and bf16 autocast in the default layout; on CPU also channels_last + bf16 (rollout and
+    # curiosity only), the layout oneDNN prefers for wide convolutions.
+    modes = ("fp32", "bf16", "bf16_channels_last") if device.type == "cpu" else ("fp32", "bf16")
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row: dict = {}
         for mode in modes:
             res: dict = {}
+            bf16, channels_last = mode.startswith("bf16"), mode.endswith("channels_last")
             runs = [("rollout", {}), ("curiosity", {})]
-            if preset in cfg.disagreement_presets.split(","):
+            if preset in cfg.disagreement_presets.split(",") and not channels_last:
                 runs += [(f"disagreement_k{k}", {"ensemble_size": k}) for k in _ints(cfg.ensemble_sizes)]
             for name, extra in runs:
                 objective = "curiosity" if name == "rollout" else name.split("_")[0]
                 k = extra.get("ensemble_size", 1)
                 torch.manual_seed(0)
                 policy = _policy(
-                    preset, device, cem_bf16=(mode == "bf16"),
+                    preset, device, cem_bf16=bf16, channels_last=channels_last,
                     planning_objective="disagreement" if (objective == "disagreement" and k > 1) else "curiosity",
                     **extra,
                 ).eval()
                 if name == "rollout":
-                    res[name] = {"replan_s": _best_time(_bare_rollout(policy, device, mode == "bf16"), cfg.repeats)}
+                    if channels_last:  # the weights carry the layout; the convs propagate it
+                        policy.predictor.to(memory_format=torch.channels_last)
+                    res[name] = {"replan_s": _best_time(_bare_rollout(policy, device, bf16), cfg.repeats)}
                     continue
                 if objective == "disagreement" and k == 1:  # one member: the variance is 0 by definition
                     res[name] = {"replan_s": res["rollout"]["replan_s"], "note": "K=1 is a bare rollout"}
