@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
+from ..planning.cem import CEMConfig
 from ..planning.objectives import OBJECTIVES
 
 PRESETS = ("tiny", "small", "paper")
@@ -137,15 +138,18 @@ class AdvCurioConfig(PreTrainedConfig):
             )
         if not 1 <= self.replan_interval <= self.horizon:
             raise ValueError(f"replan_interval must be in [1, horizon={self.horizon}], got {self.replan_interval}")
-        if not 1 <= self.cem_elites <= self.cem_samples:
-            raise ValueError(
-                f"cem_elites ({self.cem_elites}) must be in [1, cem_samples={self.cem_samples}]"
-            )
-        if self.cem_iterations < 1 or self.cem_chunk_size < 1:
-            raise ValueError("cem_iterations and cem_chunk_size must be >= 1")
+        self.cem_config()  # the planner validates its own settings
         for name in ("l1_weight", "adv_weight", "discriminator_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+    def cem_config(self) -> CEMConfig:
+        """The planner's settings (raises ValueError on inconsistent ``cem_*`` fields)."""
+        return CEMConfig(
+            samples=self.cem_samples, iterations=self.cem_iterations, elites=self.cem_elites,
+            init_std=self.cem_init_std, min_std=self.cem_min_std, repeat=self.action_repeat,
+            chunk_size=self.cem_chunk_size, noise_correlation=self.cem_noise_correlation,
+        )
 
     # ------------------------------------------------------------------ features
     def validate_features(self) -> None:

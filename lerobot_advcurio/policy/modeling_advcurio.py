@@ -34,7 +34,7 @@ from ..models import (
     realism,
     scheduled_sampling_prob,
 )
-from ..planning import CEMConfig, cem_plan, curiosity, disagreement, goal_distance, random_scores
+from ..planning import cem_plan, curiosity, disagreement, goal_distance, random_scores
 from .configuration_advcurio import AdvCurioConfig
 
 STATE_KEY = "observation.state"
@@ -320,11 +320,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         states = torch.stack(list(self._states), dim=1)  # (B, C, S)
         past = torch.stack(list(self._past_actions), dim=1)[:, : c.context_frames - 1]  # (B, C-1, A)
         b = context.shape[0]
-        cem = CEMConfig(
-            samples=c.cem_samples, iterations=c.cem_iterations, elites=c.cem_elites,
-            init_std=c.cem_init_std, min_std=c.cem_min_std, repeat=c.action_repeat, chunk_size=c.cem_chunk_size,
-            noise_correlation=c.cem_noise_correlation,
-        )
+        cem = c.cem_config()
 
         def objective(candidates: Tensor, index: Tensor) -> Tensor:
             # candidates (N, H, A) for the batch elements ``index`` (N,)
