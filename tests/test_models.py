@@ -54,6 +54,25 @@ def random_inputs(b: int, horizon: int = H):
 # Predictor: shapes and validation
 
 
+@pytest.mark.parametrize("context_frames", [1, 2, 3])
+def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames):
+    """Planning encodes each context once and expands it to its candidates: same predictions."""
+    model = tiny_predictor(context_frames=context_frames).eval()
+    b, n, horizon = 2, 5, 4
+    ctx = torch.rand(b, context_frames, 3, *IMG)
+    states = torch.randn(b, context_frames, S)
+    past = torch.rand(b, context_frames - 1, A) * 2 - 1
+    future = torch.rand(n, horizon, A) * 2 - 1
+    index = torch.tensor([0, 1, 1, 0, 1])
+    with torch.no_grad():
+        shared = model.rollout(model.encode_context(ctx, past, states), future, index)
+        repeated = model(ctx[index], torch.cat((past[index], future), dim=1), states[index])
+    assert shared.shape == (n, horizon, 3, *IMG)
+    torch.testing.assert_close(shared, repeated, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="index"):
+        model.rollout(model.encode_context(ctx, past, states), future)  # 5 sequences, 2 contexts
+
+
 @pytest.mark.parametrize("b", [1, 3])
 def test_predictor_output_shape_and_range(b):
     model = tiny_predictor()

@@ -14,6 +14,7 @@ from .discriminator import (
 )
 from .predictor import (
     PREDICTOR_PRESETS,
+    ContextEncoding,
     FlowPredictor,
     PredictorConfig,
     count_parameters,
@@ -24,6 +25,7 @@ from .predictor import (
 __all__ = [
     "DISCRIMINATOR_PRESETS",
     "PREDICTOR_PRESETS",
+    "ContextEncoding",
     "DiscriminatorConfig",
     "FlowPredictor",
     "PredictorConfig",

@@ -26,7 +26,7 @@ from torch.nn.utils.parametrizations import spectral_norm
 LOSS_KINDS = ("log", "lsgan")
 
 DISCRIMINATOR_PRESETS: dict[str, dict] = {
-    "tiny": {"ndf": 8},  # tests and smoke runs
+    "tiny": {"ndf": 4},  # tests and smoke runs
     "small": {"ndf": 16},  # CPU-hours experiments
     "paper": {"ndf": 32},  # SAVP's discriminator width
 }
@@ -128,9 +128,14 @@ class TrajectoryDiscriminator(nn.Module):
     def forward(self, frames: Tensor, actions: Tensor) -> Tensor:
         """Logits (B,) for frames (B, C + H, 3, h, w) in [0, 1] and actions (B, C - 1 + H, A)."""
         self._check_inputs(frames, actions)
-        b = frames.shape[0]
-        x = frames.transpose(1, 2) * 2.0 - 1.0  # (B, 3, T, h, w)
-        x = F.leaky_relu(self.frame_conv(x), 0.2)  # (B, ndf, T, h/2, w/2)
+        b, t = frames.shape[:2]
+        # The per-frame conv as a 2-D conv over the B*T frames (same weights, the time kernel is
+        # 1): oneDNN's 3-D conv with 3 input channels is several times slower on CPU.
+        conv = self.frame_conv
+        x = frames.reshape(b * t, *frames.shape[2:]) * 2.0 - 1.0
+        x = F.conv2d(x, conv.weight[:, :, 0], conv.bias, stride=conv.stride[1:], padding=conv.padding[1:])
+        x = F.leaky_relu(x, 0.2)
+        x = x.unflatten(0, (b, t)).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
         last = actions.new_zeros(b, 1, actions.shape[2])
         per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
         tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])

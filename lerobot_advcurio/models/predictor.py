@@ -28,10 +28,12 @@ from torch import Tensor, nn
 
 # Width presets. `widths` are the channels of the three resolution levels (h/2, h/4, h/8).
 PREDICTOR_PRESETS: dict[str, dict] = {
-    # Unit tests and CLI smoke runs: a few hundred steps on CPU in well under a minute.
-    "tiny": {"widths": (8, 16, 16), "num_flows": 2},
-    # CPU-hours experiments on the sim domains.
-    "small": {"widths": (32, 64, 64), "num_flows": 4},
+    # Unit tests and CLI smoke runs: a few hundred steps on CPU in well under a minute, and a CEM
+    # replan (600 rollouts of 10 frames) in about a second on 2 cores.
+    "tiny": {"widths": (4, 8, 16), "num_flows": 2},
+    # CPU-hours experiments on the sim domains. Narrow at the high-resolution levels: the conv-LSTM
+    # at h/2 dominates the cost (its FLOPs grow with the square of its width).
+    "small": {"widths": (16, 32, 64), "num_flows": 4},
     # Roughly the scale of the RoboNet / SAVP deterministic predictors (our estimate of their size,
     # not a copy of their layer list); meant for a GPU.
     "paper": {"widths": (64, 128, 128), "num_flows": 4},
@@ -238,6 +240,25 @@ def _upsample(x: Tensor) -> Tensor:
 # The predictor
 
 
+@dataclass
+class ContextEncoding:
+    """The predictor's recurrent state after the context frames (see ``encode_context``)."""
+
+    lstm_states: list  # per conv-LSTM level (h, c), or None before any step (C = 1)
+    frame: Tensor  # the last context frame: the input of the first prediction step
+    first_frame: Tensor  # the frame the extra mask copies from
+    last_state: Tensor  # robot state of the last context frame (B, S)
+
+    def select(self, index: Tensor) -> ContextEncoding:
+        """The encoding of batch elements ``index`` (repeats allowed): one per rollout."""
+        lstm = [None if s is None else (s[0][index], s[1][index]) for s in self.lstm_states]
+        return ContextEncoding(
+            lstm_states=lstm, frame=self.frame[index], first_frame=self.first_frame[index],
+            last_state=self.last_state[index],
+        )
+
+
+
 class FlowPredictor(nn.Module):
     """Conv-LSTM flow predictor (see the module docstring for shapes).
 
@@ -284,6 +305,9 @@ class FlowPredictor(nn.Module):
             self.head.bias[-1] = _CONTEXT_MASK_INIT_LOGIT
 
         self.register_buffer("base_grid", make_base_grid(*cfg.image_size), persistent=False)
+        # flow in pixels -> grid_sample's normalised units (the image spans 2 units per axis)
+        h, w = cfg.image_size
+        self.register_buffer("pixel_to_grid", torch.tensor((2.0 / w, 2.0 / h)), persistent=False)
 
     # ---- one step ---------------------------------------------------------------------------
 
@@ -305,22 +329,102 @@ class FlowPredictor(nn.Module):
         d1 = self.dec1(torch.cat((_upsample(d2), h1.to(d2.dtype)), dim=1))
 
         b, _, height, width = frame.shape
-        n_flows = self.cfg.num_flows
+        k = self.cfg.num_flows
+        # float32 from here: sub-pixel sampling coordinates and the composite need the precision
         head = F.interpolate(self.head(d1), size=(height, width), mode="bilinear", align_corners=False)
-        flows = head[:, : 2 * n_flows].reshape(b * n_flows, 2, height, width)
-        # (B, K + 1, 1, h, w), float32 so the composite stays accurate under autocast
-        masks = torch.softmax(head[:, 2 * n_flows :].float(), dim=1).unsqueeze(2)
-
-        sources = frame.unsqueeze(1).expand(-1, n_flows, -1, -1, -1)
-        sources = sources.reshape(b * n_flows, 3, height, width)
-        warped = warp(sources, flows, self.base_grid).reshape(b, n_flows, 3, height, width)
-        candidates = torch.cat((warped, first_frame.unsqueeze(1)), dim=1).to(masks.dtype)
-        next_frame = (masks * candidates).sum(dim=1).clamp(0.0, 1.0).to(frame.dtype)
+        head = head.float()
+        # All K flows sample the same frame: stack their grids along the height and warp with one
+        # grid_sample call (no K copies of the frame). Same result as ``warp`` per flow.
+        flows = head[:, : 2 * k].unflatten(1, (k, 2)).permute(0, 1, 3, 4, 2)  # (B, K, h, w, 2) px
+        grid = torch.addcmul(self.base_grid.unsqueeze(1), flows, self.pixel_to_grid)
+        warped = F.grid_sample(
+            frame.float(), grid.reshape(b, k * height, width, 2), mode="bilinear",
+            padding_mode="border", align_corners=False,
+        ).unflatten(2, (k, height))  # (B, 3, K, h, w)
+        masks = torch.softmax(head[:, 2 * k :], dim=1)  # (B, K + 1, h, w)
+        next_frame = (warped * masks[:, None, :k]).sum(dim=2)
+        next_frame = torch.addcmul(next_frame, first_frame.float(), masks[:, k:])
+        next_frame = next_frame.clamp(0.0, 1.0).to(frame.dtype)
         if frame.is_contiguous(memory_format=torch.channels_last):
             next_frame = next_frame.contiguous(memory_format=torch.channels_last)
         return next_frame, [(h1, c1), (h2, c2), (h3, c3)]
 
     # ---- rollout ----------------------------------------------------------------------------
+
+    def encode_context(self, context_frames: Tensor, past_actions: Tensor, states: Tensor | None = None) -> ContextEncoding:
+        """Run the model over the context: everything a rollout needs before its first new action.
+
+        Planning rolls out hundreds of candidate action sequences from the same context; encoding
+        it once per batch element and expanding it (:meth:`rollout` with ``index``) gives exactly
+        the outputs of :meth:`forward` on the repeated inputs, one model step cheaper per candidate.
+
+        Args:
+            context_frames: (B, C, 3, h, w) in [0, 1].
+            past_actions: (B, C - 1, A): the actions between the context frames.
+            states: (B, C, S) context states (None allowed only when ``state_dim == 0``).
+        """
+        cfg = self.cfg
+        c = cfg.context_frames
+        b = context_frames.shape[0]
+        if past_actions.ndim != 3 or tuple(past_actions.shape[:2]) != (b, c - 1):
+            raise ValueError(
+                f"past_actions must be (B={b}, C - 1={c - 1}, A), got {tuple(past_actions.shape)}"
+            )
+        # one dummy future action makes the shared shape checks apply to the context inputs
+        dummy = past_actions.new_zeros(b, 1, past_actions.shape[2])
+        self._check_inputs(context_frames, torch.cat((past_actions, dummy), dim=1), states, None, 0.0)
+        last_state = states[:, -1] if cfg.state_dim > 0 else past_actions.new_zeros(b, 0)
+        first_frame = context_frames[:, 0]
+        lstm_states: list = [None, None, None]
+        for t in range(c - 1):
+            cond = torch.cat((past_actions[:, t], last_state), dim=1)
+            _, lstm_states = self.step(context_frames[:, t], cond, first_frame, lstm_states)
+        return ContextEncoding(
+            lstm_states=lstm_states, frame=context_frames[:, -1], first_frame=first_frame,
+            last_state=last_state,
+        )
+
+    def rollout(
+        self,
+        encoding: ContextEncoding,
+        future_actions: Tensor,
+        index: Tensor | None = None,
+        future_frames: Tensor | None = None,
+        use_truth: Tensor | None = None,
+    ) -> Tensor:
+        """Predict ``H = future_actions.shape[1]`` frames after an encoded context.
+
+        Args:
+            encoding: from :meth:`encode_context` on B batch elements.
+            future_actions: (N, H, A): action ``i`` drives frame ``C - 1 + i`` to ``C + i``.
+            index: (N,) batch element of each rollout (None: N == B, one rollout each).
+            future_frames, use_truth: scheduled sampling: where ``use_truth[i, n]`` (H - 1, N) is
+                True, rollout ``n`` is fed ground-truth frame ``i`` instead of its own prediction.
+
+        Returns:
+            (N, H, 3, h, w) predicted frames in [0, 1].
+        """
+        if index is not None:
+            encoding = encoding.select(index)
+        n = future_actions.shape[0]
+        if n != encoding.frame.shape[0]:
+            raise ValueError(
+                f"got {n} action sequences for {encoding.frame.shape[0]} encoded contexts; pass "
+                "index to map rollouts to contexts"
+            )
+        lstm_states = encoding.lstm_states
+        frame = encoding.frame
+        predictions: list[Tensor] = []
+        for t in range(future_actions.shape[1]):
+            if t > 0:
+                frame = predictions[-1]
+                if use_truth is not None:
+                    truth = future_frames[:, t - 1].to(frame.dtype)
+                    frame = torch.where(use_truth[t - 1][:, None, None, None], truth, frame)
+            cond = torch.cat((future_actions[:, t], encoding.last_state), dim=1)
+            prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states)
+            predictions.append(prediction)
+        return torch.stack(predictions, dim=1)
 
     def forward(
         self,
@@ -345,36 +449,15 @@ class FlowPredictor(nn.Module):
         Returns:
             (B, H, 3, h, w) predicted frames C .. C + H - 1, in [0, 1].
         """
-        cfg = self.cfg
-        c = cfg.context_frames
+        c = self.cfg.context_frames
         horizon = self._check_inputs(context_frames, actions, states, future_frames, sample_prob)
         b = context_frames.shape[0]
-
-        last_state = states[:, -1] if cfg.state_dim > 0 else actions.new_zeros(b, 0)
         use_truth = None
         if future_frames is not None and sample_prob > 0.0 and horizon > 1:
-            draws = torch.rand(
-                horizon - 1, b, generator=generator, device=context_frames.device
-            )
+            draws = torch.rand(horizon - 1, b, generator=generator, device=context_frames.device)
             use_truth = draws < sample_prob  # (H - 1, B): inputs for steps C .. C + H - 2
-
-        first_frame = context_frames[:, 0]
-        lstm_states: list = [None, None, None]
-        predictions: list[Tensor] = []
-        prediction = None
-        for t in range(c - 1 + horizon):
-            if t < c:
-                frame = context_frames[:, t]
-            elif use_truth is not None:
-                truth = future_frames[:, t - c].to(prediction.dtype)
-                frame = torch.where(use_truth[t - c][:, None, None, None], truth, prediction)
-            else:
-                frame = prediction
-            cond = torch.cat((actions[:, t], last_state), dim=1)
-            prediction, lstm_states = self.step(frame, cond, first_frame, lstm_states)
-            if t >= c - 1:
-                predictions.append(prediction)
-        return torch.stack(predictions, dim=1)
+        encoding = self.encode_context(context_frames, actions[:, : c - 1], states)
+        return self.rollout(encoding, actions[:, c - 1 :], future_frames=future_frames, use_truth=use_truth)
 
     def _check_inputs(
         self,
@@ -444,6 +527,7 @@ def count_parameters(module: nn.Module) -> int:
 
 __all__ = [
     "PREDICTOR_PRESETS",
+    "ContextEncoding",
     "ConvLSTMCell",
     "FlowPredictor",
     "PredictorConfig",

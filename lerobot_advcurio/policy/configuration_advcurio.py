@@ -62,6 +62,8 @@ class AdvCurioConfig(PreTrainedConfig):
         action_repeat: each sampled action is held this many steps (H must be a multiple).
         replan_interval: actions executed from each plan before replanning.
         cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
+            64 keeps the activations of a CPU chunk in cache (measured fastest on 2 cores); raise it
+            on a GPU.
         cem_bf16: score candidates under bf16 autocast (faster on CPUs with AMX and on GPUs).
         channels_last: run the predictor in channels_last memory format when planning (measured: helps
             only wide models in fp32 on CPU; the default layout with bf16 is faster, see the benchmark).
@@ -110,7 +112,7 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_noise_correlation: float = 0.0
     action_repeat: int = 2
     replan_interval: int = 2
-    cem_chunk_size: int = 256
+    cem_chunk_size: int = 64
     cem_bf16: bool = False
     channels_last: bool = False
 

@@ -24,6 +24,7 @@ from torch import Tensor, nn
 
 from ..models import (
     DISCRIMINATOR_PRESETS,
+    ContextEncoding,
     DiscriminatorConfig,
     FlowPredictor,
     PredictorConfig,
@@ -256,33 +257,69 @@ class AdvCurioPolicy(PreTrainedPolicy):
         return loss, info
 
     # ------------------------------------------------------------------ scoring
-    @torch.no_grad()
-    def score(self, context: Tensor, actions: Tensor, states: Tensor, index: Tensor | None = None) -> Tensor:
-        """The planning objective (lower is better) of each candidate, (N,).
+    def _planning_autocast(self, device: torch.device):
+        enabled = self.config.cem_bf16 and device.type in ("cpu", "cuda")
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
 
-        ``curiosity``: D's realism score of M's predictions (lower = less realistic = more curious).
-        ``index`` maps candidates to batch elements (for the goal image).
+    @torch.no_grad()
+    def encode_context(self, context: Tensor, past_actions: Tensor, states: Tensor) -> list[ContextEncoding]:
+        """Encode the context once per batch element for scoring many candidates from it.
+
+        One encoding per predictor the objective uses (the whole ensemble for ``disagreement``).
         """
         c = self.config
-        if c.planning_objective == "random":
-            return random_scores(context.shape[0], device=context.device)
         if c.channels_last and not getattr(self, "_channels_last", False):
             for member in self.ensemble:
                 member.to(memory_format=torch.channels_last)  # 4-D conv weights
             self._channels_last = True
-        use_bf16 = c.cem_bf16 and context.device.type in ("cpu", "cuda")
-        with torch.autocast(context.device.type, dtype=torch.bfloat16, enabled=use_bf16):
+        if c.planning_objective == "random":
+            return []
+        members = self.ensemble if c.planning_objective == "disagreement" else [self.predictor]
+        with self._planning_autocast(context.device):
+            return [m.encode_context(context, past_actions, states) for m in members]
+
+    @torch.no_grad()
+    def score_candidates(
+        self,
+        encodings: list[ContextEncoding],
+        context: Tensor,
+        past_actions: Tensor,
+        candidates: Tensor,
+        index: Tensor | None = None,
+    ) -> Tensor:
+        """The planning objective (lower is better) of each candidate, (N,).
+
+        ``encodings`` come from :meth:`encode_context` on ``context`` (B, C, 3, H, W) and
+        ``past_actions`` (B, C - 1, A); ``candidates`` (N, H, A) are future actions and ``index``
+        (N,) their batch elements (None: N == B). ``curiosity``: D's realism score of M's
+        predictions (lower = less realistic = more curious).
+        """
+        c = self.config
+        if c.planning_objective == "random":
+            return random_scores(candidates.shape[0], device=candidates.device)
+        with self._planning_autocast(candidates.device):
             if c.planning_objective == "disagreement":
-                preds = torch.stack([member(context, actions, states) for member in self.ensemble])
+                preds = torch.stack(
+                    [m.rollout(e, candidates, index) for m, e in zip(self.ensemble, encodings, strict=True)]
+                )
                 return disagreement(preds)
-            pred = self.predictor(context, actions, states)
+            pred = self.predictor.rollout(encodings[0], candidates, index)
             if c.planning_objective == "goal_distance":
                 if self._goal is None:
                     raise RuntimeError("planning_objective=goal_distance needs policy.set_goal(goal_image) first")
                 goal = self._goal if index is None else self._goal[index]
                 return goal_distance(pred, goal)
+            if index is not None:
+                context, past_actions = context[index], past_actions[index]
+            actions = torch.cat([past_actions, candidates], dim=1)
             logits = self.discriminator(torch.cat([context, pred.to(context.dtype)], dim=1), actions)
         return curiosity(realism(logits.float(), c.gan_loss))
+
+    @torch.no_grad()
+    def score(self, context: Tensor, actions: Tensor, states: Tensor) -> Tensor:
+        """The planning objective of N aligned inputs: context (N, C, ...), actions (N, C - 1 + H, A)."""
+        past, future = actions[:, : self.config.context_frames - 1], actions[:, self.config.context_frames - 1 :]
+        return self.score_candidates(self.encode_context(context, past, states), context, past, future)
 
     # ------------------------------------------------------------------ acting
     def _observe(self, batch: dict[str, Tensor]) -> None:
@@ -322,10 +359,11 @@ class AdvCurioPolicy(PreTrainedPolicy):
         b = context.shape[0]
         cem = c.cem_config()
 
+        encodings = self.encode_context(context, past, states)  # once per replan, not per candidate
+
         def objective(candidates: Tensor, index: Tensor) -> Tensor:
             # candidates (N, H, A) for the batch elements ``index`` (N,)
-            acts = torch.cat([past[index], candidates], dim=1)
-            return self.score(context[index], acts, states[index], index=index)
+            return self.score_candidates(encodings, context, past, candidates, index)
 
         plan, info = cem_plan(
             objective, batch_size=b, horizon=c.horizon, action_dim=c.action_dim, config=cem,

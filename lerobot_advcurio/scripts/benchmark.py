@@ -291,7 +291,7 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         "device": str(device),
         "threads": torch.get_num_threads(),
         "matmul_gflops": _matmul_gflops(device),
-        "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 256",
+        "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 64, context encoded once",
     }
     # fp32 and bf16 autocast in the default layout; on CPU also channels_last + bf16 (rollout and
     # curiosity only), the layout oneDNN prefers for wide convolutions.
@@ -346,20 +346,24 @@ def _ints(text: str) -> list[int]:
 
 
 def _bare_rollout(policy, device, bf16: bool):
-    """The predictor alone on the same number of candidates as one replan (samples x iterations)."""
+    """The predictor alone on as many candidates as one replan (samples x iterations), from one
+    context encoded once, in the same chunks as planning."""
     import torch
 
     c = policy.config
     n = c.cem_samples * c.cem_iterations
-    context = torch.rand(n, c.context_frames, 3, 48, 64, device=device)
-    acts = torch.rand(n, c.context_frames - 1 + c.horizon, 5, device=device) * 2 - 1
-    states = torch.randn(n, c.context_frames, 5, device=device)
+    context = torch.rand(1, c.context_frames, 3, 48, 64, device=device)
+    past = torch.rand(1, c.context_frames - 1, 5, device=device) * 2 - 1
+    states = torch.randn(1, c.context_frames, 5, device=device)
+    future = torch.rand(n, c.horizon, 5, device=device) * 2 - 1
+    index = torch.zeros(n, dtype=torch.long, device=device)
 
     def rollout():
         with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=bf16):
+            encoding = policy.predictor.encode_context(context, past, states)
             for i in range(0, n, c.cem_chunk_size):
                 sl = slice(i, i + c.cem_chunk_size)
-                policy.predictor(context[sl], acts[sl], states[sl])
+                policy.predictor.rollout(encoding, future[sl], index[sl])
 
     rollout()
     return rollout
