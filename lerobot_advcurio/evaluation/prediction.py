@@ -12,6 +12,8 @@ from pathlib import Path
 import torch
 from tqdm.auto import tqdm
 
+from ..policy.runner import load_policy  # noqa: F401  (re-exported: evaluation's entry point)
+
 
 def _metrics(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
     """Per-step sums over the batch of L2, PSNR, SSIM for (B, H, 3, h, w) tensors."""
@@ -25,18 +27,47 @@ def _metrics(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor
     return {"l2": mse.sum(0), "psnr": psnr.sum(0), "ssim": ssim.sum(0)}
 
 
-def load_policy(path: str | Path, device: str = "cpu"):
-    """``(policy, preprocessor, postprocessor)`` of a saved advcurio checkpoint (``pretrained_model``)."""
-    from lerobot.policies.factory import make_pre_post_processors
+def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
+    """The dataset with the policy's delta timestamps and the indices of its complete windows."""
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from ..policy.modeling_advcurio import AdvCurioPolicy
+    from ..data.lerobot_io import video_backend
 
-    policy = AdvCurioPolicy.from_pretrained(path)
-    policy.to(device)
-    pre, post = make_pre_post_processors(
-        policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
-    )
-    return policy, pre, post
+    meta = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).meta
+    ds = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
+                        video_backend=video_backend())
+    c, h = cfg.context_frames, cfg.horizon
+    frame_idx = ds.hf_dataset.with_format("numpy")["frame_index"]
+    episode_idx = ds.hf_dataset.with_format("numpy")["episode_index"]
+    lengths = {int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)}
+    windows = [i for i in range(0, len(ds), stride)
+               if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
+    if not windows:
+        raise ValueError(f"no complete {c}+{h}-frame window in {root}: episodes are too short")
+    return ds, windows
+
+
+@torch.no_grad()
+def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0) -> dict[str, "np.ndarray"]:
+    """Ground truth and each model's open-loop prediction of one held-out window.
+
+    ``models``: name -> ``(policy, preprocessor)`` (same context and horizon). Returns name ->
+    (H, h, w, 3) float frames in [0, 1], ``"ground truth"`` first.
+    """
+    first = next(iter(models.values()))[0].config
+    ds, windows = _dataset_windows(first, repo_id, root)
+    item = ds[windows[min(which, len(windows) - 1)]]
+    keys = [first.image_key, "observation.state", "action"]
+    out: dict = {}
+    for name, (policy, pre) in models.items():
+        policy.eval()
+        x = policy._split(pre({k: item[k][None] for k in keys if k in item}))
+        if not out:
+            out["ground truth"] = x["future"][0].permute(0, 2, 3, 1).float().cpu().numpy()
+        pred = policy.predictor(x["context"], x["actions"], x["states"])
+        out[name] = pred[0].permute(0, 2, 3, 1).float().cpu().numpy()
+    return out
 
 
 @torch.no_grad()
@@ -50,25 +81,12 @@ def evaluate_prediction(
     progress: bool = True,
 ) -> dict:
     """Metrics of ``policy.predictor`` on the dataset at ``root`` (see the module docstring)."""
-    from lerobot.datasets.factory import resolve_delta_timestamps
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from ..data.lerobot_io import video_backend
-
     cfg = policy.config
-    meta = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).meta
-    ds = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
-                        video_backend=video_backend())
-    c, h = cfg.context_frames, cfg.horizon
-    frame_idx = ds.hf_dataset.with_format("numpy")["frame_index"]
-    episode_idx = ds.hf_dataset.with_format("numpy")["episode_index"]
-    lengths = {int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)}
-    windows = [i for i in range(0, len(ds), stride)
-               if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
-    if not windows:
-        raise ValueError(f"no complete {c}+{h}-frame window in {root}: episodes are too short")
+    ds, windows = _dataset_windows(cfg, repo_id, root, stride)
+    h = cfg.horizon
     keys = [cfg.image_key, "observation.state", "action"]
     sums = {f"{name}_{k}": torch.zeros(h) for name in ("model", "copy") for k in ("l2", "psnr", "ssim")}
+    window_l2: list[float] = []
     policy.eval()
     for start in tqdm(range(0, len(windows), batch_size), desc="evaluate", unit="batch", disable=not progress):
         items = [ds[i] for i in windows[start : start + batch_size]]
@@ -76,6 +94,7 @@ def evaluate_prediction(
         x = policy._split(batch)
         pred = policy.predictor(x["context"], x["actions"], x["states"])
         copy_last = x["context"][:, -1:].expand_as(x["future"])
+        window_l2 += (pred.float() - x["future"].float()).square().mean(dim=(1, 2, 3, 4)).tolist()
         for name, out in (("model", pred), ("copy", copy_last)):
             for k, v in _metrics(out.float(), x["future"].float()).items():
                 sums[f"{name}_{k}"] += v
@@ -93,4 +112,5 @@ def evaluate_prediction(
         "ssim": sum(per_step["model_ssim"]) / h,
         "copy_last_frame_psnr": sum(per_step["copy_psnr"]) / h,
         "copy_last_frame_ssim": sum(per_step["copy_ssim"]) / h,
+        "window_l2": window_l2,  # per window, mean over the horizon (for standard errors)
     }

@@ -6,8 +6,24 @@ observation conversion, the policy's pre/post-processors and ``select_action``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
+
+
+def load_policy(path: str | Path, device: str = "cpu"):
+    """``(policy, preprocessor, postprocessor)`` of a saved advcurio checkpoint (``pretrained_model``)."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from .modeling_advcurio import AdvCurioPolicy
+
+    policy = AdvCurioPolicy.from_pretrained(path)
+    policy.to(device)
+    pre, post = make_pre_post_processors(
+        policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
+    )
+    return policy, pre, post
 
 
 class EnvPolicy:
@@ -22,6 +38,17 @@ class EnvPolicy:
         self.pre = preprocessor
         self.post = postprocessor
         self.task = task
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", task: str = "", **config_overrides) -> EnvPolicy:
+        """Load a saved advcurio policy; ``config_overrides`` set config fields (e.g. ``cem_samples``)."""
+        policy, pre, post = load_policy(path, device=device)
+        for name, value in config_overrides.items():
+            if not hasattr(policy.config, name):
+                raise ValueError(f"advcurio config has no field {name!r}")
+            setattr(policy.config, name, value)
+        policy.config.cem_config()  # validate the overridden planner settings
+        return cls(policy, pre, post, task=task)
 
     def reset(self, seed: int | None = None) -> None:
         if seed is not None:

@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.output).write_text(json.dumps(metrics, indent=2))
-    print(json.dumps({k: v for k, v in metrics.items() if k != "per_step"}))
+    print(json.dumps({k: v for k, v in metrics.items() if k not in ("per_step", "window_l2")}))
 
 
 if __name__ == "__main__":

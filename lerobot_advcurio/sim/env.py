@@ -216,6 +216,25 @@ class BinArmEnv(gym.Env):
     def object_positions(self) -> np.ndarray:
         return self.data.xpos[self._object_bodies].copy()
 
+    def render_with_objects(self, xy: dict[int, tuple[float, float]]) -> np.ndarray:
+        """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation).
+
+        The simulation state is restored afterwards, so this renders e.g. the goal image of a
+        push task without changing the episode.
+        """
+        if self.data is None or self.render_mode is None:
+            raise RuntimeError("render_with_objects needs reset() and render_mode='rgb_array'")
+        m, d = self.model, self.data
+        qpos = d.qpos.copy()
+        for i, (x, y) in xy.items():
+            adr = m.jnt_qposadr[m.body_jntadr[self._object_bodies[i]]]  # free joint: x, y, z, quat
+            d.qpos[adr : adr + 2] = (x, y)
+        mujoco.mj_kinematics(m, d)
+        image = self._camera.render(d)
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(m, d)
+        return image
+
     def _grasp_state(self) -> tuple[float, bool]:
         m, d = self.model, self.data
         per_pad: list[dict[int, float]] = [{}, {}]

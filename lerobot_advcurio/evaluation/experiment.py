@@ -1,0 +1,444 @@
+"""The domain-transfer experiment, end to end (the paper's "online training" procedure, steps 1-4).
+
+1. Domain A: random sim data (or an existing dataset, e.g. converted RoboNet), then joint
+   pretraining of the predictor M and the discriminator D with LeRobot's training entry point.
+2. Domain B, per seed: ``n_max`` episodes with the curiosity policy and ``n_max`` with the random
+   policy, from the same episode seeds (same initial scenes); once: a random control set from
+   disjoint seeds (the held-out evaluation data).
+3. Per seed and per N in ``sample_counts``: fine-tune the pretrained model on the first N episodes
+   of each arm (same steps, batch size and seed for both arms).
+4. Evaluate every fine-tuned model on the control set (per-step L2 / PSNR / SSIM, copy-last-frame
+   baseline) and, for the largest N, push-to-goal control with the ``goal_distance`` CEM.
+
+Every stage writes its outputs under ``output_dir`` and a marker ``stages/<name>.json`` (with
+its wall time) when it completes; a rerun skips completed stages, so a killed experiment resumes
+where it stopped (collections resume from their staged episodes, training from its last
+checkpoint). The pretrained model and the control set are shared by the seeds; the seeds vary the
+domain-B collection, the fine-tuning and the control tasks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ARMS = ("curious", "random")
+B_SEED_BASE = 100_000  # domain-B collection seeds: B_SEED_BASE + 1000 * seed + episode
+CONTROL_SEED = 900_000  # the control set: disjoint from every collection seed
+CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes
+
+
+class ExperimentError(ValueError):
+    """Bad experiment input; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class ExperimentPreset:
+    """The size of one experiment (see ``PRESETS``)."""
+
+    model_preset: str
+    domain_a_episodes: int
+    pretrain_steps: int
+    pretrain_batch_size: int
+    scheduled_sampling_k: float
+    n_max: int
+    sample_counts: tuple[int, ...]
+    control_episodes: int
+    finetune_steps: int
+    finetune_batch_size: int
+    seeds: tuple[int, ...]
+    episode_length: int
+    cem_samples: int
+    cem_iterations: int
+    cem_elites: int
+    replan_interval: int
+    cem_bf16: bool
+    control_tasks: int
+    control_steps: int
+
+
+PRESETS: dict[str, ExperimentPreset] = {
+    # A test runs this: every stage, minutes on 2 cores; the numbers mean nothing.
+    "tiny": ExperimentPreset(
+        model_preset="tiny", domain_a_episodes=6, pretrain_steps=40, pretrain_batch_size=4,
+        scheduled_sampling_k=20.0, n_max=2, sample_counts=(1, 2), control_episodes=2,
+        finetune_steps=10, finetune_batch_size=4, seeds=(0,), episode_length=14,
+        cem_samples=16, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=False,
+        control_tasks=2, control_steps=4,
+    ),
+    # The README's main command: a full report on 2 CPU cores within the hour.
+    "small": ExperimentPreset(
+        model_preset="small", domain_a_episodes=200, pretrain_steps=1000, pretrain_batch_size=8,
+        scheduled_sampling_k=300.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=30,
+        finetune_steps=150, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
+        cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=True,
+        control_tasks=5, control_steps=16,
+    ),
+    # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.
+    "paper": ExperimentPreset(
+        model_preset="paper", domain_a_episodes=2000, pretrain_steps=20000, pretrain_batch_size=16,
+        scheduled_sampling_k=900.0, n_max=650, sample_counts=(50, 100, 200, 400, 650), control_episodes=100,
+        finetune_steps=2000, finetune_batch_size=16, seeds=(0, 1, 2), episode_length=30,
+        cem_samples=200, cem_iterations=3, cem_elites=10, replan_interval=2, cem_bf16=False,
+        control_tasks=20, control_steps=20,
+    ),
+}
+
+
+@dataclass
+class ExperimentConfig:
+    """``advcurio-experiment`` settings.
+
+    Args:
+        preset: ``tiny`` (a test: minutes), ``small`` (2 CPU cores, under an hour; the README's
+            results) or ``paper`` (the paper's scale, for a GPU).
+        output_dir: everything goes here; rerunning with the same folder resumes.
+        seeds: override the preset's seeds (each seed repeats steps 2-4).
+        sample_counts: override the preset's N values (episodes per arm used for fine-tuning).
+        pretrain_steps / finetune_steps: override the preset's training steps.
+        domain_a_repo_id / domain_a_root: pretrain on this existing LeRobotDataset (e.g. from
+            ``advcurio-convert-robonet``) instead of collecting domain-A sim data.
+        device: torch device for training, collection and evaluation (``cuda`` on a GPU).
+        progress: tqdm progress bars.
+    """
+
+    preset: str = "small"
+    output_dir: str = "outputs/experiment"
+    seeds: list[int] | None = None
+    sample_counts: list[int] | None = None
+    pretrain_steps: int | None = None
+    finetune_steps: int | None = None
+    domain_a_repo_id: str | None = None
+    domain_a_root: str | None = None
+    device: str = "cpu"
+    progress: bool = True
+
+    def resolve(self) -> ExperimentPreset:
+        """The preset with this config's overrides, validated."""
+        if self.preset not in PRESETS:
+            raise ExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(PRESETS)}")
+        p = PRESETS[self.preset]
+        over: dict = {}
+        if self.seeds is not None:
+            over["seeds"] = tuple(int(s) for s in self.seeds)
+        if self.sample_counts is not None:
+            counts = tuple(sorted({int(n) for n in self.sample_counts}))
+            over["sample_counts"] = counts
+            over["n_max"] = max(counts) if counts else 0
+        if self.pretrain_steps is not None:
+            over["pretrain_steps"] = int(self.pretrain_steps)
+        if self.finetune_steps is not None:
+            over["finetune_steps"] = int(self.finetune_steps)
+        p = dataclasses.replace(p, **over)
+        if not p.seeds or len(set(p.seeds)) != len(p.seeds) or min(p.seeds) < 0:
+            raise ExperimentError(f"--seeds must be distinct non-negative integers, got {list(p.seeds)}")
+        if not p.sample_counts or min(p.sample_counts) < 1:
+            raise ExperimentError(f"--sample_counts must be positive integers, got {list(p.sample_counts)}")
+        if p.pretrain_steps < 1 or p.finetune_steps < 1:
+            raise ExperimentError("--pretrain_steps and --finetune_steps must be >= 1")
+        if (self.domain_a_repo_id is None) != (self.domain_a_root is None):
+            raise ExperimentError("give both --domain_a_repo_id and --domain_a_root (an existing dataset), or neither")
+        if self.domain_a_root is not None and not (Path(self.domain_a_root) / "meta" / "info.json").is_file():
+            raise ExperimentError(
+                f"--domain_a_root {self.domain_a_root} is not a LeRobotDataset (no meta/info.json)"
+            )
+        return p
+
+
+def arm_budgets(p: ExperimentPreset) -> dict[str, dict]:
+    """What each arm gets; identical for curious and random by construction (asserted)."""
+    budgets = {
+        arm: {
+            "episodes_per_seed": p.n_max,
+            "episode_length": p.episode_length,
+            "episode_seeds": {s: [B_SEED_BASE + 1000 * s, B_SEED_BASE + 1000 * s + p.n_max - 1] for s in p.seeds},
+            "sample_counts": list(p.sample_counts),
+            "finetune_steps": p.finetune_steps,
+            "finetune_batch_size": p.finetune_batch_size,
+            "seeds": list(p.seeds),
+        }
+        for arm in ARMS
+    }
+    assert budgets["curious"] == budgets["random"], "curious and random arms must get identical budgets"
+    return budgets
+
+
+# ----------------------------------------------------------------------------------------------
+# Stages
+
+
+class Experiment:
+    """Runs the stages in order; see the module docstring."""
+
+    def __init__(self, cfg: ExperimentConfig):
+        self.cfg = cfg
+        self.p = cfg.resolve()
+        self.out = Path(cfg.output_dir)
+        self.stages_dir = self.out / "stages"
+        self.timings: dict[str, float] = {}
+        self.log_lines: list[str] = []
+
+    # -- bookkeeping --------------------------------------------------------------------------
+    def _check_settings(self) -> None:
+        """A resumed experiment must use the settings it started with."""
+        settings = {"preset": self.cfg.preset, **_jsonable(dataclasses.asdict(self.p)),
+                    "domain_a_repo_id": self.cfg.domain_a_repo_id, "domain_a_root": self.cfg.domain_a_root}
+        path = self.out / "settings.json"
+        if path.exists():
+            old = json.loads(path.read_text())
+            if old != settings:
+                diff = {k: (old.get(k), v) for k, v in settings.items() if old.get(k) != v}
+                raise ExperimentError(
+                    f"{self.out} holds an experiment with other settings (theirs, yours): {diff}; "
+                    "use another --output_dir"
+                )
+        else:
+            self.out.mkdir(parents=True, exist_ok=True)
+            _write_json(path, settings)
+        self.settings = settings
+
+    def stage(self, name: str, fn, summary) -> dict:
+        marker = self.stages_dir / f"{name}.json"
+        if marker.exists():
+            result = json.loads(marker.read_text())
+            self.timings[name] = result["seconds"]
+            self._say(f"[{name}] done earlier ({result['seconds']:.0f} s): skipped")
+            return result
+        t0 = time.perf_counter()
+        result = fn() or {}
+        result["seconds"] = time.perf_counter() - t0
+        _write_json(marker, result)
+        self.timings[name] = result["seconds"]
+        self._say(f"[{name}] {summary(result)} ({result['seconds']:.0f} s)")
+        return result
+
+    def _say(self, line: str) -> None:
+        self.log_lines.append(line)
+        print(line, flush=True)
+
+    # -- paths --------------------------------------------------------------------------------
+    def dataset(self, name: str, seed: int | None = None) -> tuple[str, Path]:
+        if name == "a_random" and self.cfg.domain_a_root is not None:
+            return self.cfg.domain_a_repo_id, Path(self.cfg.domain_a_root)
+        folder = self.out / "datasets" if seed is None else self.out / f"seed_{seed}" / "datasets"
+        suffix = "" if seed is None else f"_s{seed}"
+        return f"local/advcurio_{name}{suffix}", folder / name
+
+    def pretrained(self) -> Path:
+        return self.out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model"
+
+    def finetuned(self, seed: int, arm: str, n: int) -> Path:
+        return self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
+
+    # -- stage bodies -------------------------------------------------------------------------
+    def collect(self, name: str, domain: str, policy: str, episodes: int, seed: int, data_seed: int | None = None) -> dict:
+        from ..data.collect import CollectionSpec, collect
+        from ..sim.domains import get_domain
+        from ..sim.env import BinArmEnv
+
+        repo_id, root = self.dataset(name, data_seed)
+        if policy == "random":
+            from ..data.random_policy import RandomPolicy
+
+            actor = RandomPolicy(seed=seed)
+            policy_id = "random"
+        else:
+            from ..policy.runner import EnvPolicy
+
+            actor = EnvPolicy.from_checkpoint(self.pretrained(), device=self.cfg.device, task=get_domain(domain).task,
+                                              **self._cem_overrides())
+            policy_id = f"curious:{self.pretrained().resolve()}"
+        spec = CollectionSpec(domain=domain, policy=policy_id, seed=seed, image_size=(48, 64), video=True,
+                              episode_length=self.p.episode_length, autograsp=True, repo_id=repo_id)
+        env = BinArmEnv(domain=domain, image_size=(48, 64), episode_length=self.p.episode_length)
+        try:
+            summary = collect(env, actor, spec, root, episodes, resume=True, progress=self.cfg.progress)
+        finally:
+            env.close()
+        return {"root": str(root), "repo_id": repo_id, "episodes": episodes, "seed": seed,
+                "grasp_fraction": summary.get("grasp_fraction")}
+
+    def _cem_overrides(self) -> dict:
+        p = self.p
+        return {"cem_samples": p.cem_samples, "cem_iterations": p.cem_iterations, "cem_elites": p.cem_elites,
+                "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16}
+
+    def train(self, output_dir: Path, args: list[str]) -> dict:
+        """One ``lerobot-train`` run (LeRobot's own training loop), resumed from its last checkpoint."""
+        last = output_dir / "checkpoints" / "last" / "pretrained_model"
+        if (last / "train_config.json").is_file():
+            cmd = [f"--config_path={last / 'train_config.json'}", "--resume=true"]
+        else:
+            if output_dir.exists():  # died before the first checkpoint: start over
+                shutil.rmtree(output_dir)
+            cmd = args + [f"--output_dir={output_dir}"]
+        run_lerobot_train(cmd)
+        if not (last / "model.safetensors").is_file():
+            raise RuntimeError(f"lerobot-train finished without a checkpoint at {last}")
+        return {"checkpoint": str(last)}
+
+    def pretrain_args(self) -> list[str]:
+        from ..data.lerobot_io import video_backend
+
+        p = self.p
+        repo_id, root = self.dataset("a_random")
+        return [
+            "--policy.type=advcurio", f"--policy.preset={p.model_preset}", f"--policy.device={self.cfg.device}",
+            "--policy.push_to_hub=false", f"--policy.scheduled_sampling_k={p.scheduled_sampling_k}",
+            *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items()],
+            f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
+            f"--steps={p.pretrain_steps}", f"--batch_size={p.pretrain_batch_size}",
+            f"--save_freq={p.pretrain_steps}", f"--log_freq={max(1, p.pretrain_steps // 10)}",
+            "--num_workers=0", "--wandb.enable=false", "--seed=1000",
+        ]
+
+    def finetune_args(self, seed: int, arm: str, n: int) -> list[str]:
+        from ..data.lerobot_io import video_backend
+
+        p = self.p
+        repo_id, root = self.dataset(f"b_{arm}", seed)
+        return [
+            f"--policy.path={self.pretrained()}", f"--policy.device={self.cfg.device}", "--policy.push_to_hub=false",
+            f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
+            f"--dataset.episodes=[{','.join(str(i) for i in range(n))}]",
+            f"--steps={p.finetune_steps}", f"--batch_size={p.finetune_batch_size}",
+            f"--save_freq={p.finetune_steps}", f"--log_freq={max(1, p.finetune_steps // 5)}",
+            "--num_workers=0", "--wandb.enable=false", f"--seed={seed}",
+        ]
+
+    def evaluate(self, checkpoint: Path, path: Path) -> dict:
+        from .prediction import evaluate_prediction, load_policy
+
+        repo_id, root = self.dataset("b_control")
+        policy, pre, _ = load_policy(checkpoint, device=self.cfg.device)
+        metrics = evaluate_prediction(policy, pre, repo_id, root, progress=self.cfg.progress)
+        _write_json(path, metrics)
+        return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"], "file": str(path)}
+
+    def control(self, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
+        from ..policy.runner import EnvPolicy
+        from ..sim.domains import get_domain
+        from ..sim.env import BinArmEnv
+        from .control import evaluate_control, make_push_tasks
+
+        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(self.p.control_steps, 1))
+        try:
+            tasks = make_push_tasks(env, self.p.control_tasks, seed=CONTROL_TASK_SEED + 1000 * seed)
+            actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain("B").task,
+                                              planning_objective="goal_distance", **self._cem_overrides())
+            result = evaluate_control(env, actor, tasks, self.p.control_steps, progress=self.cfg.progress, desc=desc)
+        finally:
+            env.close()
+        _write_json(path, result)
+        return {"success_rate": result["success_rate"], "mean_final_distance": result["mean_final_distance"],
+                "file": str(path)}
+
+    # -- the procedure ------------------------------------------------------------------------
+    def run(self) -> dict:
+        p = self.p
+        self._check_settings()
+        budgets = arm_budgets(p)
+        t_start = time.perf_counter()
+
+        if self.cfg.domain_a_root is None:
+            self.stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
+                       lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
+        self.stage("pretrain", lambda: self.train(self.out / "train" / "pretrain", self.pretrain_args()),
+                   lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
+        self.stage("collect_b_control",
+                   lambda: self.collect("b_control", "B", "random", p.control_episodes, seed=CONTROL_SEED),
+                   lambda r: f"domain B control set: {r['episodes']} random episodes (seeds from {CONTROL_SEED})")
+        self.stage("evaluate_pretrained",
+                   lambda: self.evaluate(self.pretrained(), self.out / "eval" / "pretrained_only.json"),
+                   lambda r: f"pretrained only: L2 {r['l2']:.5f}, copy-last-frame {r['copy_last_frame_l2']:.5f}")
+        for seed in p.seeds:
+            data_seed = B_SEED_BASE + 1000 * seed
+            for arm in ARMS:  # same episode seeds for both arms: the same initial scenes
+                self.stage(f"seed{seed}_collect_{arm}",
+                           lambda arm=arm, seed=seed: self.collect(f"b_{arm}", "B", arm, p.n_max, seed=data_seed,
+                                                                   data_seed=seed),
+                           lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
+            for n in p.sample_counts:
+                for arm in ARMS:
+                    tag = f"seed{seed}_{arm}_n{n}"
+                    self.stage(f"{tag}_finetune",
+                               lambda seed=seed, arm=arm, n=n: self.train(
+                                   self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n)),
+                               lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
+                    self.stage(f"{tag}_evaluate",
+                               lambda seed=seed, arm=arm, n=n: self.evaluate(
+                                   self.finetuned(seed, arm, n), self.out / f"seed_{seed}" / "eval" / f"{arm}_n{n}.json"),
+                               lambda r, arm=arm, n=n: f"{arm} N={n}: control-set L2 {r['l2']:.5f}")
+            n = max(p.sample_counts)
+            for arm in ARMS:
+                self.stage(f"seed{seed}_control_{arm}",
+                           lambda seed=seed, arm=arm: self.control(
+                               self.finetuned(seed, arm, n), seed,
+                               self.out / f"seed_{seed}" / "control" / f"{arm}_n{n}.json", desc=f"control {arm}"),
+                           lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
+                                              f"success {100 * r['success_rate']:.0f}%")
+        metrics = self.stage("report", lambda: self.report(budgets, time.perf_counter() - t_start),
+                             lambda r: f"report -> {r['report']}")
+        return metrics
+
+    # -- results ------------------------------------------------------------------------------
+    def report(self, budgets: dict, wall_s: float) -> dict:
+        from .report import write_report
+
+        return write_report(self, budgets, wall_s)
+
+
+# ----------------------------------------------------------------------------------------------
+# helpers
+
+
+def lerobot_train_command() -> list[str]:
+    """LeRobot's training entry point in this interpreter (``lerobot-train``)."""
+    exe = Path(sys.executable).with_name("lerobot-train")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "lerobot.scripts.lerobot_train"]
+
+
+def run_lerobot_train(args: list[str]) -> None:
+    env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    proc = subprocess.run(lerobot_train_command() + args, env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"lerobot-train failed (exit {proc.returncode}): {' '.join(args)}")
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    """Mean and standard error (0 for a single value)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) == 0:
+        return math.nan, math.nan
+    se = float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+    return float(v.mean()), se
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _write_json(path: Path, obj) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(obj), indent=2))
+    tmp.replace(path)
+
+
+__all__ = ["ARMS", "PRESETS", "Experiment", "ExperimentConfig", "ExperimentError", "ExperimentPreset",
+           "arm_budgets", "mean_se"]

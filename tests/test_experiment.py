@@ -1,0 +1,137 @@
+"""advcurio-experiment end to end on the tiny preset: outputs, metrics keys, resume, equal budgets."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from lerobot_advcurio.evaluation.experiment import PRESETS, ExperimentConfig, ExperimentError, arm_budgets
+
+pytestmark = pytest.mark.slow
+
+CMD = [sys.executable, "-m", "lerobot_advcurio.scripts.experiment", "--preset=tiny", "--progress=false"]
+
+
+def _finite(obj, where="metrics"):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _finite(v, f"{where}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _finite(v, f"{where}[{i}]")
+    elif isinstance(obj, float):
+        assert math.isfinite(obj), f"{where} is {obj}"
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    """Run the tiny experiment, kill it right after pretraining, rerun it to the end."""
+    out = tmp_path_factory.mktemp("exp") / "tiny"
+    marker = out / "stages" / "pretrain.json"
+    first = subprocess.Popen([*CMD, f"--output_dir={out}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, start_new_session=True)
+    deadline = time.time() + 400
+    while not marker.exists() and first.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    assert marker.exists(), f"pretraining did not finish: {first.communicate()[0][-3000:] if first.poll() is not None else ''}"
+    os.killpg(first.pid, signal.SIGKILL)
+    first.wait()
+    checkpoint = out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    stamp = checkpoint.stat().st_mtime_ns
+    second = subprocess.run([*CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    return out, second.stdout, stamp, checkpoint
+
+
+def test_killed_after_pretraining_resumes_without_redoing_it(experiment):
+    out, log, stamp, checkpoint = experiment
+    assert "[pretrain] done earlier" in log
+    assert "[collect_a] done earlier" in log
+    assert checkpoint.stat().st_mtime_ns == stamp  # the pretrained weights were not rewritten
+    assert "[report] report ->" in log
+
+
+def test_all_outputs_exist_and_metrics_have_every_key(experiment):
+    out = experiment[0]
+    for name in ("report.md", "metrics.json", "figures/coverage_heatmaps.png", "figures/gripper_force_hist.png",
+                 "figures/l2_improvement.png", "figures/predictions.png"):
+        path = out / name
+        assert path.is_file() and path.stat().st_size > 1000, name
+    for png in (out / "figures").glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    m = json.loads((out / "metrics.json").read_text())
+    p = PRESETS["tiny"]
+    assert m["preset"] == "tiny" and m["seeds"] == list(p.seeds) and m["sample_counts"] == list(p.sample_counts)
+    for arm in ("curious", "random"):
+        for n in p.sample_counts:
+            assert set(m["prediction"][arm][str(n)]) >= {"l2", "l2_se", "psnr", "ssim"}
+        assert set(m["exploration"][arm]) >= {"cells_visited", "grasp_fraction", "mean_nonzero_force"}
+        assert 0.0 <= m["control"][arm]["success_rate"] <= 1.0
+    for n in p.sample_counts:
+        assert set(m["improvement_pct"][str(n)]) >= {"mean", "se"}
+    assert set(m["prediction"]["pretrained_only"]) >= {"l2", "psnr", "ssim"}
+    assert set(m["prediction"]["copy_last_frame"]) >= {"l2", "psnr", "ssim"}
+    assert {"pretrain", "collect_b_control", "total_before_report"} <= set(m["timings_s"])
+    _finite(m)
+    # the improvement is computed from the two arms' L2, not written by hand
+    n = p.sample_counts[-1]
+    c, r = m["prediction"]["curious"][str(n)]["l2"], m["prediction"]["random"][str(n)]["l2"]
+    assert m["improvement_pct"][str(n)]["mean"] == pytest.approx(100 * (r - c) / r)
+    report = (out / "report.md").read_text()
+    assert m["command"] in report and "figures/coverage_heatmaps.png" in report
+
+
+def test_both_arms_get_identical_budgets(experiment):
+    out = experiment[0]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["budgets"]["curious"] == m["budgets"]["random"]
+    p = PRESETS["tiny"]
+    # the fine-tuning runs really used the same settings, apart from the dataset
+    seed, n = p.seeds[0], p.sample_counts[-1]
+    cfgs = {}
+    for arm in ("curious", "random"):
+        path = out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
+        cfgs[arm] = json.loads((path / "train_config.json").read_text())
+    for key in ("steps", "batch_size", "seed"):
+        assert cfgs["curious"][key] == cfgs["random"][key]
+    assert cfgs["curious"]["dataset"]["episodes"] == cfgs["random"]["dataset"]["episodes"] == list(range(n))
+    assert cfgs["curious"]["dataset"]["root"] != cfgs["random"]["dataset"]["root"]
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    sizes = {arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}",
+                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta.total_episodes
+             for arm in ("curious", "random")}
+    assert sizes["curious"] == sizes["random"] == p.n_max
+
+
+def test_budget_assertion_and_bad_input():
+    assert arm_budgets(PRESETS["small"])["curious"] == arm_budgets(PRESETS["small"])["random"]
+    with pytest.raises(ExperimentError, match="unknown preset"):
+        ExperimentConfig(preset="huge").resolve()
+    with pytest.raises(ExperimentError, match="sample_counts"):
+        ExperimentConfig(preset="tiny", sample_counts=[0, 2]).resolve()
+    with pytest.raises(ExperimentError, match="both"):
+        ExperimentConfig(preset="tiny", domain_a_repo_id="local/x").resolve()
+
+
+def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "exp"
+    proc = subprocess.run([*CMD[:-2], "--preset=huge", f"--output_dir={out}"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "unknown preset" in proc.stderr
+    assert not out.exists()
+    proc = subprocess.run([*CMD, f"--output_dir={out}", f"--domain_a_repo_id=local/a", f"--domain_a_root={tmp_path}"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "not a LeRobotDataset" in proc.stderr and not out.exists()
+
+
+def test_resume_with_other_settings_is_refused(experiment, tmp_path):
+    out = experiment[0]
+    proc = subprocess.run([*CMD, f"--output_dir={out}", "--finetune_steps=3"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "other settings" in proc.stderr
