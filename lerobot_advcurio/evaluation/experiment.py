@@ -79,8 +79,8 @@ PRESETS: dict[str, ExperimentPreset] = {
     # The README's main command: a full report on 2 CPU cores within the hour.
     "small": ExperimentPreset(
         model_preset="small", domain_a_episodes=200, pretrain_steps=1000, pretrain_batch_size=8,
-        scheduled_sampling_k=300.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=30,
-        finetune_steps=150, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
+        scheduled_sampling_k=150.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=20,
+        finetune_steps=100, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
         cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=True,
         control_tasks=5, control_steps=16,
     ),
