@@ -43,9 +43,9 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job (until the experiment lands): a random domain-A collection and its summary.
-    .venv/bin/advcurio-collect --config_path=datasets_cfg/domain_a_random.json --episodes=20 \
-      --root=outputs/datasets/advcurio_a_random --resume=true "$@"
+    # Main job: the domain-transfer experiment (small preset, < 1 h on 2 cores) and its report.
+    # Rerunning resumes: finished stages are skipped. Extra flags go to advcurio-experiment.
+    .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small "$@"
     ;;
   test)
     setup

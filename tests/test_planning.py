@@ -1,5 +1,6 @@
 """CEM planner (pure torch): convergence, bounds, chunking."""
 
+import pytest
 import torch
 
 from lerobot_advcurio.planning import CEMConfig, cem_plan
@@ -12,10 +13,11 @@ def quadratic(target):
     return objective
 
 
-def test_cem_converges_to_the_minimum_of_a_quadratic():
+@pytest.mark.parametrize("execute", ["best", "mean"])
+def test_cem_converges_to_the_minimum_of_a_quadratic(execute):
     torch.manual_seed(0)
     target = torch.tensor([[[0.3, -0.5]] * 4, [[-0.7, 0.1]] * 4])  # (B=2, H=4, A=2)
-    cfg = CEMConfig(samples=300, iterations=8, elites=20, init_std=0.5, min_std=0.01)
+    cfg = CEMConfig(samples=300, iterations=8, elites=20, init_std=0.5, min_std=0.01, execute=execute)
     plan, info = cem_plan(quadratic(target), batch_size=2, horizon=4, action_dim=2, config=cfg)
     assert torch.allclose(plan, target, atol=0.05)
     assert torch.all(info["plan_score"] < info["initial_mean_score"])
@@ -30,13 +32,33 @@ def test_bounds_are_never_exceeded_even_when_the_optimum_lies_outside():
         seen.append(candidates.clone())
         return ((candidates - target[index]) ** 2).sum(dim=(1, 2))
 
-    cfg = CEMConfig(samples=64, iterations=4, elites=8, init_std=2.0, repeat=2)
+    cfg = CEMConfig(samples=64, iterations=4, elites=8, init_std=2.0, repeat=2, execute="mean")
     plan, _ = cem_plan(objective, batch_size=1, horizon=6, action_dim=3, config=cfg, low=-0.5, high=0.25)
     everything = torch.cat(seen)
     assert everything.min() >= -0.5 and everything.max() <= 0.25
     assert plan.max() <= 0.25 and plan.min() > 0.15  # pushed from the centre (-0.125) to the bound
     # action_repeat: each block of 2 steps holds one action
     assert torch.equal(everything[:, 0::2], everything[:, 1::2])
+
+
+def test_execute_best_returns_the_best_candidate_of_the_last_iteration():
+    torch.manual_seed(0)
+    target = torch.full((2, 4, 2), 0.4)
+    seen = []
+
+    def objective(candidates, index):
+        scores = ((candidates - target[index]) ** 2).sum(dim=(1, 2))
+        seen.append((candidates.clone(), scores.clone()))
+        return scores
+
+    cfg = CEMConfig(samples=40, iterations=2, elites=5, init_std=1.0, execute="best")
+    plan, info = cem_plan(objective, batch_size=2, horizon=4, action_dim=2, config=cfg)
+    last, scores = seen[-1]  # the last iteration, both batch elements in one flat batch
+    for b in range(2):
+        i = scores[b * 40 : (b + 1) * 40].argmin()
+        assert torch.equal(plan[b], last[b * 40 + i])
+        assert info["plan_score"][b] == scores[b * 40 + i]
+    assert len(seen) == 2  # no extra pass to score the plan
 
 
 def test_chunked_scoring_gives_the_same_plan_as_one_batch():

@@ -65,19 +65,33 @@ class CollectionSpec:
             raise CollectionError(f"repo_id must look like 'user/name', got {self.repo_id!r}")
 
 
-def dataset_features(image_size: tuple[int, int], video: bool) -> dict:
+def dataset_features(
+    image_size: tuple[int, int], video: bool, state_dim: int = 5, action_dim: int = 5, interaction: bool = True
+) -> dict:
+    """The dataset schema: camera, state, action and (``interaction``) the gripper force / grasp flags.
+
+    5-D states and actions get the sim's names; other sizes (converted data) get numbered names.
+    """
     h, w = image_size
-    return {
+    features = {
         IMAGE_KEY: {
             "dtype": "video" if video else "image",
             "shape": (h, w, 3),
             "names": ["height", "width", "channels"],
         },
-        "observation.state": {"dtype": "float32", "shape": (5,), "names": STATE_NAMES},
-        "action": {"dtype": "float32", "shape": (5,), "names": ACTION_NAMES},
-        "gripper_force": {"dtype": "float32", "shape": (1,), "names": ["newton"]},
-        "grasped": {"dtype": "bool", "shape": (1,), "names": ["grasped"]},
+        "observation.state": {
+            "dtype": "float32", "shape": (state_dim,),
+            "names": STATE_NAMES if state_dim == len(STATE_NAMES) else [f"state_{i}" for i in range(state_dim)],
+        },
+        "action": {
+            "dtype": "float32", "shape": (action_dim,),
+            "names": ACTION_NAMES if action_dim == len(ACTION_NAMES) else [f"action_{i}" for i in range(action_dim)],
+        },
     }
+    if interaction:
+        features["gripper_force"] = {"dtype": "float32", "shape": (1,), "names": ["newton"]}
+        features["grasped"] = {"dtype": "bool", "shape": (1,), "names": ["grasped"]}
+    return features
 
 
 def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, np.ndarray]:

@@ -35,3 +35,21 @@ def quiet_writers() -> None:
     import datasets
 
     datasets.disable_progress_bars()
+
+
+class PushError(RuntimeError):
+    """Uploading a finished local dataset to the hub failed; the local dataset is complete."""
+
+
+def push_dataset(repo_id: str, root, retry_hint: str) -> None:
+    """``LeRobotDataset.push_to_hub`` with a one-line error (offline, no token, no permission, ...)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    try:
+        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub()
+    except Exception as e:
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise PushError(
+            f"push to the hub failed ({type(e).__name__}: {reason}); nothing was uploaded. The local "
+            f"dataset at {root} is complete: {retry_hint}"
+        ) from None

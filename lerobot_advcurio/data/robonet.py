@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import ACTION_NAMES, IMAGE_KEY, STATE_NAMES, is_dataset
+from .collect import IMAGE_KEY, dataset_features, is_dataset
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
@@ -353,28 +353,6 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
 # Writing the dataset
 
 
-def dataset_features(image_size: tuple[int, int], video: bool, sdim: int, adim: int) -> dict:
-    """Same keys (and, for 5-D state/action, names) as the sim datasets of :mod:`.collect`."""
-    h, w = image_size
-    return {
-        IMAGE_KEY: {
-            "dtype": "video" if video else "image",
-            "shape": (h, w, 3),
-            "names": ["height", "width", "channels"],
-        },
-        "observation.state": {
-            "dtype": "float32",
-            "shape": (sdim,),
-            "names": STATE_NAMES if sdim == len(STATE_NAMES) else [f"state_{i}" for i in range(sdim)],
-        },
-        "action": {
-            "dtype": "float32",
-            "shape": (adim,),
-            "names": ACTION_NAMES if adim == len(ACTION_NAMES) else [f"action_{i}" for i in range(adim)],
-        },
-    }
-
-
 def find_files(src: str | Path) -> list[Path]:
     """``src`` itself when it is a file, else the ``*.hdf5`` files directly in the folder, sorted."""
     src = Path(src)
@@ -476,7 +454,8 @@ def convert(
                 ds = LeRobotDataset.create(
                     repo_id,
                     fps=spec.fps,
-                    features=dataset_features(spec.image_size, spec.video, spec.target_sdim, spec.target_adim),
+                    features=dataset_features(spec.image_size, spec.video, spec.target_sdim, spec.target_adim,
+                                             interaction=False),
                     root=building,
                     robot_type=traj.robot,
                     use_videos=spec.video,

@@ -36,6 +36,8 @@ ARMS = ("curious", "random")
 B_SEED_BASE = 100_000  # domain-B collection seeds: B_SEED_BASE + 1000 * seed + episode
 CONTROL_SEED = 900_000  # the control set: disjoint from every collection seed
 CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes
+CEM_INIT_STD = 1.0
+CEM_EXECUTE = "best"
 
 
 class ExperimentError(ValueError):
@@ -270,8 +272,12 @@ class Experiment:
 
     def _cem_overrides(self) -> dict:
         p = self.p
+        # The planner's sampling settings are the policy defaults (visual_foresight's: start from the
+        # random-collection spread, execute the best candidate), set here so a checkpoint trained with
+        # other values plans the same way.
         return {"cem_samples": p.cem_samples, "cem_iterations": p.cem_iterations, "cem_elites": p.cem_elites,
-                "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16}
+                "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16,
+                "cem_init_std": CEM_INIT_STD, "cem_execute": CEM_EXECUTE}
 
     def train(self, output_dir: Path, args: list[str]) -> dict:
         """One ``lerobot-train`` run (LeRobot's own training loop), resumed from its last checkpoint."""

@@ -253,3 +253,53 @@ def render_markdown(m: dict, p, wall_s: float) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+# The paper's qualitative claims, in our words (its Figs. 6-8 and the control experiment).
+PAPER_CLAIMS = {
+    "coverage": "curious data cover more of the workspace than random data (Fig. 6)",
+    "grasping": "curious data touch and grasp objects more often: more non-zero gripper forces (Fig. 7)",
+    "l2": "fine-tuning on curious data gives lower prediction error than on the same amount of random data (Fig. 8)",
+    "control": "the model fine-tuned on curious data controls better (higher success)",
+}
+
+
+def _verdict(better: bool, tie: bool = False) -> str:
+    return "tie" if tie else ("yes" if better else "**no**")
+
+
+def readme_results(m: dict) -> str:
+    """The README's results block for one experiment's metrics.json (nothing typed by hand)."""
+    pred, imp, expl, ctrl = m["prediction"], m["improvement_pct"], m["exploration"], m["control"]
+    c_e, r_e = expl["curious"], expl["random"]
+    lines = [
+        f"From `{m['command']}` (seeds {m['seeds']}; ± standard error "
+        f"{'across seeds' if len(m['seeds']) > 1 else 'over control windows'}; total "
+        f"{m['timings_s'].get('total_before_report', float('nan')) / 60:.0f} min).",
+        "",
+        "| paper's claim | this run (sim, curious vs random) | reproduced |",
+        "|---|---|---|",
+        f"| {PAPER_CLAIMS['coverage']} | {c_e['cells_visited']:.1f} vs {r_e['cells_visited']:.1f} of "
+        f"{c_e['cells_total']} cells per seed | {_verdict(c_e['cells_visited'] > r_e['cells_visited'], c_e['cells_visited'] == r_e['cells_visited'])} |",
+        f"| {PAPER_CLAIMS['grasping']} | grasp in {100 * c_e['grasp_fraction']:.1f}% vs {100 * r_e['grasp_fraction']:.1f}% "
+        f"of frames; contact in {100 * c_e['contact_fraction']:.1f}% vs {100 * r_e['contact_fraction']:.1f}% | "
+        f"{_verdict(c_e['contact_fraction'] > r_e['contact_fraction'], c_e['contact_fraction'] == r_e['contact_fraction'])} |",
+    ]
+    for n in m["sample_counts"]:
+        i = imp[str(n)]
+        lines.append(
+            f"| {PAPER_CLAIMS['l2'] if n == m['sample_counts'][0] else '(same, N = ' + str(n) + ')'} | N = {n}: L2 "
+            f"{pred['curious'][str(n)]['l2']:.5f} vs {pred['random'][str(n)]['l2']:.5f}, improvement "
+            f"{i['mean']:+.1f} ± {i['se']:.1f}% | {_verdict(i['mean'] - i['se'] > 0) if i['mean'] > 0 else '**no**'} |"
+        )
+    c_c, r_c = ctrl["curious"], ctrl["random"]
+    lines += [
+        f"| {PAPER_CLAIMS['control']} | push-to-goal success {100 * c_c['success_rate']:.0f}% vs {100 * r_c['success_rate']:.0f}% "
+        f"(final distance {c_c['mean_final_distance']:.3f} vs {r_c['mean_final_distance']:.3f} m) | "
+        f"{_verdict(c_c['success_rate'] > r_c['success_rate'], c_c['success_rate'] == r_c['success_rate'])} |",
+        "",
+        f"Reference points on the control set: pretrained on domain A only, L2 {pred['pretrained_only']['l2']:.5f}; "
+        f"copy-last-frame {pred['copy_last_frame']['l2']:.5f}. (`yes` for L2 needs the improvement to exceed one "
+        "standard error.)",
+    ]
+    return "\n".join(lines)

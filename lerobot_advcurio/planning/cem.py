@@ -5,6 +5,9 @@ The objective is minimised. Every candidate of every batch element is scored in 
 Actions are sampled in blocks held for ``repeat`` steps (visual_foresight: 5 actions x repeat 3).
 ``noise_correlation`` > 0 draws temporally correlated noise (AR(1) over the blocks, unit marginal
 variance), visual_foresight's option for smoother, more exploratory sequences.
+``execute="best"`` returns the best-scoring candidate of the last iteration (what
+visual_foresight executes); ``"mean"`` returns the last refitted mean of the elites, which is
+smoother but shrinks the actions towards the initial mean when few iterations are run.
 """
 
 from __future__ import annotations
@@ -29,8 +32,11 @@ class CEMConfig:
     repeat: int = 1
     chunk_size: int = 256
     noise_correlation: float = 0.0
+    execute: str = "best"
 
     def __post_init__(self):
+        if self.execute not in ("best", "mean"):
+            raise ValueError(f"execute must be 'best' or 'mean', got {self.execute!r}")
         if not 0.0 <= self.noise_correlation < 1.0:
             raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
         if not 1 <= self.elites <= self.samples:
@@ -97,9 +103,14 @@ def cem_plan(
         best = torch.minimum(best, scores.min(dim=1).values)
         elite_idx = scores.topk(config.elites, dim=1, largest=False).indices
         elites = torch.gather(samples, 1, elite_idx[:, :, None, None].expand(-1, -1, blocks, action_dim))
+        if it == config.iterations - 1 and config.execute == "best":
+            plan = expand(elites[:, 0])
+            info["plan_score"] = torch.gather(scores, 1, elite_idx[:, :1]).squeeze(1)
+            break
         mean = elites.mean(dim=1)
         std = elites.std(dim=1, unbiased=False).clamp_min(config.min_std) if config.elites > 1 else std
-    plan = expand(mean)
-    info["plan_score"] = score_chunked(objective, plan, torch.arange(batch_size, device=device), config.chunk_size)
+    else:
+        plan = expand(mean)
+        info["plan_score"] = score_chunked(objective, plan, torch.arange(batch_size, device=device), config.chunk_size)
     info["best_score"] = torch.minimum(best, info["plan_score"])
     return plan, info

@@ -55,8 +55,12 @@ class AdvCurioConfig(PreTrainedConfig):
         cem_samples: candidate action sequences per CEM iteration (visual_foresight: 200).
         cem_iterations: CEM refits (visual_foresight: 3).
         cem_elites: candidates kept to refit mean and std (visual_foresight: 10).
-        cem_init_std: initial std of the sampling distribution, in normalised action units ([-1, 1]).
+        cem_init_std: initial std of the sampling distribution, in normalised action units ([-1, 1]);
+            1.0 is about the random collection policy's spread (visual_foresight starts CEM from the
+            random-collection distribution), so curiosity chooses among random-like candidates.
         cem_min_std: floor of the std after each refit.
+        cem_execute: ``best`` executes the best-scoring candidate of the last iteration
+            (visual_foresight); ``mean`` the last refitted mean of the elites.
         cem_noise_correlation: AR(1) correlation of the sampling noise across action blocks
             (0 = independent; visual_foresight's correlated noise for smoother sequences).
         action_repeat: each sampled action is held this many steps (H must be a multiple).
@@ -107,8 +111,9 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_samples: int = 200
     cem_iterations: int = 3
     cem_elites: int = 10
-    cem_init_std: float = 0.5
+    cem_init_std: float = 1.0
     cem_min_std: float = 0.05
+    cem_execute: str = "best"
     cem_noise_correlation: float = 0.0
     action_repeat: int = 2
     replan_interval: int = 2
@@ -151,6 +156,7 @@ class AdvCurioConfig(PreTrainedConfig):
             samples=self.cem_samples, iterations=self.cem_iterations, elites=self.cem_elites,
             init_std=self.cem_init_std, min_std=self.cem_min_std, repeat=self.action_repeat,
             chunk_size=self.cem_chunk_size, noise_correlation=self.cem_noise_correlation,
+            execute=self.cem_execute,
         )
 
     # ------------------------------------------------------------------ features

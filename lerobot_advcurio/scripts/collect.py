@@ -16,6 +16,8 @@ from pathlib import Path
 
 import draccus
 
+from ..data.lerobot_io import PushError
+
 POLICIES = ("random", "curious")
 
 
@@ -67,8 +69,6 @@ class CollectConfig:
         return repo_id, root
 
 
-class PushError(RuntimeError):
-    pass
 
 
 def policy_id(cfg: CollectConfig) -> str:
@@ -151,18 +151,9 @@ def run(cfg: CollectConfig) -> dict:
 
 
 def push(repo_id: str, root: Path) -> None:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from ..data.lerobot_io import push_dataset
 
-    from ..data.lerobot_io import video_backend
-
-    try:
-        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub()
-    except Exception as e:  # offline, no token, no permission, ...
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise PushError(
-            f"push to the hub failed ({type(e).__name__}: {reason}); nothing was uploaded. The local "
-            f"dataset at {root} is complete: push it later with --resume=true --push_to_hub=true"
-        ) from None
+    push_dataset(repo_id, root, retry_hint="push it later with --resume=true --push_to_hub=true")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import draccus
 
+from ..data.lerobot_io import PushError
+
 PROG = "advcurio-convert-robonet"
 
 
@@ -76,8 +78,6 @@ class ConvertRoboNetConfig:
         return repo_id, root
 
 
-class PushError(RuntimeError):
-    pass
 
 
 def run(cfg: ConvertRoboNetConfig) -> dict:
@@ -104,18 +104,9 @@ def run(cfg: ConvertRoboNetConfig) -> dict:
 
 
 def push(repo_id: str, root: Path) -> None:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from ..data.lerobot_io import push_dataset
 
-    from ..data.lerobot_io import video_backend
-
-    try:
-        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub()
-    except Exception as e:  # offline, no token, no permission, ...
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise PushError(
-            f"push to the hub failed ({type(e).__name__}: {reason}); nothing was uploaded. The local dataset at "
-            f"{root} is complete: push it later with LeRobotDataset({repo_id!r}, root={str(root)!r}).push_to_hub()"
-        ) from None
+    push_dataset(repo_id, root, retry_hint=f"push it later with LeRobotDataset({repo_id!r}, root={str(root)!r}).push_to_hub()")
 
 
 def _stderr(line: str) -> None:

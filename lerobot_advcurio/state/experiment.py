@@ -1,0 +1,195 @@
+"""The state-based sweep: methods x ensemble sizes x seeds on HalfCheetah (running, flipping) and
+the ant U maze (coverage), with a report.
+
+Every run writes ``runs/<env>/<method>_k<K>_s<seed>.json`` when it completes; a rerun with the same
+``output_dir`` skips finished runs (and refuses other settings), so a killed sweep resumes. The
+last stage aggregates the runs into ``metrics.json``, ``report.md`` and ``figures/``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .envs import ENVS
+from .explore import ExploreSettings, explore
+from .utilities import METHODS
+
+
+class StateExperimentError(ValueError):
+    """Bad sweep input; the message says what to fix."""
+
+
+@dataclass(frozen=True)
+class StatePreset:
+    """The size of one sweep: what is crossed, and the ``ExploreSettings`` every run shares."""
+
+    envs: tuple[str, ...]
+    methods: tuple[str, ...]
+    ensemble_sizes: tuple[int, ...]
+    seeds: tuple[int, ...]
+    steps: tuple[tuple[str, int], ...]  # per env
+    explore: tuple[tuple[str, object], ...] = ()  # ExploreSettings overrides
+
+    def settings(self, env: str, method: str, k: int, seed: int) -> ExploreSettings:
+        return ExploreSettings(env=env, method=method, ensemble_size=k, seed=seed, steps=dict(self.steps)[env],
+                               **dict(self.explore))
+
+
+_TINY_NETS = (("hidden", 16), ("layers", 2), ("disc_hidden", 16), ("sac_hidden", 16), ("model_batch", 32),
+              ("sac_batch", 32), ("n_actors", 8), ("horizon", 5), ("plan_rounds", 1), ("sac_updates", 5),
+              ("model_iters", 5), ("task_plan_rounds", 2), ("eval_steps", 20), ("warmup_steps", 40),
+              ("train_every", 40), ("episode_length", 200), ("coverage_every", 20))
+
+_SMALL = (("hidden", 128), ("layers", 3), ("disc_hidden", 128), ("sac_hidden", 64), ("model_batch", 128),
+          ("sac_batch", 128), ("n_actors", 32), ("horizon", 15), ("plan_rounds", 2), ("sac_updates", 25),
+          ("model_iters", 40), ("task_plan_rounds", 20), ("eval_steps", 100), ("warmup_steps", 100),
+          ("train_every", 100), ("episode_length", 1000), ("coverage_every", 50))
+
+PRESETS: dict[str, StatePreset] = {
+    # A test runs this end to end (every method, both envs); the numbers mean nothing.
+    "tiny": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2), seeds=(0,),
+                        steps=(("half_cheetah", 80), ("ant_maze", 80)), explore=_TINY_NETS),
+    # The README's sweep on 2 CPU cores (hours): small nets and budgets, both ends of the K range.
+    "small": StatePreset(envs=ENVS, methods=("adversarial", "max", "tvax", "perx", "random"),
+                         ensemble_sizes=(1, 4, 16, 32), seeds=(0, 1, 2),
+                         steps=(("half_cheetah", 1000), ("ant_maze", 1000)), explore=_SMALL),
+    # MAX's scale (ensemble up to 32 of 4 x 512 swish MLPs, 20k HalfCheetah steps, 128 actors x 50
+    # steps of imagination, warm-up 256, refit every 25 steps): for a GPU cluster.
+    "paper": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2, 4, 8, 16, 32), seeds=(0, 1, 2, 3, 4),
+                         steps=(("half_cheetah", 20000), ("ant_maze", 12000))),
+}
+
+
+@dataclass
+class StateExperimentConfig:
+    """``advcurio-state-experiment`` settings.
+
+    Args:
+        preset: ``tiny`` (a test: minutes), ``small`` (2 CPU cores, hours; the README's numbers) or
+            ``paper`` (MAX's scale).
+        output_dir: everything goes here; rerunning with the same folder resumes.
+        envs / methods / ensemble_sizes / seeds: override what the preset crosses.
+        steps: override the preset's real-env steps (every env).
+        progress: tqdm progress bar per run.
+    """
+
+    preset: str = "small"
+    output_dir: str = "outputs/state_experiment"
+    envs: list[str] | None = None
+    methods: list[str] | None = None
+    ensemble_sizes: list[int] | None = None
+    seeds: list[int] | None = None
+    steps: int | None = None
+    progress: bool = False
+
+    def resolve(self) -> StatePreset:
+        if self.preset not in PRESETS:
+            raise StateExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(PRESETS)}")
+        p = PRESETS[self.preset]
+        over: dict = {}
+        if self.envs is not None:
+            over["envs"] = tuple(self.envs)
+        if self.methods is not None:
+            over["methods"] = tuple(self.methods)
+        if self.ensemble_sizes is not None:
+            over["ensemble_sizes"] = tuple(sorted({int(k) for k in self.ensemble_sizes}))
+        if self.seeds is not None:
+            over["seeds"] = tuple(int(s) for s in self.seeds)
+        if self.steps is not None:
+            over["steps"] = tuple((e, int(self.steps)) for e in ENVS)
+        p = dataclasses.replace(p, **over)
+        bad = [e for e in p.envs if e not in ENVS]
+        if bad or not p.envs:
+            raise StateExperimentError(f"--envs must be from {', '.join(ENVS)}, got {list(p.envs)}")
+        bad = [m for m in p.methods if m not in METHODS]
+        if bad or not p.methods:
+            raise StateExperimentError(f"--methods must be from {', '.join(METHODS)}, got {list(p.methods)}")
+        if not p.ensemble_sizes or min(p.ensemble_sizes) < 1:
+            raise StateExperimentError(f"--ensemble_sizes must be positive, got {list(p.ensemble_sizes)}")
+        if not p.seeds or len(set(p.seeds)) != len(p.seeds) or min(p.seeds) < 0:
+            raise StateExperimentError(f"--seeds must be distinct non-negative integers, got {list(p.seeds)}")
+        for env in p.envs:  # fail before the first run, not in the middle of the sweep
+            try:
+                p.settings(env, p.methods[0], p.ensemble_sizes[0], p.seeds[0]).validate()
+            except ValueError as e:
+                raise StateExperimentError(str(e)) from None
+        return p
+
+
+def run_path(out: Path, env: str, method: str, k: int, seed: int) -> Path:
+    return out / "runs" / env / f"{method}_k{k}_s{seed}.json"
+
+
+def run_sweep(cfg: StateExperimentConfig) -> dict:
+    """All runs (skipping finished ones), then the report. Returns ``{"report", "metrics", ...}``."""
+    p = cfg.resolve()
+    out = Path(cfg.output_dir)
+    settings = {"preset": cfg.preset, **_jsonable(dataclasses.asdict(p))}
+    spath = out / "settings.json"
+    if spath.exists():
+        old = json.loads(spath.read_text())
+        if old != settings:
+            diff = {k: (old.get(k), v) for k, v in settings.items() if old.get(k) != v}
+            raise StateExperimentError(f"{out} holds a sweep with other settings (theirs, yours): {diff}; "
+                                       "use another --output_dir")
+    else:
+        _write_json(spath, settings)
+    t0 = time.perf_counter()
+    total = len(p.envs) * len(p.methods) * len(p.ensemble_sizes) * len(p.seeds)
+    done = 0
+    for env in p.envs:
+        for k in p.ensemble_sizes:
+            for seed in p.seeds:
+                for method in p.methods:
+                    done += 1
+                    path = run_path(out, env, method, k, seed)
+                    if path.exists():
+                        print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: done earlier, skipped", flush=True)
+                        continue
+                    result = explore(p.settings(env, method, k, seed), progress=cfg.progress)
+                    _write_json(path, result)
+                    print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: {_summary(result)} "
+                          f"({result['timing']['total']:.0f} s)", flush=True)
+    from .report import write_report
+
+    return write_report(out, p, cfg.preset, sweep_seconds=time.perf_counter() - t0)
+
+
+def _summary(r: dict) -> str:
+    if "coverage" in r:
+        return f"coverage {r['coverage']}/7"
+    return ", ".join(f"{name} {v['return']:.1f}" for name, v in r["tasks"].items())
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    v = np.asarray(values, dtype=float)
+    if len(v) == 0:
+        return math.nan, math.nan
+    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _write_json(path: Path, obj) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(obj), indent=2))
+    tmp.replace(path)
+
+
+__all__ = ["PRESETS", "StateExperimentConfig", "StateExperimentError", "StatePreset", "mean_se", "run_path",
+           "run_sweep"]

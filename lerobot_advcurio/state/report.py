@@ -1,0 +1,190 @@
+"""Aggregate a state sweep: ``metrics.json``, ``report.md`` and the two figures.
+
+- ``figures/half_cheetah_tasks.png`` (the seed paper's Fig. 4 style): exploitation return on
+  running and flipping against ensemble size K, one line per method (mean +- standard error).
+- ``figures/ant_coverage_vs_ensemble.png`` (Fig. 5 style): U-maze cells covered against K.
+- compute: wall-clock and FLOPs per method and K (the compute-constraint claim).
+- the paper's claim, checked as stated: adversarial ahead of MAX at small K, MAX ahead at K >= 16.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from .experiment import StatePreset, _write_json, mean_se, run_path
+
+SMALL_K = 4  # "small K": K <= 4
+LARGE_K = 16  # the paper: MAX ahead at K >= 16
+
+
+def collect_runs(out: Path, p: StatePreset) -> dict:
+    runs: dict = {}
+    for env in p.envs:
+        for method in p.methods:
+            for k in p.ensemble_sizes:
+                for seed in p.seeds:
+                    path = run_path(out, env, method, k, seed)
+                    if path.exists():
+                        runs[(env, method, k, seed)] = json.loads(path.read_text())
+    return runs
+
+
+def _stat(values: list[float]) -> dict:
+    m, se = mean_se(values)
+    return {"mean": m, "se": se, "n": len(values), "values": values}
+
+
+def aggregate(runs: dict, p: StatePreset) -> dict:
+    scores: dict = {}  # env -> metric -> method -> K -> stat
+    compute: dict = {}  # env -> method -> K -> compute stats
+    for env in p.envs:
+        metrics = ["coverage"] if env == "ant_maze" else ["running", "flipping"]
+        for metric in metrics:
+            table = scores.setdefault(env, {}).setdefault(metric, {})
+            for method in p.methods:
+                for k in p.ensemble_sizes:
+                    vals = []
+                    for seed in p.seeds:
+                        r = runs.get((env, method, k, seed))
+                        if r is not None:
+                            vals.append(float(r["coverage"]) if metric == "coverage" else r["tasks"][metric]["return"])
+                    table.setdefault(method, {})[str(k)] = _stat(vals)
+        for method in p.methods:
+            for k in p.ensemble_sizes:
+                rs = [runs[(env, method, k, s)] for s in p.seeds if (env, method, k, s) in runs]
+                if not rs:
+                    continue
+                avg = lambda f: sum(f(r) for r in rs) / len(rs)  # noqa: E731
+                compute.setdefault(env, {}).setdefault(method, {})[str(k)] = {
+                    "wall_s": avg(lambda r: r["timing"]["explore_total"]),
+                    "planning_s": avg(lambda r: r["timing"]["planning"]),
+                    "model_fit_s": avg(lambda r: r["timing"]["model_fit"]),
+                    "utility_flops_per_transition": avg(lambda r: r["flops"]["utility_per_transition"]),
+                    "utility_flops_total": avg(lambda r: r["flops"]["utility_total"]),
+                    "model_fit_flops_total": avg(lambda r: r["flops"]["model_fit_total"]),
+                }
+    return {"scores": scores, "compute": compute, "claim": check_claim(scores, p)}
+
+
+def check_claim(scores: dict, p: StatePreset) -> dict:
+    """Per env metric: adversarial minus MAX at small K and at large K (positive = adversarial ahead)."""
+    out: dict = {}
+    if "adversarial" not in p.methods or "max" not in p.methods:
+        return out
+    for env, metrics in scores.items():
+        for metric, table in metrics.items():
+            row = {}
+            for k in p.ensemble_sizes:
+                a, m = table["adversarial"][str(k)], table["max"][str(k)]
+                if a["n"] and m["n"]:
+                    row[str(k)] = {"adversarial_minus_max": a["mean"] - m["mean"],
+                                   "se": math.sqrt(a["se"] ** 2 + m["se"] ** 2)}
+            small = [v["adversarial_minus_max"] for k, v in row.items() if int(k) <= SMALL_K]
+            large = [v["adversarial_minus_max"] for k, v in row.items() if int(k) >= LARGE_K]
+            out[f"{env}/{metric}"] = {
+                "by_k": row,
+                "adversarial_ahead_at_small_k": bool(small) and sum(small) / len(small) > 0,
+                "max_ahead_at_large_k": bool(large) and sum(large) / len(large) < 0,
+                "small_k_tested": bool(small), "large_k_tested": bool(large),
+            }
+    return out
+
+
+def plot(agg: dict, p: StatePreset, figures: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figures.mkdir(parents=True, exist_ok=True)
+    made = []
+    panels = {"half_cheetah_tasks.png": ("half_cheetah", ["running", "flipping"], "return (real env)"),
+              "ant_coverage_vs_ensemble.png": ("ant_maze", ["coverage"], "U-maze cells visited (of 7)")}
+    for name, (env, metrics, ylabel) in panels.items():
+        if env not in agg["scores"]:
+            continue
+        fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
+        for ax, metric in zip(axes[0], metrics):
+            for method, row in agg["scores"][env][metric].items():
+                ks = [k for k in p.ensemble_sizes if row[str(k)]["n"]]
+                ax.errorbar(ks, [row[str(k)]["mean"] for k in ks], yerr=[row[str(k)]["se"] for k in ks],
+                            marker="o", capsize=3, label=method, lw=2.5 if method == "adversarial" else 1.2)
+            ax.set_xscale("log", base=2)
+            ax.set_xticks(list(p.ensemble_sizes), [str(k) for k in p.ensemble_sizes])
+            ax.set_xlabel("ensemble size K")
+            ax.set_ylabel(ylabel)
+            ax.set_title(f"{env} {metric}" if env == "half_cheetah" else "Ant U maze coverage")
+            ax.grid(alpha=0.3)
+        axes[0][-1].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(figures / name, dpi=120)
+        plt.close(fig)
+        made.append(str(figures / name))
+    return made
+
+
+def _fmt(s: dict, digits: int = 1) -> str:
+    if not s["n"]:
+        return "-"
+    return f"{s['mean']:.{digits}f} ± {s['se']:.{digits}f}" if s["n"] > 1 else f"{s['mean']:.{digits}f}"
+
+
+def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -> dict:
+    runs = collect_runs(out, p)
+    agg = aggregate(runs, p)
+    figures = plot(agg, p, out / "figures")
+    metrics = {"preset": preset, "runs": len(runs), "seeds": list(p.seeds), "ensemble_sizes": list(p.ensemble_sizes),
+               "methods": list(p.methods), "envs": list(p.envs), "sweep_seconds": sweep_seconds, **agg,
+               "figures": figures}
+    _write_json(out / "metrics.json", metrics)
+
+    ks = list(p.ensemble_sizes)
+    lines = [f"# State-based sweep: adversarial curiosity vs MAX (preset `{preset}`)", "",
+             f"{len(runs)} runs: envs {', '.join(p.envs)}; methods {', '.join(p.methods)}; K in {ks}; "
+             f"seeds {list(p.seeds)}; steps {dict(p.steps)}. Mean ± standard error over seeds.", ""]
+    for env, table_set in agg["scores"].items():
+        for metric, table in table_set.items():
+            what = "cells of the 7-cell U maze visited during exploration" if metric == "coverage" else \
+                f"return of a policy planned in the explored model, {metric} task, real env"
+            lines += [f"## {env} — {metric}", "", f"({what})", "",
+                      "| method | " + " | ".join(f"K={k}" for k in ks) + " |",
+                      "|---|" + "---|" * len(ks)]
+            for method, row in table.items():
+                lines.append(f"| {method} | " + " | ".join(_fmt(row[str(k)]) for k in ks) + " |")
+            lines.append("")
+    lines += ["## The paper's claim", "",
+              f"Claim: adversarial curiosity ahead of MAX at small K (here K <= {SMALL_K}), MAX ahead at "
+              f"K >= {LARGE_K}. Difference = adversarial − MAX (mean ± combined SE).", "",
+              "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
+              "|---|" + "---|" * (len(ks) + 2)]
+    for key, c in agg["claim"].items():
+        cells = [f"{c['by_k'][str(k)]['adversarial_minus_max']:+.2f} ± {c['by_k'][str(k)]['se']:.2f}"
+                 if str(k) in c["by_k"] else "-" for k in ks]
+        yes = lambda ok, tested: ("yes" if ok else "no") if tested else "not tested"  # noqa: E731
+        lines.append(f"| {key} | " + " | ".join(cells) +
+                     f" | {yes(c['adversarial_ahead_at_small_k'], c['small_k_tested'])}"
+                     f" | {yes(c['max_ahead_at_large_k'], c['large_k_tested'])} |")
+    lines += ["", "## Compute per method and K", "",
+              "Wall-clock of the exploration phase (s, mean over seeds, this machine) and FLOPs "
+              "(torch.utils.flop_counter): one utility evaluation per imagined/replayed transition, "
+              "and the run's totals for utility evaluation and model fitting.", ""]
+    for env, table in agg["compute"].items():
+        lines += [f"### {env}", "", "| method | K | explore wall s | planning s | model fit s | "
+                  "utility FLOPs / transition | utility GFLOPs total | model-fit GFLOPs total |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for method, row in table.items():
+            for k, c in row.items():
+                lines.append(f"| {method} | {k} | {c['wall_s']:.1f} | {c['planning_s']:.1f} | {c['model_fit_s']:.1f} | "
+                             f"{c['utility_flops_per_transition']:.3g} | {c['utility_flops_total'] / 1e9:.3g} | "
+                             f"{c['model_fit_flops_total'] / 1e9:.3g} |")
+        lines.append("")
+    lines += ["## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
+    lines += ["", f"Sweep wall time (this invocation): {sweep_seconds:.0f} s."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json"), "figures": figures,
+            "runs": len(runs)}
+
+
+__all__ = ["aggregate", "check_claim", "collect_runs", "plot", "write_report"]

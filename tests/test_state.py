@@ -1,0 +1,354 @@
+"""The state-based pipeline (MAX comparison): utilities, models, envs, exploration loop, sweep CLI.
+
+Several tests pin the paper code's defects as absent: the utility scores with the discriminator
+that is being trained; input widths come from the env; D's logits reach a with-logits loss once,
+with no sigmoid; real and predicted next states reach D identically scaled; threshold metrics are
+fractions in [0, 1].
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from lerobot_advcurio.state import models as models_mod
+from lerobot_advcurio.state.envs import U_MAZE_CELLS, AntMazeEnv, make_env, maze_cell, u_maze_xml
+from lerobot_advcurio.state.explore import Explorer, ExploreSettings
+from lerobot_advcurio.state.models import DynamicsEnsemble, WorldModel, discriminator_metrics
+from lerobot_advcurio.state.sac import SAC
+from lerobot_advcurio.state.utilities import (adversarial_utility, imagined_reward, jensen_renyi_divergence,
+                                              prediction_error, reactive_reward, trajectory_variance)
+
+TINY = dict(steps=60, warmup_steps=20, train_every=20, model_iters=5, model_batch=16, hidden=16, layers=2,
+            disc_hidden=16, n_actors=4, horizon=4, plan_rounds=1, sac_updates=3, sac_batch=16, sac_hidden=16,
+            task_plan_rounds=1, eval_steps=5, episode_length=100, coverage_every=10)
+
+
+# -- utilities -----------------------------------------------------------------------------------
+
+
+def _numerical_jrd_1d(mu: np.ndarray, var: np.ndarray) -> float:
+    """-log of the integral of p^2 on a fine grid, for the mixture and for each member."""
+    x = np.linspace(-30, 30, 600_001)
+    dx = x[1] - x[0]
+    pdf = np.exp(-0.5 * (x[None] - mu[:, None]) ** 2 / var[:, None]) / np.sqrt(2 * np.pi * var[:, None])
+    h_mix = -np.log((pdf.mean(0) ** 2).sum() * dx)
+    h_members = -np.log((pdf ** 2).sum(1) * dx)
+    return float(h_mix - h_members.mean())
+
+
+def test_jrd_matches_numerical_integration_1d():
+    mu = np.array([0.0, 1.5, -2.0])
+    var = np.array([0.5, 1.0, 2.0])
+    got = jensen_renyi_divergence(torch.tensor(mu).view(3, 1, 1), torch.tensor(var).view(3, 1, 1))
+    assert got.shape == (1,)
+    assert float(got[0]) == pytest.approx(_numerical_jrd_1d(mu, var), abs=1e-6)
+
+
+def test_jrd_matches_monte_carlo_2d():
+    torch.manual_seed(0)
+    mu = torch.tensor([[0.0, 0.0], [1.0, -0.5], [0.3, 2.0], [-1.0, 0.5]], dtype=torch.float64)
+    var = torch.tensor([[0.3, 0.6], [1.0, 0.4], [0.5, 0.5], [0.8, 1.2]], dtype=torch.float64)
+    k = len(mu)
+    comps = torch.distributions.Independent(torch.distributions.Normal(mu, var.sqrt()), 1)
+    n = 400_000
+    idx = torch.randint(0, k, (n,))
+    x = comps.sample((n,))[torch.arange(n), idx]  # x ~ mixture
+    p_mix = comps.log_prob(x[:, None, :]).exp().mean(1)
+    h_mix = -math.log(float(p_mix.mean()))  # integral p^2 = E_p[p]
+    h_members = [0.5 * 2 * math.log(4 * math.pi) + 0.5 * float(var[i].log().sum()) for i in range(k)]
+    expected = h_mix - sum(h_members) / k
+    got = float(jensen_renyi_divergence(mu.view(k, 1, 2), var.view(k, 1, 2))[0])
+    assert got == pytest.approx(expected, abs=0.01)
+
+
+def test_jrd_zero_for_identical_members_and_positive_otherwise():
+    mu = torch.randn(1, 5, 3).expand(8, 5, 3)
+    var = (torch.rand(1, 5, 3) + 0.1).expand(8, 5, 3)
+    assert torch.allclose(jensen_renyi_divergence(mu, var), torch.zeros(5), atol=1e-5)
+    assert torch.allclose(jensen_renyi_divergence(mu[:1], var[:1]), torch.zeros(5), atol=1e-6)  # K = 1
+    spread = jensen_renyi_divergence(torch.randn(8, 5, 3), var)
+    assert (spread > 0).all()
+
+
+def test_tvax_perx_adversarial():
+    mu = torch.randn(4, 6, 3)
+    assert torch.allclose(trajectory_variance(mu), mu.var(0, unbiased=False).sum(-1))
+    assert torch.equal(trajectory_variance(mu[:1]), torch.zeros(6))
+    target = torch.randn(6, 3)
+    assert torch.allclose(prediction_error(mu, target), ((mu.mean(0) - target) ** 2).sum(-1))
+    logits = torch.tensor([-5.0, 0.0, 5.0])
+    u = adversarial_utility(logits)
+    assert torch.allclose(u, -torch.log(torch.sigmoid(logits)))  # -log D(s, a, s_hat)
+    assert u[0] > u[1] > u[2]  # least realistic first
+
+
+# -- models --------------------------------------------------------------------------------------
+
+
+def test_ensemble_members_are_independent_and_batched():
+    ens = DynamicsEnsemble(5, 2, ensemble_size=3, hidden=8, layers=2)
+    s, a = torch.randn(7, 5), torch.randn(7, 2)
+    mu, var = ens(s, a)
+    assert mu.shape == var.shape == (3, 7, 5)
+    assert (var > 0).all()
+    logvar = var.log()
+    assert (logvar <= ens.max_logvar + 1e-5).all() and (logvar >= ens.min_logvar - 1e-5).all()
+    with torch.no_grad():
+        ens.hidden[0].weight[1] += 1.0  # change member 1 only
+    mu2, _ = ens(s, a)
+    assert torch.equal(mu2[0], mu[0]) and torch.equal(mu2[2], mu[2]) and not torch.allclose(mu2[1], mu[1])
+
+
+def test_world_model_learns_a_linear_system():
+    torch.manual_seed(0)
+    s = torch.randn(512, 3)
+    a = torch.randn(512, 1)
+    s_next = s + 0.5 * a + 0.1 * s.roll(1, -1)
+    world = WorldModel(3, 1, ensemble_size=2, hidden=32, layers=2, disc_hidden=16)
+    first = world.fit(s, a, s_next, iterations=1, batch_size=64)
+    last = world.fit(s, a, s_next, iterations=300, batch_size=64)
+    assert last["nll"] < first["nll"] - 0.5
+    err = (world.mean_prediction(s, a) - s_next).abs().mean() / (s_next - s).abs().mean()
+    assert err < 0.3
+
+
+@pytest.mark.parametrize("env, obs_dim, act_dim", [("half_cheetah", 17, 6), ("ant_maze", 29, 8)])
+def test_input_widths_derive_from_the_env(env, obs_dim, act_dim):
+    ex = Explorer(ExploreSettings(env=env, method="adversarial", ensemble_size=2, **TINY))
+    assert (ex.obs_dim, ex.act_dim) == (obs_dim, act_dim)
+    assert ex.world.ensemble.hidden[0].in_features == obs_dim + act_dim
+    assert ex.world.ensemble.head.weight.shape[-1] == 2 * obs_dim
+    assert ex.world.discriminator.in_features == 2 * obs_dim + act_dim
+    ex.env.close()
+
+
+def _batches(world: WorldModel, n: int = 16, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    d, k = world.ensemble.obs_dim, world.ensemble_size
+    s, a = torch.randn(n, d, generator=g), torch.randn(n, world.ensemble.act_dim, generator=g)
+    s2 = s + 0.1 * torch.randn(n, d, generator=g)
+    world.ensemble.fit_normalizers(s, a, s2)
+    return (s.expand(k, n, d), a.expand(k, n, a.shape[-1]), s2.expand(k, n, d)), (s, a, s2)
+
+
+def test_logits_go_to_a_with_logits_loss_exactly_once(monkeypatch):
+    world = WorldModel(4, 2, ensemble_size=2, hidden=8, layers=1, disc_hidden=8, adv_weight=0.0)
+    member, disc = _batches(world)
+    with torch.no_grad():
+        world.discriminator.net[-1].bias.fill_(5.0)  # logits far outside [0, 1]
+    s, a, s2 = disc
+    expected_real = world.disc_logits(s, a, s2).detach()
+    assert (expected_real > 1).any()
+    calls = []
+    real_bce = F.binary_cross_entropy_with_logits
+
+    def spy(logits, target, *args, **kw):
+        calls.append((logits.detach().clone(), target.detach().clone()))
+        return real_bce(logits, target, *args, **kw)
+
+    def forbidden(*_a, **_k):
+        raise AssertionError("a sigmoid / probability loss was applied to D's logits")
+
+    monkeypatch.setattr(models_mod.F, "binary_cross_entropy_with_logits", spy)
+    monkeypatch.setattr(models_mod.F, "binary_cross_entropy", forbidden)
+    monkeypatch.setattr(torch, "sigmoid", forbidden)
+    monkeypatch.setattr(models_mod.F, "sigmoid", forbidden, raising=False)
+    world.train_step(member, disc)
+    assert len(calls) == 2  # real and fake, each once
+    (real_logits, real_t), (fake_logits, fake_t) = calls
+    assert torch.allclose(real_logits, expected_real) and torch.equal(real_t, torch.ones_like(real_t))
+    assert torch.equal(fake_t, torch.zeros_like(fake_t))
+
+
+def test_real_and_predicted_states_reach_d_identically_scaled(monkeypatch):
+    world = WorldModel(4, 2, ensemble_size=3, hidden=8, layers=1, disc_hidden=8, adv_weight=0.5)
+    member, disc = _batches(world)
+    s, a, s2 = disc
+    # scale the state normaliser far from identity: any asymmetric scaling would show
+    world.ensemble.state_norm.mean.fill_(3.0)
+    world.ensemble.state_norm.std.fill_(7.0)
+    monkeypatch.setattr(world, "mean_prediction", lambda s_, a_: s2.clone().requires_grad_(True))
+    seen = []
+    orig = world.disc_logits
+
+    def spy(*args, **kw):
+        out = orig(*args, **kw)
+        seen.append(out.detach())
+        return out
+
+    monkeypatch.setattr(world, "disc_logits", spy)
+    world.train_step(member, disc)
+    real, fake, adv = seen  # a perfect prediction must look exactly like the real next state
+    assert torch.equal(real, fake) and torch.equal(real, adv)
+    x_real = world.disc_input(s, a, s2)
+    assert torch.allclose(x_real[:, 6:], (s2 - 3.0) / 7.0)
+
+
+def test_gradients_separate_between_model_and_discriminator():
+    base = WorldModel(4, 2, ensemble_size=2, hidden=8, layers=1, disc_hidden=8, lr=0.0, disc_lr=0.0)
+    member, disc = _batches(base)
+    grads = {}
+    for w in (0.0, 0.5):
+        world = copy.deepcopy(base)
+        world.adv_weight = w
+        world.train_step(member, disc)  # lr 0: the step leaves the grads to inspect
+        grads[w] = ([p.grad.clone() for p in world.discriminator.parameters()],
+                    [p.grad.clone() for p in world.ensemble.hidden.parameters()])
+    assert all(torch.allclose(x, y) for x, y in zip(grads[0.0][0], grads[0.5][0]))  # D: only its own loss
+    assert not all(torch.allclose(x, y) for x, y in zip(grads[0.0][1], grads[0.5][1]))  # M feels D
+
+
+def test_threshold_metrics_are_fractions():
+    real = torch.tensor([1.0, -1.0, 2.0])  # 2 of 3 correct
+    fake = torch.tensor([-1.0, -2.0, 0.5, -0.1, 3.0, -4.0, -5.0])  # 5 of 7 correct
+    m = discriminator_metrics(real, fake)
+    assert m["d_accuracy"] == pytest.approx(7 / 10)  # correct / all decisions
+    assert m["d_real_accuracy"] == pytest.approx(2 / 3)
+    assert m["d_fake_accuracy"] == pytest.approx(5 / 7)
+    assert m["d_fooled_fraction"] == pytest.approx(2 / 7)
+    world = WorldModel(4, 2, ensemble_size=2, hidden=8, layers=1, disc_hidden=8, d_gate=0.0)
+    member, disc = _batches(world)
+    for _ in range(3):
+        got = world.train_step(member, disc)
+    for key in ("d_accuracy", "d_real_accuracy", "d_fake_accuracy", "d_fooled_fraction", "d_skipped_fraction"):
+        assert 0.0 <= got[key] <= 1.0, key
+
+
+def test_adversarial_utility_scores_with_the_discriminator_being_trained():
+    ex = Explorer(ExploreSettings(env="half_cheetah", method="adversarial", ensemble_size=2, **TINY))
+    world = ex.world
+    s, a = torch.randn(8, ex.obs_dim), torch.rand(8, ex.act_dim) * 2 - 1
+    before = imagined_reward("adversarial", world, s, a)
+    result = ex.run()
+    assert result["discriminator_param_change"] > 0  # D was trained during exploration
+    assert ex.world.discriminator is world.discriminator  # ... and it is the one the utility uses
+    with torch.no_grad():
+        after = imagined_reward("adversarial", world, s, a)
+        expected = F.softplus(-world.disc_logits(s, a, world.mean_prediction(s, a)))
+        assert torch.allclose(after, expected)
+        assert not torch.allclose(before, after)
+        world.discriminator.net[-1].bias += 1.0  # a change of D changes the utility
+        assert not torch.allclose(imagined_reward("adversarial", world, s, a), after)
+
+
+def test_reactive_rewards():
+    world = WorldModel(4, 2, ensemble_size=3, hidden=8, layers=1, disc_hidden=8)
+    _, (s, a, s2) = _batches(world)
+    with torch.no_grad():
+        mu, var = world.ensemble(s, a)
+        assert torch.allclose(reactive_reward("jdrx", world, s, a, s2), jensen_renyi_divergence(mu, var))
+        assert torch.allclose(reactive_reward("perx", world, s, a, s2),
+                              prediction_error(mu, world.ensemble.delta_norm(s2 - s)))
+
+
+def test_sac_learns_a_bandit():
+    torch.manual_seed(0)
+    sac = SAC(2, 1, hidden=32, gamma=0.0, lr=3e-3)
+    s = torch.randn(256, 2)
+    for _ in range(300):
+        a, _ = sac.sample(s)
+        a = a.detach()
+        sac.update(s, a, -((a - 0.5) ** 2).squeeze(-1), s)
+    assert abs(float(sac.act(s, deterministic=True).mean()) - 0.5) < 0.2
+
+
+# -- envs ----------------------------------------------------------------------------------------
+
+
+def test_half_cheetah_env_and_action_noise():
+    env = make_env("half_cheetah", max_episode_steps=5)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (17,) and env.action_space.shape == (6,)
+    for t in range(5):
+        obs, r, term, trunc, _ = env.step(np.zeros(6))
+    assert trunc and not term and np.isfinite(r)
+    noisy = env.action(np.zeros(6))
+    assert 0 < np.abs(noisy).max() < 0.2  # N(0, 0.02) on the executed action
+    env2 = make_env("half_cheetah")
+    env2.reset(seed=3)
+    env3 = make_env("half_cheetah")
+    env3.reset(seed=3)
+    assert np.array_equal(env2.step(np.ones(6) * 0.3)[0], env3.step(np.ones(6) * 0.3)[0])  # seeded
+
+
+def test_ant_u_maze_cells_and_walls():
+    size = 2.5
+    for i, (c, r) in enumerate(U_MAZE_CELLS):
+        assert maze_cell(c * size, r * size, size) == i
+    assert maze_cell(1 * size, 0.0, size) == -1 and maze_cell(size, size, size) == -1  # the inner wall
+    assert len(U_MAZE_CELLS) == 7
+    assert u_maze_xml(size).count('name="wall_') == 5
+    env = AntMazeEnv(cell_size=size, max_episode_steps=10)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (29,) and env.action_space.shape == (8,) and info["cell"] == 0
+    names = {env.model.geom(i).name for i in range(env.model.ngeom)}
+    assert {"wall_inner", "wall_south", "wall_north", "wall_east", "wall_west"} <= names
+
+
+# -- exploration runs and CLIs ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["max", "tvax", "jdrx", "perx", "random"])
+def test_explore_runs_every_method(method):
+    r = Explorer(ExploreSettings(env="ant_maze", method=method, ensemble_size=2, **TINY)).run()
+    assert 1 <= r["coverage"] <= 7 and 0 < r["coverage_fraction"] <= 1
+    assert r["coverage_curve"][-1][0] == TINY["steps"]
+    assert r["flops"]["model_iteration"] > 0
+    assert (r["flops"]["utility_per_transition"] > 0) == (method != "random")
+
+
+def test_utility_flops_grow_with_k_and_adversarial_is_cheap():
+    flops = {}
+    for method in ("max", "adversarial"):
+        for k in (1, 8):
+            ex = Explorer(ExploreSettings(env="half_cheetah", method=method, ensemble_size=k, **TINY))
+            for _ in range(30):
+                ex.buffer.add(np.zeros(17), np.zeros(6), np.zeros(17))
+            flops[method, k] = ex.measure_flops()["utility_per_transition"]
+            ex.env.close()
+    assert flops["max", 8] > 6 * flops["max", 1]
+    assert flops["adversarial", 1] < flops["max", 8]
+
+
+def test_state_explore_cli(tmp_path, capsys):
+    from lerobot_advcurio.scripts.state_explore import main
+
+    out = tmp_path / "run.json"
+    args = [f"--{k}={v}" for k, v in TINY.items()]
+    main(["--env=half_cheetah", "--method=adversarial", "--ensemble_size=1", "--seed=1", "--progress=false",
+          f"--output={out}", *args])
+    r = json.loads(out.read_text())
+    assert set(r["tasks"]) == {"running", "flipping"} and r["settings"]["seed"] == 1
+    with pytest.raises(SystemExit) as e:
+        main(["--method=nope", "--progress=false", *args])
+    assert e.value.code == 2
+    assert "unknown method 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
+    from lerobot_advcurio.scripts.state_experiment import main
+
+    out = tmp_path / "sweep"
+    main(["--preset=tiny", f"--output_dir={out}"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["runs"] == 2 * 6 * 2  # envs x methods x K x seeds
+    assert (out / "figures" / "half_cheetah_tasks.png").stat().st_size > 0
+    assert (out / "figures" / "ant_coverage_vs_ensemble.png").stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "The paper's claim" in report and "Compute per method and K" in report
+    assert set(metrics["compute"]["half_cheetah"]["max"]) == {"1", "2"}
+    assert set(metrics["scores"]["half_cheetah"]) == {"running", "flipping"}
+    capsys.readouterr()
+    main(["--preset=tiny", f"--output_dir={out}"])  # resume: nothing to redo
+    assert capsys.readouterr().out.count("done earlier") == 24
+    with pytest.raises(SystemExit) as e:
+        main(["--preset=tiny", f"--output_dir={out}", "--seeds=[5]"])
+    assert e.value.code == 2
