@@ -8,6 +8,7 @@ cd "$(dirname "${BASH_SOURCE[0]}")"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"   # nothing is downloaded at run time
 export MUJOCO_GL="${MUJOCO_GL:-egl}"           # headless rendering
 export SVT_LOG="${SVT_LOG:-1}"
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"  # no spinning OpenMP threads (see lerobot_advcurio/__init__.py)
 
 find_python() {
   for cand in python3.12 "$(command -v pyenv >/dev/null 2>&1 && pyenv prefix 3.12 2>/dev/null)/bin/python3.12" \

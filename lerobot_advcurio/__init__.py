@@ -7,7 +7,15 @@ models are imported only when used.
 
 from __future__ import annotations
 
+import os
+
 __version__ = "0.1.0"
+
+# OpenMP threads that spin while waiting make torch 10-20x slower as soon as another process
+# competes for the cores (measured here: a CEM replan 13-20 s instead of 1 s on 2 busy cores).
+# Sleeping waits cost nothing measurable alone. Only takes effect if set before torch starts its
+# thread pool, i.e. for our CLIs and the lerobot-train runs they start; set it yourself otherwise.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def _register() -> None:

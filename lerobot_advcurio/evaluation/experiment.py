@@ -279,16 +279,19 @@ class Experiment:
                 "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16,
                 "cem_init_std": CEM_INIT_STD, "cem_execute": CEM_EXECUTE}
 
-    def train(self, output_dir: Path, args: list[str]) -> dict:
+    def train(self, output_dir: Path, args: list[str], steps: int) -> dict:
         """One ``lerobot-train`` run (LeRobot's own training loop), resumed from its last checkpoint."""
         last = output_dir / "checkpoints" / "last" / "pretrained_model"
-        if (last / "train_config.json").is_file():
-            cmd = [f"--config_path={last / 'train_config.json'}", "--resume=true"]
+        step_file = output_dir / "checkpoints" / "last" / "training_state" / "training_step.json"
+        done = json.loads(step_file.read_text())["step"] if step_file.is_file() else 0
+        if done >= steps and (last / "model.safetensors").is_file():
+            pass  # finished before the stage marker was written
+        elif (last / "train_config.json").is_file():
+            run_lerobot_train([f"--config_path={last / 'train_config.json'}", "--resume=true"])
         else:
             if output_dir.exists():  # died before the first checkpoint: start over
                 shutil.rmtree(output_dir)
-            cmd = args + [f"--output_dir={output_dir}"]
-        run_lerobot_train(cmd)
+            run_lerobot_train(args + [f"--output_dir={output_dir}"])
         if not (last / "model.safetensors").is_file():
             raise RuntimeError(f"lerobot-train finished without a checkpoint at {last}")
         return {"checkpoint": str(last)}
@@ -304,7 +307,7 @@ class Experiment:
             *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items()],
             f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
             f"--steps={p.pretrain_steps}", f"--batch_size={p.pretrain_batch_size}",
-            f"--save_freq={p.pretrain_steps}", f"--log_freq={max(1, p.pretrain_steps // 10)}",
+            f"--save_freq={max(1, p.pretrain_steps // 4)}", f"--log_freq={max(1, p.pretrain_steps // 10)}",
             "--num_workers=0", "--wandb.enable=false", "--seed=1000",
         ]
 
@@ -359,7 +362,7 @@ class Experiment:
         if self.cfg.domain_a_root is None:
             self.stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
                        lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
-        self.stage("pretrain", lambda: self.train(self.out / "train" / "pretrain", self.pretrain_args()),
+        self.stage("pretrain", lambda: self.train(self.out / "train" / "pretrain", self.pretrain_args(), p.pretrain_steps),
                    lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
         self.stage("collect_b_control",
                    lambda: self.collect("b_control", "B", "random", p.control_episodes, seed=CONTROL_SEED),
@@ -379,7 +382,8 @@ class Experiment:
                     tag = f"seed{seed}_{arm}_n{n}"
                     self.stage(f"{tag}_finetune",
                                lambda seed=seed, arm=arm, n=n: self.train(
-                                   self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n)),
+                                   self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
+                                   p.finetune_steps),
                                lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
                     self.stage(f"{tag}_evaluate",
                                lambda seed=seed, arm=arm, n=n: self.evaluate(

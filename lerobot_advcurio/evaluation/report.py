@@ -303,3 +303,24 @@ def readme_results(m: dict) -> str:
         "standard error.)",
     ]
     return "\n".join(lines)
+
+
+README_START = "<!-- results:start (written by `python -m lerobot_advcurio.evaluation.report`) -->"
+README_END = "<!-- results:end -->"
+
+
+def update_readme(readme: Path, metrics_path: Path) -> None:
+    """Replace the README's results block with the rendering of ``metrics_path``."""
+    text = Path(readme).read_text()
+    if README_START not in text or README_END not in text:
+        raise ValueError(f"{readme} has no results markers ({README_START} ... {README_END})")
+    head, rest = text.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    block = readme_results(_load(metrics_path))
+    Path(readme).write_text(f"{head}{README_START}\n{block}\n{README_END}{tail}")
+
+
+if __name__ == "__main__":  # python -m lerobot_advcurio.evaluation.report README.md docs/results/small/metrics.json
+    import sys
+
+    update_readme(Path(sys.argv[1]), Path(sys.argv[2]))

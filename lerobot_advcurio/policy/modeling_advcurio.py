@@ -327,6 +327,10 @@ class AdvCurioPolicy(PreTrainedPolicy):
         frame = batch[c.image_key]
         if frame.ndim == 5:  # (B, T, 3, H, W) from a loader: keep the newest
             frame = frame[:, -1]
+        # LeRobot's env-observation conversion permutes HWC images to CHW without copying; a
+        # permuted (channels-last strided) frame would make every conv of every candidate reorder
+        # its input (measured: ~10x slower planning on CPU).
+        frame = frame.contiguous()
         state = batch.get(STATE_KEY)
         if c.state_dim == 0:
             state = frame.new_zeros(frame.shape[0], 0)

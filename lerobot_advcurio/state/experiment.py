@@ -48,18 +48,19 @@ _TINY_NETS = (("hidden", 16), ("layers", 2), ("disc_hidden", 16), ("sac_hidden",
               ("train_every", 40), ("episode_length", 200), ("coverage_every", 20))
 
 _SMALL = (("hidden", 128), ("layers", 3), ("disc_hidden", 128), ("sac_hidden", 64), ("model_batch", 128),
-          ("sac_batch", 128), ("n_actors", 32), ("horizon", 15), ("plan_rounds", 2), ("sac_updates", 25),
-          ("model_iters", 40), ("task_plan_rounds", 20), ("eval_steps", 100), ("warmup_steps", 100),
-          ("train_every", 100), ("episode_length", 1000), ("coverage_every", 50))
+          ("sac_batch", 128), ("n_actors", 64), ("horizon", 20), ("plan_rounds", 2), ("sac_updates", 50),
+          ("model_iters", 40), ("task_plan_rounds", 80), ("eval_steps", 100), ("warmup_steps", 100),
+          ("train_every", 100), ("episode_length", 1000), ("coverage_every", 100))
 
 PRESETS: dict[str, StatePreset] = {
     # A test runs this end to end (every method, both envs); the numbers mean nothing.
     "tiny": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2), seeds=(0,),
                         steps=(("half_cheetah", 80), ("ant_maze", 80)), explore=_TINY_NETS),
-    # The README's sweep on 2 CPU cores (hours): small nets and budgets, both ends of the K range.
+    # The README's sweep on 2 CPU cores (~1.5-2.5 h): small nets and budgets, both ends of the K range,
+    # one reactive baseline (perx); 120 runs of 15-90 s.
     "small": StatePreset(envs=ENVS, methods=("adversarial", "max", "tvax", "perx", "random"),
                          ensemble_sizes=(1, 4, 16, 32), seeds=(0, 1, 2),
-                         steps=(("half_cheetah", 1000), ("ant_maze", 1000)), explore=_SMALL),
+                         steps=(("half_cheetah", 2000), ("ant_maze", 2000)), explore=_SMALL),
     # MAX's scale (ensemble up to 32 of 4 x 512 swish MLPs, 20k HalfCheetah steps, 128 actors x 50
     # steps of imagination, warm-up 256, refit every 25 steps): for a GPU cluster.
     "paper": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2, 4, 8, 16, 32), seeds=(0, 1, 2, 3, 4),
@@ -144,9 +145,9 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
     t0 = time.perf_counter()
     total = len(p.envs) * len(p.methods) * len(p.ensemble_sizes) * len(p.seeds)
     done = 0
-    for env in p.envs:
-        for k in p.ensemble_sizes:
-            for seed in p.seeds:
+    for seed in p.seeds:  # seed-major: an interrupted sweep still holds complete seeds
+        for env in p.envs:
+            for k in p.ensemble_sizes:
                 for method in p.methods:
                     done += 1
                     path = run_path(out, env, method, k, seed)
