@@ -47,7 +47,14 @@ class _MujocoEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, xml: str, frame_skip: int = 5, reset_noise_scale: float = 0.1, max_episode_steps: int = 1000):
+        # MuJoCo >= 3.3 deprecates <compiler settotalmass>; apply it after compiling instead (same
+        # masses, and no warning written to ./MUJOCO_LOG.TXT on every env construction)
+        mass = re.search(r'\ssettotalmass="([^"]+)"', xml)
+        xml = re.sub(r'\ssettotalmass="[^"]+"', "", xml)
         self.model = mujoco.MjModel.from_xml_string(xml)
+        if mass:
+            mujoco.mj_setTotalmass(self.model, float(mass.group(1)))
+            mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
         self.data = mujoco.MjData(self.model)
         self.frame_skip = frame_skip
         self.dt = self.model.opt.timestep * frame_skip
