@@ -135,3 +135,22 @@ def test_resume_with_other_settings_is_refused(experiment, tmp_path):
     out = experiment[0]
     proc = subprocess.run([*CMD, f"--output_dir={out}", "--finetune_steps=3"], capture_output=True, text=True)
     assert proc.returncode == 2 and "other settings" in proc.stderr
+
+
+def test_readme_results_are_the_rendering_of_the_committed_metrics():
+    """The README's numbers come from docs/results/small/metrics.json, not from a keyboard."""
+    from lerobot_advcurio.evaluation.report import README_END, README_START, readme_results
+
+    root = Path(__file__).resolve().parents[1]
+    metrics = json.loads((root / "docs" / "results" / "small" / "metrics.json").read_text())
+    readme = (root / "README.md").read_text()
+    block = readme.split(README_START, 1)[1].split(README_END, 1)[0].strip()
+    assert block == readme_results(metrics).strip()
+    assert metrics["preset"] == "small" and len(metrics["seeds"]) >= 3
+
+
+def test_psnr_stays_finite_when_a_baseline_is_exact_on_some_frames():
+    from lerobot_advcurio.evaluation.prediction import psnr_from_mse
+
+    assert psnr_from_mse([1e-2, 1e-2]) == pytest.approx(20.0)
+    assert math.isfinite(psnr_from_mse([0.0, 1e-3]))

@@ -357,7 +357,6 @@ class Experiment:
         p = self.p
         self._check_settings()
         budgets = arm_budgets(p)
-        t_start = time.perf_counter()
 
         if self.cfg.domain_a_root is None:
             self.stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
@@ -397,7 +396,8 @@ class Experiment:
                                self.out / f"seed_{seed}" / "control" / f"{arm}_n{n}.json", desc=f"control {arm}"),
                            lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
                                               f"success {100 * r['success_rate']:.0f}%")
-        metrics = self.stage("report", lambda: self.report(budgets, time.perf_counter() - t_start),
+        # wall time = the stages' own times, so a resumed experiment reports its full cost
+        metrics = self.stage("report", lambda: self.report(budgets, sum(self.timings.values())),
                              lambda r: f"report -> {r['report']}")
         return metrics
 

@@ -35,7 +35,8 @@ def coverage_heatmaps(visits: dict[str, np.ndarray], path: Path) -> Path:
 
     names = list(visits)
     vmax = max(1, max(int(np.max(v)) for v in visits.values()))
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.8), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.4 * len(names) + 1.0, 3.8), squeeze=False,
+                             constrained_layout=True)
     extent = (WORKSPACE_LOW[0], WORKSPACE_HIGH[0], WORKSPACE_LOW[1], WORKSPACE_HIGH[1])
     for ax, name in zip(axes[0], names, strict=True):
         v = np.asarray(visits[name], dtype=float)

@@ -1,18 +1,30 @@
 """Held-out prediction metrics of an advcurio policy's video predictor.
 
 Per horizon step: L2 (mean squared error over pixels, frames in [0, 1]), PSNR and SSIM
-(torchmetrics), for the predictor's open-loop rollout and for the copy-last-frame baseline.
+(torchmetrics), for the predictor's open-loop rollout and for the copy-last-frame baseline. The
+summary ``psnr`` is that of the per-step mean squared error (see :func:`psnr_from_mse`); the
+per-step lists keep torchmetrics' per-frame means.
 Only windows whose context and whole future lie inside one episode are scored.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import torch
 from tqdm.auto import tqdm
 
 from ..policy.runner import load_policy  # noqa: F401  (re-exported: evaluation's entry point)
+
+
+def psnr_from_mse(per_step_mse: list[float]) -> float:
+    """PSNR (dB, data range 1) of the mean squared error at each horizon step, averaged over the steps.
+
+    Computed from the error averaged over windows rather than averaged per frame: copy-last-frame
+    reproduces a static frame exactly, and one infinite per-frame PSNR would make the mean infinite.
+    """
+    return sum(10.0 * math.log10(1.0 / max(m, 1e-10)) for m in per_step_mse) / len(per_step_mse)
 
 
 def _metrics(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -108,9 +120,9 @@ def evaluate_prediction(
         "copy_last_frame_l2": sum(per_step["copy_l2"]) / h,
         "l2_at_h": per_step["model_l2"][-1],
         "copy_last_frame_l2_at_h": per_step["copy_l2"][-1],
-        "psnr": sum(per_step["model_psnr"]) / h,
+        "psnr": psnr_from_mse(per_step["model_l2"]),
         "ssim": sum(per_step["model_ssim"]) / h,
-        "copy_last_frame_psnr": sum(per_step["copy_psnr"]) / h,
+        "copy_last_frame_psnr": psnr_from_mse(per_step["copy_l2"]),
         "copy_last_frame_ssim": sum(per_step["copy_ssim"]) / h,
         "window_l2": window_l2,  # per window, mean over the horizon (for standard errors)
     }

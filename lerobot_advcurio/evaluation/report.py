@@ -18,6 +18,7 @@ import numpy as np
 from . import figures
 from .experiment import ARMS, _write_json, mean_se
 from .exploration import dataset_columns, exploration_stats
+from .prediction import psnr_from_mse
 
 
 def _load(path: Path) -> dict:
@@ -47,7 +48,7 @@ def prediction_metrics(exp) -> tuple[dict, dict]:
             prediction[arm][str(n)] = {
                 "l2": l2, "l2_se": se,
                 "l2_at_h": mean_se([r["l2_at_h"] for r in runs])[0],
-                "psnr": mean_se([r["psnr"] for r in runs])[0],
+                "psnr": mean_se([psnr_from_mse(r["per_step"]["model_l2"]) for r in runs])[0],
                 "ssim": mean_se([r["ssim"] for r in runs])[0],
                 "per_seed_l2": [r["l2"] for r in runs],
             }
@@ -61,9 +62,9 @@ def prediction_metrics(exp) -> tuple[dict, dict]:
         improvement[str(n)] = {"mean": mean, "se": se, "per_seed": per_seed}
     pre = _load(exp.out / "eval" / "pretrained_only.json")
     prediction["pretrained_only"] = {"l2": pre["l2"], "l2_se": _window_se(pre["window_l2"]), "l2_at_h": pre["l2_at_h"],
-                                     "psnr": pre["psnr"], "ssim": pre["ssim"]}
+                                     "psnr": psnr_from_mse(pre["per_step"]["model_l2"]), "ssim": pre["ssim"]}
     prediction["copy_last_frame"] = {"l2": pre["copy_last_frame_l2"], "l2_at_h": pre["copy_last_frame_l2_at_h"],
-                                     "psnr": pre["copy_last_frame_psnr"], "ssim": pre["copy_last_frame_ssim"]}
+                                     "psnr": psnr_from_mse(pre["per_step"]["copy_l2"]), "ssim": pre["copy_last_frame_ssim"]}
     return prediction, improvement
 
 
