@@ -21,16 +21,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import shutil
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+
+from ..results_io import jsonable, mean_se, write_json
 
 ARMS = ("curious", "random")
 B_SEED_BASE = 100_000  # domain-B collection seeds: B_SEED_BASE + 1000 * seed + episode
@@ -193,7 +193,7 @@ class Experiment:
     # -- bookkeeping --------------------------------------------------------------------------
     def _check_settings(self) -> None:
         """A resumed experiment must use the settings it started with."""
-        settings = {"preset": self.cfg.preset, **_jsonable(dataclasses.asdict(self.p)),
+        settings = {"preset": self.cfg.preset, **jsonable(dataclasses.asdict(self.p)),
                     "domain_a_repo_id": self.cfg.domain_a_repo_id, "domain_a_root": self.cfg.domain_a_root}
         path = self.out / "settings.json"
         if path.exists():
@@ -206,7 +206,7 @@ class Experiment:
                 )
         else:
             self.out.mkdir(parents=True, exist_ok=True)
-            _write_json(path, settings)
+            write_json(path, settings)
         self.settings = settings
 
     def stage(self, name: str, fn, summary) -> dict:
@@ -219,7 +219,7 @@ class Experiment:
         t0 = time.perf_counter()
         result = fn() or {}
         result["seconds"] = time.perf_counter() - t0
-        _write_json(marker, result)
+        write_json(marker, result)
         self.timings[name] = result["seconds"]
         self._say(f"[{name}] {summary(result)} ({result['seconds']:.0f} s)")
         return result
@@ -331,7 +331,7 @@ class Experiment:
         repo_id, root = self.dataset("b_control")
         policy, pre, _ = load_policy(checkpoint, device=self.cfg.device)
         metrics = evaluate_prediction(policy, pre, repo_id, root, progress=self.cfg.progress)
-        _write_json(path, metrics)
+        write_json(path, metrics)
         return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"], "file": str(path)}
 
     def control(self, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
@@ -348,7 +348,7 @@ class Experiment:
             result = evaluate_control(env, actor, tasks, self.p.control_steps, progress=self.cfg.progress, desc=desc)
         finally:
             env.close()
-        _write_json(path, result)
+        write_json(path, result)
         return {"success_rate": result["success_rate"], "mean_final_distance": result["mean_final_distance"],
                 "file": str(path)}
 
@@ -425,29 +425,10 @@ def run_lerobot_train(args: list[str]) -> None:
         raise RuntimeError(f"lerobot-train failed (exit {proc.returncode}): {' '.join(args)}")
 
 
-def mean_se(values: list[float]) -> tuple[float, float]:
-    """Mean and standard error (0 for a single value)."""
-    v = np.asarray(values, dtype=float)
-    if len(v) == 0:
-        return math.nan, math.nan
-    se = float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
-    return float(v.mean()), se
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
 
 
-def _write_json(path: Path, obj) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2))
-    tmp.replace(path)
 
 
 __all__ = ["ARMS", "PRESETS", "Experiment", "ExperimentConfig", "ExperimentError", "ExperimentPreset",

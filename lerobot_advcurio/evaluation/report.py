@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from . import figures
-from .experiment import ARMS, _write_json, mean_se
+from ..results_io import mean_se, write_json
+from .experiment import ARMS
 from .exploration import dataset_columns, exploration_stats
 from .prediction import psnr_from_mse
 
@@ -165,7 +166,7 @@ def write_report(exp, budgets: dict, wall_s: float) -> dict:
     rows = example_predictions(loaded, *exp.dataset("b_control"), which=0)
     figures.prediction_grid(rows, fig_dir / "predictions.png")
 
-    _write_json(out / "metrics.json", metrics)
+    write_json(out / "metrics.json", metrics)
     (out / "report.md").write_text(render_markdown(metrics, p, wall_s))
     return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json")}
 

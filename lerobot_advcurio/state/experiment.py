@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+
+from ..results_io import jsonable, mean_se, write_json
 
 from .envs import ENVS
 from .explore import ExploreSettings, explore
@@ -132,7 +132,7 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
     """All runs (skipping finished ones), then the report. Returns ``{"report", "metrics", ...}``."""
     p = cfg.resolve()
     out = Path(cfg.output_dir)
-    settings = {"preset": cfg.preset, **_jsonable(dataclasses.asdict(p))}
+    settings = {"preset": cfg.preset, **jsonable(dataclasses.asdict(p))}
     spath = out / "settings.json"
     if spath.exists():
         old = json.loads(spath.read_text())
@@ -141,7 +141,7 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
             raise StateExperimentError(f"{out} holds a sweep with other settings (theirs, yours): {diff}; "
                                        "use another --output_dir")
     else:
-        _write_json(spath, settings)
+        write_json(spath, settings)
     t0 = time.perf_counter()
     total = len(p.envs) * len(p.methods) * len(p.ensemble_sizes) * len(p.seeds)
     done = 0
@@ -155,7 +155,7 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
                         print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: done earlier, skipped", flush=True)
                         continue
                     result = explore(p.settings(env, method, k, seed), progress=cfg.progress)
-                    _write_json(path, result)
+                    write_json(path, result)
                     print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: {_summary(result)} "
                           f"({result['timing']['total']:.0f} s)", flush=True)
     from .report import write_report
@@ -169,27 +169,10 @@ def _summary(r: dict) -> str:
     return ", ".join(f"{name} {v['return']:.1f}" for name, v in r["tasks"].items())
 
 
-def mean_se(values: list[float]) -> tuple[float, float]:
-    v = np.asarray(values, dtype=float)
-    if len(v) == 0:
-        return math.nan, math.nan
-    return float(v.mean()), float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
 
 
-def _write_json(path: Path, obj) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2))
-    tmp.replace(path)
 
 
 __all__ = ["PRESETS", "StateExperimentConfig", "StateExperimentError", "StatePreset", "mean_se", "run_path",

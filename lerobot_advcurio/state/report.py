@@ -13,7 +13,8 @@ import json
 import math
 from pathlib import Path
 
-from .experiment import StatePreset, _write_json, mean_se, run_path
+from ..results_io import mean_se, write_json
+from .experiment import StatePreset, run_path
 
 SMALL_K = 4  # "small K": K <= 4
 LARGE_K = 16  # the paper: MAX ahead at K >= 16
@@ -138,7 +139,7 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     metrics = {"preset": preset, "runs": len(runs), "seeds": list(p.seeds), "ensemble_sizes": list(p.ensemble_sizes),
                "methods": list(p.methods), "envs": list(p.envs), "sweep_seconds": sweep_seconds, **agg,
                "figures": figures}
-    _write_json(out / "metrics.json", metrics)
+    write_json(out / "metrics.json", metrics)
 
     ks = list(p.ensemble_sizes)
     lines = [f"# State-based sweep: adversarial curiosity vs MAX (preset `{preset}`)", "",
