@@ -258,7 +258,7 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
            progress: bool) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import quiet_writers, video_backend
+    from .lerobot_io import quiet_writers, swap_into_place, video_backend
 
     quiet_writers()
     if building.exists():
@@ -298,12 +298,7 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
         grasped += int(arrays["grasped"].sum())
         force_sum += float(arrays["gripper_force"].sum())
     ds.finalize()
-    old = root.with_name(root.name + ".old")
-    if root.exists():
-        os.replace(root, old)
-    os.replace(building, root)
-    if old.exists():
-        shutil.rmtree(old)
+    swap_into_place(building, root)
     return {
         "frames": frames,
         "grasp_fraction": grasped / max(frames, 1),

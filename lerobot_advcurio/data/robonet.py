@@ -424,10 +424,10 @@ def convert(
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import quiet_writers, video_backend
+    from .lerobot_io import quiet_writers, swap_into_place, video_backend
 
     quiet_writers()
-    building, old = _siblings(root)
+    building, _ = _siblings(root)
     if building.exists():  # left by a killed run
         shutil.rmtree(building)
     ds = None
@@ -508,11 +508,7 @@ def convert(
         info_path.write_text(json.dumps(info, indent=4))
     (building / SOURCES_FILE).write_text(json.dumps(sources, indent=1))
 
-    if root.exists():
-        os.replace(root, old)
-    os.replace(building, root)
-    if old.exists():
-        shutil.rmtree(old)
+    swap_into_place(building, root)
     return {
         "root": str(root),
         "repo_id": repo_id,
