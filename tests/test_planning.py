@@ -71,6 +71,35 @@ def test_chunked_scoring_gives_the_same_plan_as_one_batch():
     assert torch.equal(plans[0], plans[1])
 
 
+def test_worker_threads_give_the_same_plan_and_keep_the_grad_mode():
+    target = torch.randn(3, 4, 2, generator=torch.Generator().manual_seed(1)).clamp(-1, 1)
+    seen_inference = []
+
+    def objective(candidates, index):
+        seen_inference.append(torch.is_inference_mode_enabled())
+        return quadratic(target)(candidates, index)
+
+    plans = []
+    threads = torch.get_num_threads()
+    for workers in (1, 3):
+        torch.manual_seed(5)
+        cfg = CEMConfig(samples=50, iterations=3, elites=5, chunk_size=7, workers=workers)
+        with torch.inference_mode():
+            plans.append(cem_plan(objective, batch_size=3, horizon=4, action_dim=2, config=cfg)[0])
+    assert torch.equal(plans[0], plans[1])
+    assert all(seen_inference)  # workers run under the caller's inference mode
+    assert torch.get_num_threads() == threads
+
+
+def test_map_chunks_keeps_order_and_covers_every_index():
+    from lerobot_advcurio.planning.cem import map_chunks
+
+    for workers in (1, 2, 5):
+        parts = map_chunks(lambda s: torch.arange(s.start, s.stop), 23, 4, workers)
+        assert torch.equal(torch.cat(parts), torch.arange(23))
+        assert max(len(p) for p in parts) <= 4
+
+
 def test_disagreement_is_zero_for_identical_members_and_negative_otherwise():
     from lerobot_advcurio.planning import disagreement
 

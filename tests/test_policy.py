@@ -203,7 +203,8 @@ def test_select_action_batches_bounds_and_lowers_realism(data_a):
 
 
 def test_chunked_scoring_matches_one_batch(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5))
+    # fp32 scoring: bf16 kernels may round differently for different batch sizes
+    ds, policy, pre, _ = setup(data_a, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5, cem_bf16=False))
     policy.eval()
     obs = pre({"observation.images.top": ds[0]["observation.images.top"][1][None],
                "observation.state": ds[0]["observation.state"][1][None]})
@@ -214,6 +215,38 @@ def test_chunked_scoring_matches_one_batch(data_a):
     torch.manual_seed(3)
     whole = policy.predict_action_chunk(obs)
     assert torch.allclose(chunked, whole, atol=1e-6)
+    policy.config.cem_chunk_size, policy.config.cem_workers = 5, 3  # three scoring threads
+    policy.reset()
+    torch.manual_seed(3)
+    threads = torch.get_num_threads()
+    threaded = policy.predict_action_chunk(obs)
+    assert torch.allclose(threaded, whole, atol=1e-6)
+    assert torch.get_num_threads() == threads  # the caller's thread count is kept
+
+
+def test_planning_score_is_d_of_the_predicted_clip(data_a):
+    """Scoring reuses the context frames' D features across candidates: same as D on whole clips."""
+    ds, policy, pre, _ = setup(data_a, tiny_config(cem_bf16=False))
+    policy.eval()
+    x = policy._split(batch_of([ds[i] for i in range(3)], pre))
+    with torch.no_grad():
+        pred = policy.predictor(x["context"], x["actions"], x["states"])
+        logits = policy.discriminator(torch.cat([x["context"], pred], dim=1), x["actions"])
+        direct = torch.sigmoid(logits)  # curiosity = D's realism (lower = less realistic)
+        assert torch.allclose(policy.score(x["context"], x["actions"], x["states"]), direct, atol=1e-5)
+
+
+def test_planning_precision_follows_the_config_and_the_hardware():
+    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
+
+    assert tiny_config(cem_bf16=True).planning_bf16("cpu") is True
+    assert tiny_config(cem_bf16=False).planning_bf16("cpu") is False
+    assert tiny_config().planning_bf16("cpu") is native_cpu_bf16()  # None: bf16 only where native
+    assert tiny_config(cem_bf16=True).planning_bf16("meta") is False  # no autocast there
+    assert tiny_config(cem_workers=0).cem_config("cpu").workers == torch.get_num_threads()
+    assert tiny_config(cem_workers=0).cem_config("cuda").workers == 1
+    with pytest.raises(ValueError, match="cem_workers"):
+        tiny_config(cem_workers=-1)
 
 
 def test_bad_inputs_give_clear_errors(data_a, tmp_path):

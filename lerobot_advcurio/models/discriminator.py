@@ -128,14 +128,33 @@ class TrajectoryDiscriminator(nn.Module):
     def forward(self, frames: Tensor, actions: Tensor) -> Tensor:
         """Logits (B,) for frames (B, C + H, 3, h, w) in [0, 1] and actions (B, C - 1 + H, A)."""
         self._check_inputs(frames, actions)
+        return self.score_features(self.frame_features(frames), actions)
+
+    def frame_features(self, frames: Tensor) -> Tensor:
+        """The per-frame first layer: (B, T, 3, h, w) in [0, 1] -> (B, T, ndf, h/2, w/2).
+
+        Frames are independent here, so a planner computes the context frames' features once and
+        concatenates them with each candidate's (:meth:`score_features`); same logits as forward.
+        """
         b, t = frames.shape[:2]
+        x = frames.reshape(b * t, *frames.shape[2:])
+        # [0, 1] -> [-1, 1], written channels-last: oneDNN's 3-input-channel conv is ~2.5x faster
+        # on that layout on CPU. (One pass without autograd; the differentiable path otherwise.)
+        if torch.is_grad_enabled() and x.requires_grad:
+            x = (x * 2.0 - 1.0).contiguous(memory_format=torch.channels_last)
+        else:
+            shifted = torch.empty_like(x, memory_format=torch.channels_last)
+            x = torch.add(x.new_full((), -1.0), x, alpha=2.0, out=shifted)
         # The per-frame conv as a 2-D conv over the B*T frames (same weights, the time kernel is
         # 1): oneDNN's 3-D conv with 3 input channels is several times slower on CPU.
         conv = self.frame_conv
-        x = frames.reshape(b * t, *frames.shape[2:]) * 2.0 - 1.0
         x = F.conv2d(x, conv.weight[:, :, 0], conv.bias, stride=conv.stride[1:], padding=conv.padding[1:])
-        x = F.leaky_relu(x, 0.2)
-        x = x.unflatten(0, (b, t)).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
+        return F.leaky_relu(x, 0.2).unflatten(0, (b, t))
+
+    def score_features(self, features: Tensor, actions: Tensor) -> Tensor:
+        """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A)."""
+        b = features.shape[0]
+        x = features.transpose(1, 2)  # (B, ndf, T, h/2, w/2)
         last = actions.new_zeros(b, 1, actions.shape[2])
         per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
         tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])

@@ -159,11 +159,12 @@ def warp(image: Tensor, flow: Tensor, base_grid: Tensor | None = None) -> Tensor
 
 
 class GroupNorm32(nn.GroupNorm):
-    """GroupNorm computed in float32 whatever the input dtype, output cast back to it.
+    """GroupNorm computed in float32 whatever the input dtype; the output stays float32.
 
     Per-sample normalisation (no running statistics), so batch elements stay independent.
-    Float32 statistics are the usual mixed-precision practice, and on CPU they also avoid a
-    slow path of bfloat16 group norm on channels-last tensors.
+    Float32 statistics are the usual mixed-precision practice. Under bf16 autocast only the
+    convolutions run in bf16 (autocast casts their inputs): the gate and activation math after
+    the norm stays float32, which is also faster on CPU than bf16 elementwise ops.
     """
 
     def forward(self, x: Tensor) -> Tensor:
@@ -173,7 +174,6 @@ class GroupNorm32(nn.GroupNorm):
         # torch's CPU group norm is slow on channels-last tensors with few channels per group:
         # normalise in the default layout and convert back.
         y = F.group_norm(x.float().contiguous(), self.num_groups, weight, bias, self.eps)
-        y = y.to(x.dtype)
         return y.contiguous(memory_format=torch.channels_last) if channels_last else y
 
 
@@ -233,7 +233,20 @@ class ConvLSTMCell(nn.Module):
 
 
 def _upsample(x: Tensor) -> Tensor:
-    return F.interpolate(x, scale_factor=2.0, mode="nearest")
+    """Nearest-neighbour x2. ``repeat_interleave`` is ~2x faster than ``F.interpolate`` on CPU
+    for these small maps (same values); channels-last tensors keep ``interpolate`` (keeps the layout)."""
+    if x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous():
+        return F.interpolate(x, scale_factor=2.0, mode="nearest")
+    return x.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
+
+
+def _upsample_bilinear(x: Tensor, size: tuple[int, int]) -> Tensor:
+    """Bilinear resize to ``size`` in the layout of ``x``; computed channels-last (torch's CPU kernel
+    for that layout is faster for few channels, same values)."""
+    channels_last = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+    y = F.interpolate(x.contiguous(memory_format=torch.channels_last), size=size, mode="bilinear",
+                      align_corners=False)
+    return y if channels_last else y.contiguous()
 
 
 # --------------------------------------------------------------------------------------------
@@ -331,8 +344,7 @@ class FlowPredictor(nn.Module):
         b, _, height, width = frame.shape
         k = self.cfg.num_flows
         # float32 from here: sub-pixel sampling coordinates and the composite need the precision
-        head = F.interpolate(self.head(d1), size=(height, width), mode="bilinear", align_corners=False)
-        head = head.float()
+        head = _upsample_bilinear(self.head(d1).float(), (height, width))
         # All K flows sample the same frame: stack their grids along the height and warp with one
         # grid_sample call (no K copies of the frame). Same result as ``warp`` per flow.
         flows = head[:, : 2 * k].unflatten(1, (k, 2)).permute(0, 1, 3, 4, 2)  # (B, K, h, w, 2) px
@@ -342,8 +354,11 @@ class FlowPredictor(nn.Module):
             padding_mode="border", align_corners=False,
         ).unflatten(2, (k, height))  # (B, 3, K, h, w)
         masks = torch.softmax(head[:, 2 * k :], dim=1)  # (B, K + 1, h, w)
-        next_frame = (warped * masks[:, None, :k]).sum(dim=2)
-        next_frame = torch.addcmul(next_frame, first_frame.float(), masks[:, k:])
+        # composite: sum_k mask_k * warped_k + mask_K * first frame, accumulated in place
+        next_frame = warped[:, :, 0] * masks[:, None, 0]
+        for j in range(1, k):
+            next_frame.addcmul_(warped[:, :, j], masks[:, None, j])
+        next_frame.addcmul_(first_frame.float(), masks[:, None, k])
         next_frame = next_frame.clamp(0.0, 1.0).to(frame.dtype)
         if frame.is_contiguous(memory_format=torch.channels_last):
             next_frame = next_frame.contiguous(memory_format=torch.channels_last)

@@ -8,11 +8,16 @@ variance), visual_foresight's option for smoother, more exploratory sequences.
 ``execute="best"`` returns the best-scoring candidate of the last iteration (what
 visual_foresight executes); ``"mean"`` returns the last refitted mean of the elites, which is
 smoother but shrinks the actions towards the initial mean when few iterations are run.
+``workers`` > 1 scores the candidates in that many threads, each on its own share with one
+intra-op thread (on a CPU, whole rollouts per core scale better than splitting every small
+operation across the cores); the scores are the same.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import torch
@@ -33,6 +38,7 @@ class CEMConfig:
     chunk_size: int = 256
     noise_correlation: float = 0.0
     execute: str = "best"
+    workers: int = 1
 
     def __post_init__(self):
         if self.execute not in ("best", "mean"):
@@ -41,16 +47,54 @@ class CEMConfig:
             raise ValueError(f"noise_correlation must be in [0, 1), got {self.noise_correlation}")
         if not 1 <= self.elites <= self.samples:
             raise ValueError(f"elites ({self.elites}) must be in [1, samples={self.samples}]")
-        if self.iterations < 1 or self.repeat < 1 or self.chunk_size < 1:
-            raise ValueError("iterations, repeat and chunk_size must be >= 1")
+        if self.iterations < 1 or self.repeat < 1 or self.chunk_size < 1 or self.workers < 1:
+            raise ValueError("iterations, repeat, chunk_size and workers must be >= 1")
 
 
-def score_chunked(objective: Objective, candidates: Tensor, index: Tensor, chunk_size: int) -> Tensor:
-    """Score (N, H, A) candidates in pieces of ``chunk_size``."""
-    scores = [
-        objective(candidates[i : i + chunk_size], index[i : i + chunk_size])
-        for i in range(0, candidates.shape[0], chunk_size)
-    ]
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    with _POOLS_LOCK:
+        if workers not in _POOLS:
+            _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="advcurio-cem")
+        return _POOLS[workers]
+
+
+def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: int = 1) -> list[Tensor]:
+    """``[fn(s) for s in slices of range(n) of at most chunk_size]``, in order.
+
+    With ``workers`` > 1 the range is cut into ``workers`` equal shares, each chunked and run in
+    its own thread with one intra-op torch thread, under the caller's grad / inference mode.
+    ``fn`` must be safe to call concurrently (a model in eval mode is).
+    """
+    def chunks(start: int, stop: int) -> list[slice]:
+        return [slice(i, min(i + chunk_size, stop)) for i in range(start, stop, chunk_size)]
+
+    workers = max(1, min(workers, n))
+    if workers == 1:
+        return [fn(s) for s in chunks(0, n)]
+    bounds = [round(i * n / workers) for i in range(workers + 1)]
+    inference, grad = torch.is_inference_mode_enabled(), torch.is_grad_enabled()
+
+    def share(w: int) -> list[Tensor]:
+        previous = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+                return [fn(s) for s in chunks(bounds[w], bounds[w + 1])]
+        finally:
+            torch.set_num_threads(previous)
+
+    return [out for part in _pool(workers).map(share, range(workers)) for out in part]
+
+
+def score_chunked(
+    objective: Objective, candidates: Tensor, index: Tensor, chunk_size: int, workers: int = 1
+) -> Tensor:
+    """Score (N, H, A) candidates in pieces of ``chunk_size`` (in ``workers`` threads)."""
+    scores = map_chunks(lambda s: objective(candidates[s], index[s]), candidates.shape[0], chunk_size, workers)
     return torch.cat(scores).float()
 
 
@@ -97,7 +141,7 @@ def cem_plan(
             samples[:, 0] = mean  # keep the current mean in the race
         samples = torch.maximum(torch.minimum(samples, high_t), low_t)
         flat = expand(samples).reshape(batch_size * n, horizon, action_dim)
-        scores = score_chunked(objective, flat, index, config.chunk_size).view(batch_size, n)
+        scores = score_chunked(objective, flat, index, config.chunk_size, config.workers).view(batch_size, n)
         if it == 0:
             info["initial_mean_score"] = scores.mean(dim=1)
         best = torch.minimum(best, scores.min(dim=1).values)
@@ -111,6 +155,8 @@ def cem_plan(
         std = elites.std(dim=1, unbiased=False).clamp_min(config.min_std) if config.elites > 1 else std
     else:
         plan = expand(mean)
-        info["plan_score"] = score_chunked(objective, plan, torch.arange(batch_size, device=device), config.chunk_size)
+        info["plan_score"] = score_chunked(
+            objective, plan, torch.arange(batch_size, device=device), config.chunk_size, config.workers
+        )
     info["best_score"] = torch.minimum(best, info["plan_score"])
     return plan, info

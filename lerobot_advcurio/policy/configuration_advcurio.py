@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import torch
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
@@ -12,6 +13,15 @@ from ..planning.objectives import OBJECTIVES
 
 PRESETS = ("tiny", "small", "paper")
 GAN_LOSSES = ("log", "lsgan")
+
+
+def native_cpu_bf16() -> bool:
+    """True when this CPU computes bf16 natively (AVX512-BF16 or AMX), where oneDNN's bf16 convs
+    are faster than fp32; elsewhere bf16 is emulated and slower."""
+    try:
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except (AttributeError, RuntimeError):  # private helpers: absent in other torch versions
+        return False
 
 
 @PreTrainedConfig.register_subclass("advcurio")
@@ -68,7 +78,13 @@ class AdvCurioConfig(PreTrainedConfig):
         cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
             64 keeps the activations of a CPU chunk in cache (measured fastest on 2 cores); raise it
             on a GPU.
-        cem_bf16: score candidates under bf16 autocast (faster on CPUs with AMX and on GPUs).
+        cem_workers: threads that score the candidates, each its own share with one torch thread
+            (whole rollouts per core scale better on a CPU than splitting every small op across
+            cores; same scores). 0 = one per torch CPU thread, 1 on a GPU.
+        cem_bf16: score candidates under bf16 autocast. None (default) = where the hardware computes
+            bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (measured on 2 such cores:
+            1.4-1.8x faster replans; on a trained small model the top-10 candidates agree 94 % with
+            fp32 scoring, scores correlate 0.999). ``false`` for exact fp32 scoring.
         channels_last: run the predictor in channels_last memory format when planning (measured: helps
             only wide models in fp32 on CPU; the default layout with bf16 is faster, see the benchmark).
     """
@@ -118,7 +134,8 @@ class AdvCurioConfig(PreTrainedConfig):
     action_repeat: int = 2
     replan_interval: int = 2
     cem_chunk_size: int = 64
-    cem_bf16: bool = False
+    cem_workers: int = 0
+    cem_bf16: bool | None = None
     channels_last: bool = False
 
     def __post_init__(self):
@@ -145,14 +162,36 @@ class AdvCurioConfig(PreTrainedConfig):
             )
         if not 1 <= self.replan_interval <= self.horizon:
             raise ValueError(f"replan_interval must be in [1, horizon={self.horizon}], got {self.replan_interval}")
+        if self.cem_workers < 0:
+            raise ValueError(f"cem_workers must be >= 0 (0 = one per CPU thread), got {self.cem_workers}")
         self.cem_config()  # the planner validates its own settings
         for name in ("l1_weight", "adv_weight", "discriminator_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 
-    def cem_config(self) -> CEMConfig:
+    def cem_workers_for(self, device: torch.device | str | None = None) -> int:
+        """Scoring threads: ``cem_workers``, or for 0 one per torch CPU thread (1 on a GPU)."""
+        if self.cem_workers > 0:
+            return self.cem_workers
+        if device is not None and torch.device(device).type != "cpu":
+            return 1
+        return torch.get_num_threads()
+
+    def planning_bf16(self, device: torch.device | str) -> bool:
+        """Whether planning scores under bf16 autocast on ``device`` (``cem_bf16``, None = auto)."""
+        device = torch.device(device)
+        if device.type not in ("cpu", "cuda"):
+            return False
+        if self.cem_bf16 is not None:
+            return bool(self.cem_bf16)
+        if device.type == "cuda":
+            return torch.cuda.is_bf16_supported()
+        return native_cpu_bf16()
+
+    def cem_config(self, device: torch.device | str | None = None) -> CEMConfig:
         """The planner's settings (raises ValueError on inconsistent ``cem_*`` fields)."""
         return CEMConfig(
+            workers=self.cem_workers_for(device),
             samples=self.cem_samples, iterations=self.cem_iterations, elites=self.cem_elites,
             init_std=self.cem_init_std, min_std=self.cem_min_std, repeat=self.action_repeat,
             chunk_size=self.cem_chunk_size, noise_correlation=self.cem_noise_correlation,

@@ -258,8 +258,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
 
     # ------------------------------------------------------------------ scoring
     def _planning_autocast(self, device: torch.device):
-        enabled = self.config.cem_bf16 and device.type in ("cpu", "cuda")
-        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=self.config.planning_bf16(device))
 
     @torch.no_grad()
     def encode_context(self, context: Tensor, past_actions: Tensor, states: Tensor) -> list[ContextEncoding]:
@@ -309,10 +308,14 @@ class AdvCurioPolicy(PreTrainedPolicy):
                     raise RuntimeError("planning_objective=goal_distance needs policy.set_goal(goal_image) first")
                 goal = self._goal if index is None else self._goal[index]
                 return goal_distance(pred, goal)
+            # D's first layer is per frame: the context frames' features are computed for the B
+            # contexts, not for each of the N candidates (same logits as D on the whole clip)
+            d = self.discriminator
+            context_features = d.frame_features(context)
             if index is not None:
-                context, past_actions = context[index], past_actions[index]
-            actions = torch.cat([past_actions, candidates], dim=1)
-            logits = self.discriminator(torch.cat([context, pred.to(context.dtype)], dim=1), actions)
+                context_features, past_actions = context_features[index], past_actions[index]
+            features = torch.cat([context_features, d.frame_features(pred.to(context.dtype))], dim=1)
+            logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 
     @torch.no_grad()
@@ -361,7 +364,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         states = torch.stack(list(self._states), dim=1)  # (B, C, S)
         past = torch.stack(list(self._past_actions), dim=1)[:, : c.context_frames - 1]  # (B, C-1, A)
         b = context.shape[0]
-        cem = c.cem_config()
+        cem = c.cem_config(context.device)
 
         encodings = self.encode_context(context, past, states)  # once per replan, not per candidate
 

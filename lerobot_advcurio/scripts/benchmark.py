@@ -19,7 +19,8 @@ Sections (``--only`` takes a comma list):
   curiosity/rollout <= 1.2) and disagreement with K = 1, 2, 4, 8 (goal >= 0.8 K x rollout), with
   FLOPs per replan (torch's FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s
   against a measured matmul, in fp32 and with bf16 autocast, plus how often bf16 and fp32 scoring
-  pick the same elites. On a GPU the same runs use CUDA.
+  pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per torch
+  thread on CPU), the bare rollout in the same threads. On a GPU the same runs use CUDA.
 """
 
 from __future__ import annotations
@@ -292,6 +293,8 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         "threads": torch.get_num_threads(),
         "matmul_gflops": _matmul_gflops(device),
         "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 64, context encoded once",
+        "workers": _policy("tiny", device).config.cem_workers_for(device),
+        "default_precision": "bf16" if _policy("tiny", device).config.planning_bf16(device) else "fp32",
     }
     # fp32 and bf16 autocast in the default layout; on CPU also channels_last + bf16 (rollout and
     # curiosity only), the layout oneDNN prefers for wide convolutions.
@@ -347,8 +350,10 @@ def _ints(text: str) -> list[int]:
 
 def _bare_rollout(policy, device, bf16: bool):
     """The predictor alone on as many candidates as one replan (samples x iterations), from one
-    context encoded once, in the same chunks as planning."""
+    context encoded once, in the same chunks and worker threads as planning."""
     import torch
+
+    from ..planning.cem import map_chunks
 
     c = policy.config
     n = c.cem_samples * c.cem_iterations
@@ -358,12 +363,19 @@ def _bare_rollout(policy, device, bf16: bool):
     future = torch.rand(n, c.horizon, 5, device=device) * 2 - 1
     index = torch.zeros(n, dtype=torch.long, device=device)
 
+    def autocast():
+        return torch.autocast(device.type, torch.bfloat16, enabled=bf16)
+
     def rollout():
-        with torch.inference_mode(), torch.autocast(device.type, torch.bfloat16, enabled=bf16):
-            encoding = policy.predictor.encode_context(context, past, states)
-            for i in range(0, n, c.cem_chunk_size):
-                sl = slice(i, i + c.cem_chunk_size)
-                policy.predictor.rollout(encoding, future[sl], index[sl])
+        with torch.inference_mode():
+            with autocast():
+                encoding = policy.predictor.encode_context(context, past, states)
+
+            def chunk(sl):
+                with autocast():  # thread-local: entered in each worker
+                    return policy.predictor.rollout(encoding, future[sl], index[sl])
+
+            map_chunks(chunk, n, c.cem_chunk_size, c.cem_workers_for(device))
 
     rollout()
     return rollout
