@@ -1,4 +1,5 @@
-"""Small helpers shared by the experiment pipelines: atomic JSON files and mean ± standard error."""
+"""Small helpers shared by the experiment pipelines: atomic JSON files, mean ± standard error, and
+the generated blocks of the README."""
 
 from __future__ import annotations
 
@@ -33,3 +34,18 @@ def write_json(path: Path, obj) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(jsonable(obj), indent=2))
     tmp.replace(path)
+
+
+def replace_block(path: Path, start: str, end: str, block: str) -> None:
+    """Replace the text between the marker lines ``start`` and ``end`` of file ``path`` by ``block``."""
+    text = Path(path).read_text()
+    if start not in text or end not in text:
+        raise ValueError(f"{path} has no generated-block markers ({start} ... {end})")
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    Path(path).write_text(f"{head}{start}\n{block.strip()}\n{end}{tail}")
+
+
+def read_block(path: Path, start: str, end: str) -> str:
+    """The text between the markers ``start`` and ``end`` of file ``path``, stripped."""
+    return Path(path).read_text().split(start, 1)[1].split(end, 1)[0].strip()

@@ -346,6 +346,16 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
     assert "The paper's claim" in report and "Compute per method and K" in report
     assert set(metrics["compute"]["half_cheetah"]["max"]) == {"1", "2"}
     assert set(metrics["scores"]["half_cheetah"]) == {"running", "flipping"}
+    from lerobot_advcurio.state.report import README_END, README_START, readme_block, update_readme
+
+    block = readme_block(metrics)  # the README's rendering: every method and both claim columns
+    for method in metrics["methods"]:
+        assert f"| half_cheetah running | {method} |" in block and f"| ant_maze coverage | {method} |" in block
+    assert block.count("| half_cheetah/") == 2 and "| ant_maze/coverage |" in block
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{README_START}\nold\n{README_END}\nrest\n")
+    update_readme(readme, out / "metrics.json")
+    assert readme.read_text() == f"intro\n{README_START}\n{block}\n{README_END}\nrest\n"
     capsys.readouterr()
     main(["--preset=tiny", f"--output_dir={out}"])  # resume: nothing to redo
     assert capsys.readouterr().out.count("done earlier") == 24

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import figures
-from ..results_io import mean_se, write_json
+from ..results_io import mean_se, replace_block, write_json
 from .experiment import ARMS
 from .exploration import dataset_columns, exploration_stats
 from .prediction import psnr_from_mse
@@ -313,13 +313,7 @@ README_END = "<!-- results:end -->"
 
 def update_readme(readme: Path, metrics_path: Path) -> None:
     """Replace the README's results block with the rendering of ``metrics_path``."""
-    text = Path(readme).read_text()
-    if README_START not in text or README_END not in text:
-        raise ValueError(f"{readme} has no results markers ({README_START} ... {README_END})")
-    head, rest = text.split(README_START, 1)
-    _, tail = rest.split(README_END, 1)
-    block = readme_results(_load(metrics_path))
-    Path(readme).write_text(f"{head}{README_START}\n{block}\n{README_END}{tail}")
+    replace_block(readme, README_START, README_END, readme_results(_load(metrics_path)))
 
 
 if __name__ == "__main__":  # python -m lerobot_advcurio.evaluation.report README.md docs/results/small/metrics.json

@@ -13,7 +13,7 @@ import json
 import math
 from pathlib import Path
 
-from ..results_io import mean_se, write_json
+from ..results_io import mean_se, replace_block, write_json
 from .experiment import StatePreset, run_path
 
 SMALL_K = 4  # "small K": K <= 4
@@ -137,7 +137,8 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     agg = aggregate(runs, p)
     figures = plot(agg, p, out / "figures")
     metrics = {"preset": preset, "runs": len(runs), "seeds": list(p.seeds), "ensemble_sizes": list(p.ensemble_sizes),
-               "methods": list(p.methods), "envs": list(p.envs), "sweep_seconds": sweep_seconds, **agg,
+               "methods": list(p.methods), "envs": list(p.envs), "sweep_seconds": sweep_seconds,
+               "runs_total_seconds": sum(r["timing"]["total"] for r in runs.values()), **agg,
                "figures": figures}
     write_json(out / "metrics.json", metrics)
 
@@ -188,4 +189,73 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
             "runs": len(runs)}
 
 
-__all__ = ["aggregate", "check_claim", "collect_runs", "plot", "write_report"]
+README_START = "<!-- state-results:start (written by `python -m lerobot_advcurio.state.report`) -->"
+README_END = "<!-- state-results:end -->"
+
+
+def _claim_verdict(diffs: list[dict], want_positive: bool) -> str:
+    """``yes`` / ``no`` on the sign of the mean difference over the K values, flagged when the mean
+    is within one (combined) standard error of zero."""
+    if not diffs:
+        return "not tested"
+    mean = sum(d["adversarial_minus_max"] for d in diffs) / len(diffs)
+    se = math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs)
+    ok = mean > 0 if want_positive else mean < 0
+    return ("yes" if ok else "**no**") + (" (within 1 SE)" if abs(mean) <= se else "")
+
+
+def readme_block(m: dict) -> str:
+    """The README's block for a state sweep's metrics.json (nothing typed by hand)."""
+    ks = [str(k) for k in m["ensemble_sizes"]]
+    lines = [
+        f"From `advcurio-state-experiment --preset={m['preset']}` ({m['runs']} runs, seeds {m['seeds']}, "
+        f"{m['runs_total_seconds'] / 3600:.1f} h of runs on 2 CPU cores; mean ± standard error across seeds; "
+        f"full report with compute tables: [report.md](docs/results/state_{m['preset']}/report.md)).",
+        "",
+        "| env / metric | method | " + " | ".join(f"K={k}" for k in ks) + " |",
+        "|---|---|" + "---|" * len(ks),
+    ]
+    for env, table_set in m["scores"].items():
+        for metric, table in table_set.items():
+            for method, row in table.items():
+                lines.append(f"| {env} {metric} | {method} | " + " | ".join(_fmt(row[k]) for k in ks) + " |")
+    lines += [
+        "",
+        f"The paper's claim, adversarial curiosity ahead of MAX at small K (K ≤ {SMALL_K}) and MAX ahead at "
+        f"K ≥ {LARGE_K}; cells are adversarial − MAX:",
+        "",
+        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
+        "|---|" + "---|" * (len(ks) + 2),
+    ]
+    for key, c in m["claim"].items():
+        cells = [f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
+                 for k in ks]
+        small = [v for k, v in c["by_k"].items() if int(k) <= SMALL_K]
+        large = [v for k, v in c["by_k"].items() if int(k) >= LARGE_K]
+        lines.append(f"| {key} | " + " | ".join(cells) + f" | {_claim_verdict(small, True)} | "
+                     f"{_claim_verdict(large, False)} |")
+    wall = {method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
+            for method in m["methods"]}
+    lines += [
+        "",
+        "Exploration wall-clock per run (s, both envs summed, this machine):",
+        "",
+        "| method | " + " | ".join(f"K={k}" for k in ks) + " |",
+        "|---|" + "---|" * len(ks),
+    ]
+    lines += [f"| {method} | " + " | ".join(f"{wall[method][k]:.0f}" for k in ks) + " |" for method in m["methods"]]
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, metrics_path: Path) -> None:
+    """Replace the README's state-sweep block with the rendering of ``metrics_path``."""
+    replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
+
+
+if __name__ == "__main__":  # python -m lerobot_advcurio.state.report README.md docs/results/state_small/metrics.json
+    import sys
+
+    update_readme(Path(sys.argv[1]), Path(sys.argv[2]))
+
+
+__all__ = ["aggregate", "check_claim", "collect_runs", "plot", "readme_block", "update_readme", "write_report"]
