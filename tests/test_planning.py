@@ -98,6 +98,9 @@ def test_map_chunks_keeps_order_and_covers_every_index():
         parts = map_chunks(lambda s: torch.arange(s.start, s.stop), 23, 4, workers)
         assert torch.equal(torch.cat(parts), torch.arange(23))
         assert max(len(p) for p in parts) <= 4
+    # nested use (an objective that itself maps chunks) runs inline instead of deadlocking the pool
+    nested = map_chunks(lambda s: torch.cat(map_chunks(lambda t: torch.arange(t.start, t.stop), 3, 1, 2)), 4, 1, 2)
+    assert all(torch.equal(x, torch.arange(3)) for x in nested)
 
 
 def test_disagreement_is_zero_for_identical_members_and_negative_otherwise():

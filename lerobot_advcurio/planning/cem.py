@@ -51,6 +51,7 @@ class CEMConfig:
             raise ValueError("iterations, repeat, chunk_size and workers must be >= 1")
 
 
+_THREAD_PREFIX = "advcurio-cem"
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 _POOLS_LOCK = threading.Lock()
 
@@ -58,7 +59,7 @@ _POOLS_LOCK = threading.Lock()
 def _pool(workers: int) -> ThreadPoolExecutor:
     with _POOLS_LOCK:
         if workers not in _POOLS:
-            _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="advcurio-cem")
+            _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix=_THREAD_PREFIX)
         return _POOLS[workers]
 
 
@@ -73,6 +74,8 @@ def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: 
         return [slice(i, min(i + chunk_size, stop)) for i in range(start, stop, chunk_size)]
 
     workers = max(1, min(workers, n))
+    if threading.current_thread().name.startswith(_THREAD_PREFIX):
+        workers = 1  # called from inside a scoring thread: no nested pool (it could deadlock)
     if workers == 1:
         return [fn(s) for s in chunks(0, n)]
     bounds = [round(i * n / workers) for i in range(workers + 1)]
