@@ -80,15 +80,17 @@ def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: 
         return [fn(s) for s in chunks(0, n)]
     bounds = [round(i * n / workers) for i in range(workers + 1)]
     inference, grad = torch.is_inference_mode_enabled(), torch.is_grad_enabled()
+    # torch.set_num_threads also sets the process-wide default that new threads start from: every
+    # worker restores the caller's value, whatever order they finish in.
+    threads = torch.get_num_threads()
 
     def share(w: int) -> list[Tensor]:
-        previous = torch.get_num_threads()
         torch.set_num_threads(1)
         try:
             with torch.inference_mode(inference), torch.set_grad_enabled(grad):
                 return [fn(s) for s in chunks(bounds[w], bounds[w + 1])]
         finally:
-            torch.set_num_threads(previous)
+            torch.set_num_threads(threads)
 
     return [out for part in _pool(workers).map(share, range(workers)) for out in part]
 
