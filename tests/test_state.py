@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -362,3 +363,13 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["--preset=tiny", f"--output_dir={out}", "--seeds=[5]"])
     assert e.value.code == 2
+
+
+def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
+    from lerobot_advcurio.results_io import read_block
+    from lerobot_advcurio.state.report import README_END, README_START, readme_block
+
+    root = Path(__file__).resolve().parents[1]
+    metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())
+    assert metrics["runs"] == 120 and len(metrics["seeds"]) >= 3
+    assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()

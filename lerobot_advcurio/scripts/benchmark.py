@@ -258,9 +258,14 @@ def _replan_flops(policy, obs) -> float:
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    # FlopCounterMode cannot see through spectral norm under inference_mode: count with no_grad
-    with torch.no_grad(), FlopCounterMode(display=False) as counter:
-        policy.predict_action_chunk(obs)
+    # FlopCounterMode cannot see through spectral norm under inference_mode: count with no_grad.
+    # It is a dispatch mode of the calling thread: count with the scoring in this thread.
+    workers, policy.config.cem_workers = policy.config.cem_workers, 1
+    try:
+        with torch.no_grad(), FlopCounterMode(display=False) as counter:
+            policy.predict_action_chunk(obs)
+    finally:
+        policy.config.cem_workers = workers
     return counter.get_total_flops()
 
 

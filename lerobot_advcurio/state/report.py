@@ -183,7 +183,8 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
                              f"{c['model_fit_flops_total'] / 1e9:.3g} |")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
-    lines += ["", f"Sweep wall time (this invocation): {sweep_seconds:.0f} s."]
+    lines += ["", f"Time: {metrics['runs_total_seconds'] / 3600:.2f} h summed over the runs; this invocation "
+              f"{sweep_seconds:.0f} s (a resumed sweep skips finished runs)."]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json"), "figures": figures,
             "runs": len(runs)}
