@@ -299,7 +299,10 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         "matmul_gflops": _matmul_gflops(device),
         "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 64, context encoded once",
         "workers": _policy("tiny", device).config.cem_workers_for(device),
-        "default_precision": "bf16" if _policy("tiny", device).config.planning_bf16(device) else "fp32",
+        "default_precision": {
+            preset: "bf16" if _policy(preset, device).config.planning_bf16(device) else "fp32"
+            for preset in ("tiny", "small", "paper")
+        },
     }
     # fp32 and bf16 autocast in the default layout; on CPU also channels_last + bf16 (rollout and
     # curiosity only), the layout oneDNN prefers for wide convolutions.
