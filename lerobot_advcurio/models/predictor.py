@@ -232,10 +232,15 @@ class ConvLSTMCell(nn.Module):
         return h, c
 
 
+def _channels_last(x: Tensor) -> bool:
+    """Whether ``x`` is laid out channels-last (and not also plain contiguous, as 1x1 maps are)."""
+    return x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+
+
 def _upsample(x: Tensor) -> Tensor:
     """Nearest-neighbour x2. ``repeat_interleave`` is ~2x faster than ``F.interpolate`` on CPU
     for these small maps (same values); channels-last tensors keep ``interpolate`` (keeps the layout)."""
-    if x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous():
+    if _channels_last(x):
         return F.interpolate(x, scale_factor=2.0, mode="nearest")
     return x.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
 
@@ -243,10 +248,9 @@ def _upsample(x: Tensor) -> Tensor:
 def _upsample_bilinear(x: Tensor, size: tuple[int, int]) -> Tensor:
     """Bilinear resize to ``size`` in the layout of ``x``; computed channels-last (torch's CPU kernel
     for that layout is faster for few channels, same values)."""
-    channels_last = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
     y = F.interpolate(x.contiguous(memory_format=torch.channels_last), size=size, mode="bilinear",
                       align_corners=False)
-    return y if channels_last else y.contiguous()
+    return y if _channels_last(x) else y.contiguous()
 
 
 # --------------------------------------------------------------------------------------------

@@ -292,15 +292,17 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
     """Replan latency per objective; disagreement with K ensemble members (tiny preset)."""
     import torch
 
+    from ..policy.configuration_advcurio import AdvCurioConfig
+
     device = _device(cfg)
     out: dict = {
         "device": str(device),
         "threads": torch.get_num_threads(),
         "matmul_gflops": _matmul_gflops(device),
         "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 64, context encoded once",
-        "workers": _policy("tiny", device).config.cem_workers_for(device),
+        "workers": AdvCurioConfig().cem_workers_for(device),
         "default_precision": {
-            preset: "bf16" if _policy(preset, device).config.planning_bf16(device) else "fp32"
+            preset: "bf16" if AdvCurioConfig(preset=preset).planning_bf16(device) else "fp32"
             for preset in ("tiny", "small", "paper")
         },
     }
