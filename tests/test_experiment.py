@@ -140,11 +140,11 @@ def test_resume_with_other_settings_is_refused(experiment, tmp_path):
 def test_readme_results_are_the_rendering_of_the_committed_metrics():
     """The README's numbers come from docs/results/small/metrics.json, not from a keyboard."""
     from lerobot_advcurio.evaluation.report import README_END, README_START, readme_results
+    from lerobot_advcurio.results_io import read_block
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "small" / "metrics.json").read_text())
-    readme = (root / "README.md").read_text()
-    block = readme.split(README_START, 1)[1].split(README_END, 1)[0].strip()
+    block = read_block(root / "README.md", README_START, README_END)
     assert block == readme_results(metrics).strip()
     assert metrics["preset"] == "small" and len(metrics["seeds"]) >= 3
 

@@ -82,15 +82,33 @@ def check_claim(scores: dict, p: StatePreset) -> dict:
                 if a["n"] and m["n"]:
                     row[str(k)] = {"adversarial_minus_max": a["mean"] - m["mean"],
                                    "se": math.sqrt(a["se"] ** 2 + m["se"] ** 2)}
-            small = [v["adversarial_minus_max"] for k, v in row.items() if int(k) <= SMALL_K]
-            large = [v["adversarial_minus_max"] for k, v in row.items() if int(k) >= LARGE_K]
+            small = _average([v for k, v in row.items() if int(k) <= SMALL_K])
+            large = _average([v for k, v in row.items() if int(k) >= LARGE_K])
             out[f"{env}/{metric}"] = {
-                "by_k": row,
-                "adversarial_ahead_at_small_k": bool(small) and sum(small) / len(small) > 0,
-                "max_ahead_at_large_k": bool(large) and sum(large) / len(large) < 0,
-                "small_k_tested": bool(small), "large_k_tested": bool(large),
+                "by_k": row, "small_k": small, "large_k": large,
+                "adversarial_ahead_at_small_k": small is not None and small["mean"] > 0,
+                "max_ahead_at_large_k": large is not None and large["mean"] < 0,
+                "small_k_tested": small is not None, "large_k_tested": large is not None,
             }
     return out
+
+
+def _average(diffs: list[dict]) -> dict | None:
+    """Mean of per-K differences and its standard error (independent K), None without any."""
+    if not diffs:
+        return None
+    return {"mean": sum(d["adversarial_minus_max"] for d in diffs) / len(diffs),
+            "se": math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs)}
+
+
+def claim_verdict(c: dict, which: str) -> str:
+    """``which`` = ``small_k`` (adversarial ahead?) or ``large_k`` (MAX ahead?) of one claim row:
+    yes / **no** on the sign of the averaged difference, flagged when within one SE of zero."""
+    avg = c[which]
+    if avg is None:
+        return "not tested"
+    ok = c["adversarial_ahead_at_small_k"] if which == "small_k" else c["max_ahead_at_large_k"]
+    return ("yes" if ok else "**no**") + (" (within 1 SE)" if abs(avg["mean"]) <= avg["se"] else "")
 
 
 def plot(agg: dict, p: StatePreset, figures: Path) -> list[str]:
@@ -164,10 +182,8 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     for key, c in agg["claim"].items():
         cells = [f"{c['by_k'][str(k)]['adversarial_minus_max']:+.2f} ± {c['by_k'][str(k)]['se']:.2f}"
                  if str(k) in c["by_k"] else "-" for k in ks]
-        yes = lambda ok, tested: ("yes" if ok else "no") if tested else "not tested"  # noqa: E731
         lines.append(f"| {key} | " + " | ".join(cells) +
-                     f" | {yes(c['adversarial_ahead_at_small_k'], c['small_k_tested'])}"
-                     f" | {yes(c['max_ahead_at_large_k'], c['large_k_tested'])} |")
+                     f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |")
     lines += ["", "## Compute per method and K", "",
               "Wall-clock of the exploration phase (s, mean over seeds, this machine) and FLOPs "
               "(torch.utils.flop_counter): one utility evaluation per imagined/replayed transition, "
@@ -192,17 +208,6 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
 
 README_START = "<!-- state-results:start (written by `python -m lerobot_advcurio.state.report`) -->"
 README_END = "<!-- state-results:end -->"
-
-
-def _claim_verdict(diffs: list[dict], want_positive: bool) -> str:
-    """``yes`` / ``no`` on the sign of the mean difference over the K values, flagged when the mean
-    is within one (combined) standard error of zero."""
-    if not diffs:
-        return "not tested"
-    mean = sum(d["adversarial_minus_max"] for d in diffs) / len(diffs)
-    se = math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs)
-    ok = mean > 0 if want_positive else mean < 0
-    return ("yes" if ok else "**no**") + (" (within 1 SE)" if abs(mean) <= se else "")
 
 
 def readme_block(m: dict) -> str:
@@ -231,10 +236,8 @@ def readme_block(m: dict) -> str:
     for key, c in m["claim"].items():
         cells = [f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
                  for k in ks]
-        small = [v for k, v in c["by_k"].items() if int(k) <= SMALL_K]
-        large = [v for k, v in c["by_k"].items() if int(k) >= LARGE_K]
-        lines.append(f"| {key} | " + " | ".join(cells) + f" | {_claim_verdict(small, True)} | "
-                     f"{_claim_verdict(large, False)} |")
+        lines.append(f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | "
+                     f"{claim_verdict(c, 'large_k')} |")
     wall = {method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
             for method in m["methods"]}
     lines += [
@@ -259,4 +262,4 @@ if __name__ == "__main__":  # python -m lerobot_advcurio.state.report README.md 
     update_readme(Path(sys.argv[1]), Path(sys.argv[2]))
 
 
-__all__ = ["aggregate", "check_claim", "collect_runs", "plot", "readme_block", "update_readme", "write_report"]
+__all__ = ["aggregate", "check_claim", "claim_verdict", "collect_runs", "plot", "readme_block", "update_readme", "write_report"]
