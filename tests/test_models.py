@@ -216,6 +216,30 @@ def test_warp_by_constant_flow_shifts_one_pixel():
     torch.testing.assert_close(out[..., 1:, :], image[..., :-1, :], atol=1e-6, rtol=0)
 
 
+def test_bilinear_upsample_matrix_matches_interpolate():
+    from lerobot_advcurio.models.predictor import bilinear_upsample_matrix
+
+    x = torch.randn(2, 3, 5, 7)
+    up = bilinear_upsample_matrix(5) @ x @ bilinear_upsample_matrix(7).T
+    ref = F.interpolate(x, size=(10, 14), mode="bilinear", align_corners=False)
+    torch.testing.assert_close(up, ref, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("num_flows", [1, 2, 4])
+def test_fast_composite_equals_upsample_warp_softmax_reference(num_flows):
+    """The step's composite (GEMM upsampling straight into the sampling grid, one grid_sample for
+    all flows) is the documented math: bilinear upsampling, per-flow warp, softmax, composite."""
+    model = tiny_predictor(num_flows=num_flows)
+    k, (h, w) = num_flows, IMG
+    head = torch.randn(3, 3 * k + 1, h // 2, w // 2) * 4  # flows of several pixels, sharp masks
+    frame, first = torch.rand(3, 3, h, w), torch.rand(3, 3, h, w)
+    up = F.interpolate(head, size=(h, w), mode="bilinear", align_corners=False)
+    masks = torch.softmax(up[:, 2 * k :], dim=1)
+    ref = sum(masks[:, j : j + 1] * warp(frame, up[:, 2 * j : 2 * j + 2]) for j in range(k))
+    ref = (ref + masks[:, k : k + 1] * first).clamp(0, 1)
+    torch.testing.assert_close(model._composite(head, frame, first), ref, atol=1e-5, rtol=0)
+
+
 def test_gradients_reach_every_predictor_parameter():
     model = tiny_predictor()
     ctx, actions, states, future = random_inputs(2, horizon=3)
@@ -228,8 +252,11 @@ def test_gradients_reach_every_predictor_parameter():
 def test_predictor_inference_mode_channels_last_and_bf16_autocast():
     model = tiny_predictor().eval()
     ctx, actions, states, _ = random_inputs(3, horizon=4)
+    train_path = model(ctx, actions, states).detach()
     with torch.inference_mode():
         ref = model(ctx, actions, states)
+        with torch.autocast("cpu", dtype=torch.bfloat16):  # default layout, bf16 convs
+            out_bf16_default = model(ctx, actions, states)
         model_cl = model.to(memory_format=torch.channels_last)
         ctx_cl = ctx.flatten(0, 1).contiguous(memory_format=torch.channels_last)
         ctx_cl = ctx_cl.unflatten(0, (3, C))
@@ -240,6 +267,9 @@ def test_predictor_inference_mode_channels_last_and_bf16_autocast():
     assert torch.isfinite(out_bf16).all()
     torch.testing.assert_close(out_cl, ref, atol=1e-4, rtol=0)
     assert (out_bf16.float() - ref).abs().max() < 0.05
+    assert out_bf16_default.dtype == torch.float32 and (out_bf16_default - ref).abs().max() < 0.05
+    # the training path (plain ops, autograd) gives the same frames as the planning path
+    torch.testing.assert_close(train_path, ref, atol=1e-4, rtol=0)
 
 
 def _moving_square(n: int, horizon: int, gen: torch.Generator):
@@ -318,6 +348,21 @@ def test_discriminator_logits_shape_and_validation():
     assert any_length(frames[:, :5], actions[:, :4]).shape == (3,)
     with pytest.raises(ValueError, match="loss must be"):
         DiscriminatorConfig(loss="hinge")
+
+
+def test_discriminator_planning_path_equals_autograd_path():
+    """Without autograd D folds its input shift into the first conv and writes the 3-D convs'
+    input in one buffer (optionally from separate context / future features): same logits."""
+    disc = tiny_discriminator().eval()
+    frames = torch.rand(3, C + H, 3, *IMG)
+    actions = torch.rand(3, C - 1 + H, A) * 2 - 1
+    ref = disc(frames.clone().requires_grad_(), actions).detach()
+    with torch.no_grad():
+        torch.testing.assert_close(disc(frames, actions), ref, atol=1e-5, rtol=0)
+        split = [disc.frame_features(frames[:, :C]), disc.frame_features(frames[:, C:])]
+        torch.testing.assert_close(disc.score_features(split, actions), ref, atol=1e-5, rtol=0)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert (disc.score_features(split, actions).float() - ref).abs().max() < 0.05
 
 
 def test_discriminator_has_no_batch_norm_and_is_spectrally_normalised():

@@ -241,8 +241,8 @@ def test_planning_precision_follows_the_config_and_the_hardware():
 
     assert tiny_config(cem_bf16=True).planning_bf16("cpu") is True
     assert tiny_config(cem_bf16=False).planning_bf16("cpu") is False
-    assert AdvCurioConfig(preset="small").planning_bf16("cpu") is native_cpu_bf16()  # None: where native
-    assert tiny_config().planning_bf16("cpu") is False  # tiny is faster in fp32
+    for preset in ("tiny", "small"):  # None: where the CPU computes bf16 natively
+        assert AdvCurioConfig(preset=preset).planning_bf16("cpu") is native_cpu_bf16()
     assert tiny_config(cem_bf16=True).planning_bf16("meta") is False  # no autocast there
     assert tiny_config(cem_workers=0).cem_config("cpu").workers == torch.get_num_threads()
     assert tiny_config(cem_workers=0).cem_config("cuda").workers == 1

@@ -138,27 +138,60 @@ class TrajectoryDiscriminator(nn.Module):
         """
         b, t = frames.shape[:2]
         x = frames.reshape(b * t, *frames.shape[2:])
-        # [0, 1] -> [-1, 1], written channels-last: oneDNN's 3-input-channel conv is ~2.5x faster
-        # on that layout on CPU. (One pass without autograd; the differentiable path otherwise.)
-        if torch.is_grad_enabled() and x.requires_grad:
-            x = (x * 2.0 - 1.0).contiguous(memory_format=torch.channels_last)
-        else:
-            shifted = torch.empty_like(x, memory_format=torch.channels_last)
-            x = torch.add(x.new_full((), -1.0), x, alpha=2.0, out=shifted)
-        # The per-frame conv as a 2-D conv over the B*T frames (same weights, the time kernel is
-        # 1): oneDNN's 3-D conv with 3 input channels is several times slower on CPU.
         conv = self.frame_conv
-        x = F.conv2d(x, conv.weight[:, :, 0], conv.bias, stride=conv.stride[1:], padding=conv.padding[1:])
-        return F.leaky_relu(x, 0.2).unflatten(0, (b, t))
+        weight = conv.weight[:, :, 0]  # the per-frame conv as a 2-D conv over the B*T frames
+        stride, padding = conv.stride[1:], conv.padding[1:]
+        if torch.is_grad_enabled() and x.requires_grad:
+            x = F.conv2d(x * 2.0 - 1.0, weight, conv.bias, stride=stride, padding=padding)
+            return F.leaky_relu(x, 0.2).unflatten(0, (b, t))
+        # Without autograd, the shift [0, 1] -> [-1, 1] is folded into the conv instead of making a
+        # pass over the frames: conv(2x - 1) = conv(x, 2W) - sum(W) + conv(P, W), where P marks
+        # the zero padding (it pads the shifted frame with 0, i.e. x with 1/2). Same values.
+        # float32 and the default layout even under autocast: on the 3-channel frames a bf16 conv
+        # saves less than casting the frames costs (measured on CPU)
+        with torch.autocast(x.device.type, enabled=False):
+            weight = weight.float()
+            x = F.conv2d(x.float(), weight * 2.0, None, stride=stride, padding=padding)
+            x = F.leaky_relu_(x.add_(self._folded_bias(weight, stride, padding)), 0.2)
+        return x.unflatten(0, (b, t))
 
-    def score_features(self, features: Tensor, actions: Tensor) -> Tensor:
-        """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A)."""
-        b = features.shape[0]
-        x = features.transpose(1, 2)  # (B, ndf, T, h/2, w/2)
-        last = actions.new_zeros(b, 1, actions.shape[2])
-        per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
-        tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])
-        x = torch.cat((x, tiled), dim=1)
+    def _folded_bias(self, weight: Tensor, stride, padding) -> Tensor:
+        """``bias - sum(W) + conv(P, W)`` (ndf, h/2, w/2) for :meth:`frame_features`' folded shift."""
+        h, w = self.cfg.image_size
+        pad = F.pad(weight.new_zeros(1, 3, h, w), (padding[1], padding[1], padding[0], padding[0]), value=1.0)
+        bias = -weight.sum(dim=(1, 2, 3))
+        if self.frame_conv.bias is not None:
+            bias = bias + self.frame_conv.bias
+        return (F.conv2d(pad, weight, None, stride=stride) + bias[:, None, None])[0]
+
+    def score_features(self, features: Tensor | list[Tensor], actions: Tensor) -> Tensor:
+        """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A).
+
+        ``features`` may be a list of such tensors to join along time (e.g. the context frames'
+        and the predicted frames' features): they are written straight into the first 3-D conv's
+        input, with the tiled actions, without an intermediate concatenation.
+        """
+        parts = [features] if isinstance(features, Tensor) else list(features)
+        first = parts[0]
+        b, ndf, a = first.shape[0], first.shape[2], actions.shape[2]
+        t = sum(p.shape[1] for p in parts)
+        if torch.is_grad_enabled():
+            x = torch.cat(parts, dim=1).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
+            last = actions.new_zeros(b, 1, a)
+            per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
+            tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])
+            x = torch.cat((x, tiled), dim=1)
+        else:
+            # one buffer in the dtype the conv computes in (autocast's, if on): no cast pass
+            device = first.device.type
+            dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else first.dtype
+            x = first.new_empty(b, ndf + a, t, *first.shape[3:], dtype=dtype)
+            start = 0
+            for part in parts:
+                x[:, :ndf, start : start + part.shape[1]] = part.transpose(1, 2)
+                start += part.shape[1]
+            x[:, ndf:, : t - 1] = actions.transpose(1, 2)[:, :, :, None, None]
+            x[:, ndf:, t - 1] = 0.0  # the last frame has no outgoing action
         for conv in self.convs:
             x = F.leaky_relu(conv(x), 0.2)
         return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)

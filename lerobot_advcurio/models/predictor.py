@@ -159,22 +159,58 @@ def warp(image: Tensor, flow: Tensor, base_grid: Tensor | None = None) -> Tensor
 
 
 class GroupNorm32(nn.GroupNorm):
-    """GroupNorm computed in float32 whatever the input dtype; the output stays float32.
+    """GroupNorm computed in float32 whatever the input dtype or layout; the output is float32 in
+    the default (contiguous) layout.
 
     Per-sample normalisation (no running statistics), so batch elements stay independent.
     Float32 statistics are the usual mixed-precision practice. Under bf16 autocast only the
-    convolutions run in bf16 (autocast casts their inputs): the gate and activation math after
-    the norm stays float32, which is also faster on CPU than bf16 elementwise ops.
+    convolutions run in bf16: the gate and activation math after the norm stays float32 and in
+    the default layout, which is faster on CPU than bf16 or channels-last elementwise ops (torch's
+    CPU group norm is also slow on channels-last tensors with few channels per group). The inputs
+    of the next convolution are written in the conv's format (:func:`_cat_for_conv`).
     """
 
     def forward(self, x: Tensor) -> Tensor:
         weight = None if self.weight is None else self.weight.float()
         bias = None if self.bias is None else self.bias.float()
-        channels_last = x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last)
-        # torch's CPU group norm is slow on channels-last tensors with few channels per group:
-        # normalise in the default layout and convert back.
-        y = F.group_norm(x.float().contiguous(), self.num_groups, weight, bias, self.eps)
-        return y.contiguous(memory_format=torch.channels_last) if channels_last else y
+        x = x.to(torch.float32, memory_format=torch.contiguous_format)
+        return F.group_norm(x, self.num_groups, weight, bias, self.eps)
+
+
+def _conv_format(conv: nn.Conv2d, like: Tensor) -> tuple[torch.dtype, torch.memory_format] | None:
+    """(dtype, layout) in which ``conv`` reads its input while planning, or None to leave it as is.
+
+    Without autograd, an activation that only a convolution reads can be written directly in the
+    dtype the conv computes in (the autocast dtype) and in the layout of its weights (channels-last
+    weights make oneDNN run channels-last): the same values the conv's own cast and reorder would
+    give, without their extra passes over the tensor. With autograd: None (plain ops).
+    """
+    if torch.is_grad_enabled():
+        return None
+    device = like.device.type
+    dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else like.dtype
+    layout = torch.channels_last if _channels_last(conv.weight) else torch.contiguous_format
+    return dtype, layout
+
+
+def _to_conv_format(x: Tensor, conv: nn.Conv2d) -> Tensor:
+    """``x`` in ``conv``'s input format (see :func:`_conv_format`), in one pass (or none)."""
+    fmt = _conv_format(conv, x)
+    return x if fmt is None else x.to(fmt[0], memory_format=fmt[1])
+
+
+def _cat_for_conv(tensors: list[Tensor], conv: nn.Conv2d) -> Tensor:
+    """``torch.cat(tensors, dim=1)`` as ``conv``'s input, written in its input format."""
+    first = tensors[0]
+    fmt = _conv_format(conv, first)
+    plain = fmt is None or (
+        fmt[1] == torch.contiguous_format and all(t.dtype == fmt[0] for t in tensors)
+    )
+    if plain:
+        return torch.cat([t.to(first.dtype) for t in tensors], dim=1)
+    shape = (first.shape[0], sum(t.shape[1] for t in tensors), *first.shape[2:])
+    out = torch.empty(shape, dtype=fmt[0], device=first.device, memory_format=fmt[1])
+    return torch.cat(tensors, dim=1, out=out)
 
 
 def _group_norm(channels: int, groups: int = 4) -> GroupNorm32:
@@ -191,6 +227,20 @@ class ConvBlock(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return F.leaky_relu(self.norm(self.conv(x)), 0.2)
+
+    def forward_fp32(self, x: Tensor) -> Tensor:
+        """:meth:`forward` in float32 and the default layout whatever the autocast / weight format.
+
+        For the first layer while planning: on its 3-channel frame a bf16 / channels-last conv
+        saves less than the reorder of the frame costs.
+        """
+        if torch.is_grad_enabled():
+            return self(x)
+        with torch.autocast(x.device.type, enabled=False):
+            conv = self.conv
+            y = F.conv2d(x.float().contiguous(), conv.weight.float().contiguous(), conv.bias.float(),
+                         conv.stride, conv.padding)
+            return F.leaky_relu(self.norm(y), 0.2)
 
 
 class ConvLSTMCell(nn.Module):
@@ -216,20 +266,23 @@ class ConvLSTMCell(nn.Module):
     def forward(self, x: Tensor, state: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor]:
         """One step; ``state`` is ``(h, c)`` or None (zeros). Returns the new ``(h, c)``."""
         if state is None:
-            zeros = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[2:])
-            if x.is_contiguous(memory_format=torch.channels_last):
-                zeros = zeros.contiguous(memory_format=torch.channels_last)
+            zeros = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[2:], dtype=torch.float32)
             state = (zeros, zeros)
         h, c = state
-        gates = self.norm(self.conv(torch.cat((x, h.to(x.dtype)), dim=1)))
+        gates = self.norm(self.conv(_cat_for_conv([x, h], self.conv)))
         # One sigmoid over the three sigmoid gates at once (fewer strided kernels in channels-last).
         n = self.hidden_channels
         sig = torch.sigmoid(gates[:, : 3 * n])
         i, f, o = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n :]
         g = torch.tanh(gates[:, 3 * n :])
         c = f * c + i * g
-        h = o * torch.tanh(c)
-        return h, c
+        # h is read only by convolutions (this cell's next step, the next encoder level, the
+        # decoder): write it in their input format (the convs share one format)
+        fmt = _conv_format(self.conv, c)
+        if fmt is None or fmt == (c.dtype, torch.contiguous_format):
+            return o * torch.tanh(c), c
+        h = torch.empty_like(c, dtype=fmt[0], memory_format=fmt[1])
+        return torch.mul(o, torch.tanh(c), out=h), c
 
 
 def _channels_last(x: Tensor) -> bool:
@@ -245,12 +298,15 @@ def _upsample(x: Tensor) -> Tensor:
     return x.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
 
 
-def _upsample_bilinear(x: Tensor, size: tuple[int, int]) -> Tensor:
-    """Bilinear resize to ``size`` in the layout of ``x``; computed channels-last (torch's CPU kernel
-    for that layout is faster for few channels, same values)."""
-    y = F.interpolate(x.contiguous(memory_format=torch.channels_last), size=size, mode="bilinear",
-                      align_corners=False)
-    return y if _channels_last(x) else y.contiguous()
+def bilinear_upsample_matrix(n: int) -> Tensor:
+    """The (2n, n) matrix of x2 bilinear upsampling along one axis (``align_corners=False``).
+
+    Same values as ``F.interpolate(..., mode="bilinear", align_corners=False)`` with scale 2:
+    output ``2i`` is ``0.75 x[i] + 0.25 x[i - 1]``, output ``2i + 1`` is ``0.75 x[i] + 0.25 x[i + 1]``,
+    with the borders clamped. A 2-D upsampling is ``U_h @ x @ U_w.T``.
+    """
+    eye = torch.eye(n, dtype=torch.float32).unsqueeze(0)  # (1, n, n): row j is the j-th unit vector
+    return F.interpolate(eye, size=2 * n, mode="linear", align_corners=False)[0].T.contiguous()
 
 
 # --------------------------------------------------------------------------------------------
@@ -321,10 +377,27 @@ class FlowPredictor(nn.Module):
             self.head.bias.zero_()
             self.head.bias[-1] = _CONTEXT_MASK_INIT_LOGIT
 
-        self.register_buffer("base_grid", make_base_grid(*cfg.image_size), persistent=False)
-        # flow in pixels -> grid_sample's normalised units (the image spans 2 units per axis)
+        # The head's bilinear x2 upsampling as two small matrix products (see ``_composite``), which
+        # also write the flows straight into grid_sample's layout, in its units, around the base grid.
         h, w = cfg.image_size
-        self.register_buffer("pixel_to_grid", torch.tensor((2.0 / w, 2.0 / h)), persistent=False)
+        k = cfg.num_flows
+        up_rows = bilinear_upsample_matrix(h // 2)  # (h, h/2)
+        up_cols = bilinear_upsample_matrix(w // 2)  # (w, w/2)
+        # flow in pixels -> grid_sample's normalised units (the image spans 2 units per axis)
+        pixel_to_grid = torch.tensor((2.0 / w, 2.0 / h))
+        # (x, y) flow columns (c, j) of one half-resolution row -> (x_out, c) grid columns, scaled
+        flow_cols = torch.zeros(2, w // 2, w, 2)
+        for c in range(2):
+            flow_cols[c, :, :, c] = up_cols.T * pixel_to_grid[c]
+        base = make_base_grid(h, w)[0]  # (h, w, 2)
+        self.register_buffer("up_rows", up_rows, persistent=False)
+        self.register_buffer("up_cols_t", up_cols.T.contiguous(), persistent=False)
+        self.register_buffer("flow_cols", flow_cols.reshape(w, 2 * w), persistent=False)
+        # the base grid repeated for the K flows, side by side along the width: (h, K * w * 2)
+        self.register_buffer(
+            "base_grid_k", base.unsqueeze(1).expand(h, k, w, 2).reshape(h, k * w * 2).contiguous(),
+            persistent=False,
+        )
 
     # ---- one step ---------------------------------------------------------------------------
 
@@ -336,37 +409,55 @@ class FlowPredictor(nn.Module):
         states: list[tuple[Tensor, Tensor] | None],
     ) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
         """Predict the frame after ``frame`` (B, 3, h, w); ``cond`` is (B, A + S)."""
-        h1, c1 = self.lstm1(self.enc1(frame), states[0])
+        h1, c1 = self.lstm1(self.enc1.forward_fp32(frame), states[0])
         h2, c2 = self.lstm2(self.enc2(h1), states[1])
         x3 = self.enc3(h2)
         tiled = cond[:, :, None, None].expand(-1, -1, *x3.shape[2:]).to(x3.dtype)
-        h3, c3 = self.lstm3(torch.cat((x3, tiled), dim=1), states[2])
+        h3, c3 = self.lstm3(_cat_for_conv([x3, tiled], self.lstm3.conv), states[2])
 
-        d2 = self.dec2(torch.cat((_upsample(h3), h2.to(h3.dtype)), dim=1))
-        d1 = self.dec1(torch.cat((_upsample(d2), h1.to(d2.dtype)), dim=1))
+        d2 = self.dec2(_cat_for_conv([_upsample(h3), h2], self.dec2.conv))
+        d1 = self.dec1(_cat_for_conv([_upsample(d2), h1], self.dec1.conv))
 
-        b, _, height, width = frame.shape
-        k = self.cfg.num_flows
         # float32 from here: sub-pixel sampling coordinates and the composite need the precision
-        head = _upsample_bilinear(self.head(d1).float(), (height, width))
-        # All K flows sample the same frame: stack their grids along the height and warp with one
-        # grid_sample call (no K copies of the frame). Same result as ``warp`` per flow.
-        flows = head[:, : 2 * k].unflatten(1, (k, 2)).permute(0, 1, 3, 4, 2)  # (B, K, h, w, 2) px
-        grid = torch.addcmul(self.base_grid.unsqueeze(1), flows, self.pixel_to_grid)
-        warped = F.grid_sample(
-            frame.float(), grid.reshape(b, k * height, width, 2), mode="bilinear",
-            padding_mode="border", align_corners=False,
-        ).unflatten(2, (k, height))  # (B, 3, K, h, w)
-        masks = torch.softmax(head[:, 2 * k :], dim=1)  # (B, K + 1, h, w)
-        # composite: sum_k mask_k * warped_k + mask_K * first frame, accumulated in place
-        next_frame = warped[:, :, 0] * masks[:, None, 0]
-        for j in range(1, k):
-            next_frame.addcmul_(warped[:, :, j], masks[:, None, j])
-        next_frame.addcmul_(first_frame.float(), masks[:, None, k])
-        next_frame = next_frame.clamp(0.0, 1.0).to(frame.dtype)
+        head = self.head(_to_conv_format(d1, self.head)).to(torch.float32, memory_format=torch.contiguous_format)
+        if torch.is_autocast_enabled(frame.device.type):
+            with torch.autocast(frame.device.type, enabled=False):
+                next_frame = self._composite(head, frame, first_frame)
+        else:
+            next_frame = self._composite(head, frame, first_frame)
+        next_frame = next_frame.to(frame.dtype)
         if frame.is_contiguous(memory_format=torch.channels_last):
             next_frame = next_frame.contiguous(memory_format=torch.channels_last)
         return next_frame, [(h1, c1), (h2, c2), (h3, c3)]
+
+    def _composite(self, head: Tensor, frame: Tensor, first_frame: Tensor) -> Tensor:
+        """The next frame from the half-resolution head output (B, 3K + 1, h/2, w/2), float32.
+
+        Same function as: upsample ``head`` bilinearly to (h, w); warp ``frame`` by each flow
+        (:func:`warp`); softmax over the K + 1 mask logits; composite the K warped frames and
+        ``first_frame``; clamp to [0, 1]. Computed with fewer passes over full-resolution tensors:
+        the upsampling is ``U_h @ x @ U_w.T`` (two small GEMMs); the flows' GEMMs write the sampling
+        grid directly, in grid units, with the K grids side by side along the width so that one
+        ``grid_sample`` call warps the frame by all K flows (no K copies of the frame).
+        """
+        b, k = head.shape[0], self.cfg.num_flows
+        h, w = self.cfg.image_size
+        h2, w2 = h // 2, w // 2
+        # flows: rows (b, i, k) x columns (c, j) -> (b, i, [k, x, c]) -> U_h -> (b, y, [k, x, c])
+        flows = head[:, : 2 * k].unflatten(1, (k, 2)).permute(0, 3, 1, 2, 4).reshape(b * h2 * k, 2 * w2)
+        cols = (flows @ self.flow_cols).view(b, h2, k * w * 2)
+        grid = torch.baddbmm(self.base_grid_k, self.up_rows.expand(b, h, h2), cols)
+        warped = F.grid_sample(
+            frame.float(), grid.view(b, h, k * w, 2), mode="bilinear", padding_mode="border",
+            align_corners=False,
+        ).unflatten(3, (k, w))  # (B, 3, h, K, w)
+        masks = torch.softmax(torch.matmul(self.up_rows, head[:, 2 * k :] @ self.up_cols_t), dim=1)
+        # composite: sum_k mask_k * warped_k + mask_K * first frame, accumulated in place
+        next_frame = warped[:, :, :, 0] * masks[:, None, 0]
+        for j in range(1, k):
+            next_frame.addcmul_(warped[:, :, :, j], masks[:, None, j])
+        next_frame.addcmul_(first_frame.float(), masks[:, None, k])
+        return next_frame.clamp_(0.0, 1.0)
 
     # ---- rollout ----------------------------------------------------------------------------
 
@@ -551,6 +642,7 @@ __all__ = [
     "FlowPredictor",
     "PredictorConfig",
     "count_parameters",
+    "bilinear_upsample_matrix",
     "make_base_grid",
     "scheduled_sampling_prob",
     "warp",

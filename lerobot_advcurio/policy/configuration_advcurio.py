@@ -82,10 +82,10 @@ class AdvCurioConfig(PreTrainedConfig):
             (whole rollouts per core scale better on a CPU than splitting every small op across
             cores; same scores). 0 = one per torch CPU thread, 1 on a GPU.
         cem_bf16: score candidates under bf16 autocast. None (default) = where the hardware computes
-            bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX for the small and paper
-            presets (measured on 2 such cores: small replans 1.55x faster; on a trained small model
-            the top-10 candidates agree 94 % with fp32 scoring, scores correlate 0.999; tiny is faster
-            in fp32). ``false`` for exact fp32 scoring.
+            bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (measured on 2 such cores:
+            small replans 1.7x faster, tiny 1.1x; on a trained small model the top-10 candidates
+            agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
+            bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
         channels_last: run the predictor in channels_last memory format when planning (measured: helps
             only wide models in fp32 on CPU; the default layout with bf16 is faster, see the benchmark).
     """
@@ -187,9 +187,8 @@ class AdvCurioConfig(PreTrainedConfig):
             return bool(self.cem_bf16)
         if device.type == "cuda":
             return torch.cuda.is_bf16_supported()
-        # tiny's convolutions are too narrow for bf16 to pay off on a CPU: its replan is per-pixel
-        # work, and the casts cost more than they save (measured: 1.48 s bf16 vs 1.32 s fp32)
-        return self.preset != "tiny" and native_cpu_bf16()
+        # on CPUs without native bf16 it is emulated and slower than fp32
+        return native_cpu_bf16()
 
     def cem_config(self, device: torch.device | str | None = None) -> CEMConfig:
         """The planner's settings (raises ValueError on inconsistent ``cem_*`` fields)."""

@@ -314,7 +314,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
             context_features = d.frame_features(context)
             if index is not None:
                 context_features, past_actions = context_features[index], past_actions[index]
-            features = torch.cat([context_features, d.frame_features(pred.to(context.dtype))], dim=1)
+            features = [context_features, d.frame_features(pred.to(context.dtype))]
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 
