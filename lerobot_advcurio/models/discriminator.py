@@ -144,9 +144,9 @@ class TrajectoryDiscriminator(nn.Module):
         if torch.is_grad_enabled() and x.requires_grad:
             x = F.conv2d(x * 2.0 - 1.0, weight, conv.bias, stride=stride, padding=padding)
             return F.leaky_relu(x, 0.2).unflatten(0, (b, t))
-        # Without autograd, the shift [0, 1] -> [-1, 1] is folded into the conv instead of making a
-        # pass over the frames: conv(2x - 1) = conv(x, 2W) - sum(W) + conv(P, W), where P marks
-        # the zero padding (it pads the shifted frame with 0, i.e. x with 1/2). Same values.
+        # Without gradients to the frames, the shift [0, 1] -> [-1, 1] is folded into the conv
+        # instead of making a pass over the frames: conv(2x - 1) = conv(x, 2W) - sum(W) + conv(P, W),
+        # where P marks the zero padding (it pads the shifted frame with 0, i.e. x with 1/2).
         # float32 and the default layout even under autocast: on the 3-channel frames a bf16 conv
         # saves less than casting the frames costs (measured on CPU)
         with torch.autocast(x.device.type, enabled=False):

@@ -29,7 +29,7 @@ from torch import Tensor, nn
 # Width presets. `widths` are the channels of the three resolution levels (h/2, h/4, h/8).
 PREDICTOR_PRESETS: dict[str, dict] = {
     # Unit tests and CLI smoke runs: a few hundred steps on CPU in well under a minute, and a CEM
-    # replan (600 rollouts of 10 frames) in ~1.3 s on 2 cores.
+    # replan (600 rollouts of 10 frames) in ~1.0-1.2 s on 2 cores.
     "tiny": {"widths": (4, 8, 16), "num_flows": 2},
     # CPU-hours experiments on the sim domains. Narrow at the high-resolution levels: the conv-LSTM
     # at h/2 dominates the cost (its FLOPs grow with the square of its width).
@@ -270,7 +270,7 @@ class ConvLSTMCell(nn.Module):
             state = (zeros, zeros)
         h, c = state
         gates = self.norm(self.conv(_cat_for_conv([x, h], self.conv)))
-        # One sigmoid over the three sigmoid gates at once (fewer strided kernels in channels-last).
+        # One sigmoid over the three sigmoid gates at once (one kernel instead of three).
         n = self.hidden_channels
         sig = torch.sigmoid(gates[:, : 3 * n])
         i, f, o = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n :]
@@ -419,7 +419,8 @@ class FlowPredictor(nn.Module):
         d1 = self.dec1(_cat_for_conv([_upsample(d2), h1], self.dec1.conv))
 
         # float32 from here: sub-pixel sampling coordinates and the composite need the precision
-        head = self.head(_to_conv_format(d1, self.head)).to(torch.float32, memory_format=torch.contiguous_format)
+        head = self.head(_to_conv_format(d1, self.head))
+        head = head.to(torch.float32, memory_format=torch.contiguous_format)
         if torch.is_autocast_enabled(frame.device.type):
             with torch.autocast(frame.device.type, enabled=False):
                 next_frame = self._composite(head, frame, first_frame)

@@ -86,8 +86,8 @@ class AdvCurioConfig(PreTrainedConfig):
             small replans 1.7x faster, tiny 1.1x; on a trained small model the top-10 candidates
             agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
-        channels_last: run the predictor in channels_last memory format when planning (measured: helps
-            only wide models in fp32 on CPU; the default layout with bf16 is faster, see the benchmark).
+        channels_last: run the predictor's convolutions channels-last when planning (measured on CPU
+            with bf16: about even for tiny, slower for small; see the benchmark).
     """
 
     # Inputs / normalisation
