@@ -66,9 +66,11 @@ def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames
     index = torch.tensor([0, 1, 1, 0, 1])
     with torch.no_grad():
         shared = model.rollout(model.encode_context(ctx, past, states), future, index)
+        frames = model.rollout(model.encode_context(ctx, past, states), future, index, stack=False)
         repeated = model(ctx[index], torch.cat((past[index], future), dim=1), states[index])
     assert shared.shape == (n, horizon, 3, *IMG)
     torch.testing.assert_close(shared, repeated, rtol=1e-5, atol=1e-6)
+    assert len(frames) == horizon and torch.equal(torch.stack(frames, dim=1), shared)
     with pytest.raises(ValueError, match="index"):
         model.rollout(model.encode_context(ctx, past, states), future)  # 5 sequences, 2 contexts
 

@@ -502,7 +502,8 @@ class FlowPredictor(nn.Module):
         index: Tensor | None = None,
         future_frames: Tensor | None = None,
         use_truth: Tensor | None = None,
-    ) -> Tensor:
+        stack: bool = True,
+    ) -> Tensor | list[Tensor]:
         """Predict ``H = future_actions.shape[1]`` frames after an encoded context.
 
         Args:
@@ -511,9 +512,11 @@ class FlowPredictor(nn.Module):
             index: (N,) batch element of each rollout (None: N == B, one rollout each).
             future_frames, use_truth: scheduled sampling: where ``use_truth[i, n]`` (H - 1, N) is
                 True, rollout ``n`` is fed ground-truth frame ``i`` instead of its own prediction.
+            stack: False returns the H frames as a list of (N, 3, h, w) tensors (saves a copy of
+                all predictions for a consumer that reads them frame by frame).
 
         Returns:
-            (N, H, 3, h, w) predicted frames in [0, 1].
+            (N, H, 3, h, w) predicted frames in [0, 1] (a list of H (N, 3, h, w) if not ``stack``).
         """
         if index is not None:
             encoding = encoding.select(index)
@@ -535,7 +538,7 @@ class FlowPredictor(nn.Module):
             cond = torch.cat((future_actions[:, t], encoding.last_state), dim=1)
             prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states)
             predictions.append(prediction)
-        return torch.stack(predictions, dim=1)
+        return torch.stack(predictions, dim=1) if stack else predictions
 
     def forward(
         self,

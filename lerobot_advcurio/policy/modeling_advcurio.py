@@ -302,19 +302,20 @@ class AdvCurioPolicy(PreTrainedPolicy):
                     [m.rollout(e, candidates, index) for m, e in zip(self.ensemble, encodings, strict=True)]
                 )
                 return disagreement(preds)
-            pred = self.predictor.rollout(encodings[0], candidates, index)
             if c.planning_objective == "goal_distance":
                 if self._goal is None:
                     raise RuntimeError("planning_objective=goal_distance needs policy.set_goal(goal_image) first")
                 goal = self._goal if index is None else self._goal[index]
-                return goal_distance(pred, goal)
+                return goal_distance(self.predictor.rollout(encodings[0], candidates, index), goal)
             # D's first layer is per frame: the context frames' features are computed for the B
-            # contexts, not for each of the N candidates (same logits as D on the whole clip)
+            # contexts, not for each of the N candidates, and each predicted frame's as it comes
+            # (no stacked copy of the predictions); same logits as D on the whole clip
             d = self.discriminator
             context_features = d.frame_features(context)
             if index is not None:
                 context_features, past_actions = context_features[index], past_actions[index]
-            features = [context_features, d.frame_features(pred.to(context.dtype))]
+            frames = self.predictor.rollout(encodings[0], candidates, index, stack=False)
+            features = [context_features] + [d.frame_features(f.to(context.dtype)[:, None]) for f in frames]
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 
