@@ -130,30 +130,37 @@ class TrajectoryDiscriminator(nn.Module):
         self._check_inputs(frames, actions)
         return self.score_features(self.frame_features(frames), actions)
 
-    def frame_features(self, frames: Tensor) -> Tensor:
+    def frame_features(self, frames: Tensor | list[Tensor]) -> Tensor | list[Tensor]:
         """The per-frame first layer: (B, T, 3, h, w) in [0, 1] -> (B, T, ndf, h/2, w/2).
 
         Frames are independent here, so a planner computes the context frames' features once and
-        concatenates them with each candidate's (:meth:`score_features`); same logits as forward.
+        joins them with each candidate's (:meth:`score_features`); same logits as forward. A list
+        of such tensors gives a list of features, with the layer's weights prepared once.
         """
-        b, t = frames.shape[:2]
-        x = frames.reshape(b * t, *frames.shape[2:])
+        clips = [frames] if isinstance(frames, Tensor) else list(frames)
         conv = self.frame_conv
         weight = conv.weight[:, :, 0]  # the per-frame conv as a 2-D conv over the B*T frames
         stride, padding = conv.stride[1:], conv.padding[1:]
-        if torch.is_grad_enabled() and x.requires_grad:
-            x = F.conv2d(x * 2.0 - 1.0, weight, conv.bias, stride=stride, padding=padding)
-            return F.leaky_relu(x, 0.2).unflatten(0, (b, t))
+        if torch.is_grad_enabled() and any(c.requires_grad for c in clips):
+            out = [
+                F.leaky_relu(F.conv2d(c.flatten(0, 1) * 2.0 - 1.0, weight, conv.bias, stride=stride,
+                                      padding=padding), 0.2).unflatten(0, c.shape[:2])
+                for c in clips
+            ]
+            return out[0] if isinstance(frames, Tensor) else out
         # Without gradients to the frames, the shift [0, 1] -> [-1, 1] is folded into the conv
         # instead of making a pass over the frames: conv(2x - 1) = conv(x, 2W) - sum(W) + conv(P, W),
         # where P marks the zero padding (it pads the shifted frame with 0, i.e. x with 1/2).
         # float32 and the default layout even under autocast: on the 3-channel frames a bf16 conv
         # saves less than casting the frames costs (measured on CPU)
-        with torch.autocast(x.device.type, enabled=False):
+        with torch.autocast(weight.device.type, enabled=False):
             weight = weight.float()
-            x = F.conv2d(x.float(), weight * 2.0, None, stride=stride, padding=padding)
-            x = F.leaky_relu_(x.add_(self._folded_bias(weight, stride, padding)), 0.2)
-        return x.unflatten(0, (b, t))
+            folded_weight, folded_bias = weight * 2.0, self._folded_bias(weight, stride, padding)
+            out = []
+            for c in clips:
+                x = F.conv2d(c.flatten(0, 1).float(), folded_weight, None, stride=stride, padding=padding)
+                out.append(F.leaky_relu_(x.add_(folded_bias), 0.2).unflatten(0, c.shape[:2]))
+        return out[0] if isinstance(frames, Tensor) else out
 
     def _folded_bias(self, weight: Tensor, stride, padding) -> Tensor:
         """``bias - sum(W) + conv(P, W)`` (ndf, h/2, w/2) for :meth:`frame_features`' folded shift."""

@@ -311,11 +311,10 @@ class AdvCurioPolicy(PreTrainedPolicy):
             # contexts, not for each of the N candidates, and each predicted frame's as it comes
             # (no stacked copy of the predictions); same logits as D on the whole clip
             d = self.discriminator
-            context_features = d.frame_features(context)
-            if index is not None:
-                context_features, past_actions = context_features[index], past_actions[index]
             frames = self.predictor.rollout(encodings[0], candidates, index, stack=False)
-            features = [context_features] + [d.frame_features(f.to(context.dtype)[:, None]) for f in frames]
+            features = d.frame_features([context] + [f.to(context.dtype)[:, None] for f in frames])
+            if index is not None:
+                features[0], past_actions = features[0][index], past_actions[index]
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 
