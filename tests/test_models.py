@@ -54,25 +54,28 @@ def random_inputs(b: int, horizon: int = H):
 # Predictor: shapes and validation
 
 
+@pytest.mark.parametrize("b", [1, 2])
 @pytest.mark.parametrize("context_frames", [1, 2, 3])
-def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames):
-    """Planning encodes each context once and expands it to its candidates: same predictions."""
+def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames, b):
+    """Planning encodes each context once (the first prediction step's action-free levels
+    included) and expands it to its candidates (one context: broadcast views): same predictions."""
     model = tiny_predictor(context_frames=context_frames).eval()
-    b, n, horizon = 2, 5, 4
+    n, horizon = 5, 4
     ctx = torch.rand(b, context_frames, 3, *IMG)
     states = torch.randn(b, context_frames, S)
     past = torch.rand(b, context_frames - 1, A) * 2 - 1
     future = torch.rand(n, horizon, A) * 2 - 1
-    index = torch.tensor([0, 1, 1, 0, 1])
+    index = torch.tensor([0, 1, 1, 0, 1]) % b
     with torch.no_grad():
         shared = model.rollout(model.encode_context(ctx, past, states), future, index)
         frames = model.rollout(model.encode_context(ctx, past, states), future, index, stack=False)
         repeated = model(ctx[index], torch.cat((past[index], future), dim=1), states[index])
     assert shared.shape == (n, horizon, 3, *IMG)
-    torch.testing.assert_close(shared, repeated, rtol=1e-5, atol=1e-6)
+    # (float32 rounding: the convs may pick other kernels for other batch sizes)
+    torch.testing.assert_close(shared, repeated, rtol=1e-5, atol=1e-5)
     assert len(frames) == horizon and torch.equal(torch.stack(frames, dim=1), shared)
     with pytest.raises(ValueError, match="index"):
-        model.rollout(model.encode_context(ctx, past, states), future)  # 5 sequences, 2 contexts
+        model.rollout(model.encode_context(ctx, past, states), future)  # 5 sequences, 1-2 contexts
 
 
 @pytest.mark.parametrize("b", [1, 3])

@@ -315,21 +315,52 @@ def bilinear_upsample_matrix(n: int) -> Tensor:
 
 @dataclass
 class ContextEncoding:
-    """The predictor's recurrent state after the context frames (see ``encode_context``)."""
+    """The predictor's recurrent state after the context frames (see ``encode_context``).
+
+    ``first_step`` is the action-independent part of the first prediction step (the encoder levels
+    below the action input, run on ``frame``): the same for every rollout from this context, so
+    :meth:`FlowPredictor.rollout` reuses it instead of recomputing it per rollout.
+    """
 
     lstm_states: list  # per conv-LSTM level (h, c), or None before any step (C = 1)
     frame: Tensor  # the last context frame: the input of the first prediction step
     first_frame: Tensor  # the frame the extra mask copies from
     last_state: Tensor  # robot state of the last context frame (B, S)
+    first_step: LowerLevels | None = None  # FlowPredictor.lower(frame, lstm_states)
 
     def select(self, index: Tensor) -> ContextEncoding:
-        """The encoding of batch elements ``index`` (repeats allowed): one per rollout."""
-        lstm = [None if s is None else (s[0][index], s[1][index]) for s in self.lstm_states]
+        """The encoding of batch elements ``index`` (repeats allowed): one per rollout.
+
+        With a single encoded context (B = 1) the rollouts share it as broadcast views (no copies);
+        every consumer (convolution inputs, gate math) reads them without writing.
+        """
+        if self.frame.shape[0] == 1 and not torch.is_grad_enabled():
+            n = index.shape[0]
+            pick = lambda t: t.expand(n, *t.shape[1:])  # noqa: E731
+        else:
+            pick = lambda t: t[index]  # noqa: E731
+        lstm = [None if s is None else (pick(s[0]), pick(s[1])) for s in self.lstm_states]
+        first = None
+        if self.first_step is not None:
+            first = LowerLevels(
+                lstm1=(pick(self.first_step.lstm1[0]), pick(self.first_step.lstm1[1])),
+                lstm2=(pick(self.first_step.lstm2[0]), pick(self.first_step.lstm2[1])),
+                x3=pick(self.first_step.x3),
+            )
         return ContextEncoding(
-            lstm_states=lstm, frame=self.frame[index], first_frame=self.first_frame[index],
-            last_state=self.last_state[index],
+            lstm_states=lstm, frame=pick(self.frame), first_frame=pick(self.first_frame),
+            last_state=pick(self.last_state), first_step=first,
         )
 
+
+@dataclass
+class LowerLevels:
+    """The action-independent part of one predictor step: the two lower conv-LSTM levels' new
+    ``(h, c)`` and the bottleneck features before the action is tiled in."""
+
+    lstm1: tuple[Tensor, Tensor]
+    lstm2: tuple[Tensor, Tensor]
+    x3: Tensor
 
 
 class FlowPredictor(nn.Module):
@@ -401,17 +432,28 @@ class FlowPredictor(nn.Module):
 
     # ---- one step ---------------------------------------------------------------------------
 
+    def lower(self, frame: Tensor, states: list[tuple[Tensor, Tensor] | None]) -> LowerLevels:
+        """The part of :meth:`step` that does not depend on the action: encoder levels 1, 2 and
+        the bottleneck convolution, for input frame ``frame`` (B, 3, h, w)."""
+        h1, c1 = self.lstm1(self.enc1.forward_fp32(frame), states[0])
+        h2, c2 = self.lstm2(self.enc2(h1), states[1])
+        return LowerLevels(lstm1=(h1, c1), lstm2=(h2, c2), x3=self.enc3(h2))
+
     def step(
         self,
         frame: Tensor,
         cond: Tensor,
         first_frame: Tensor,
         states: list[tuple[Tensor, Tensor] | None],
+        lower: LowerLevels | None = None,
     ) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
-        """Predict the frame after ``frame`` (B, 3, h, w); ``cond`` is (B, A + S)."""
-        h1, c1 = self.lstm1(self.enc1.forward_fp32(frame), states[0])
-        h2, c2 = self.lstm2(self.enc2(h1), states[1])
-        x3 = self.enc3(h2)
+        """Predict the frame after ``frame`` (B, 3, h, w); ``cond`` is (B, A + S).
+
+        ``lower``: :meth:`lower` of ``frame`` and ``states`` if already computed.
+        """
+        if lower is None:
+            lower = self.lower(frame, states)
+        (h1, c1), (h2, c2), x3 = lower.lstm1, lower.lstm2, lower.x3
         tiled = cond[:, :, None, None].expand(-1, -1, *x3.shape[2:]).to(x3.dtype)
         h3, c3 = self.lstm3(_cat_for_conv([x3, tiled], self.lstm3.conv), states[2])
 
@@ -467,7 +509,9 @@ class FlowPredictor(nn.Module):
 
         Planning rolls out hundreds of candidate action sequences from the same context; encoding
         it once per batch element and expanding it (:meth:`rollout` with ``index``) gives exactly
-        the outputs of :meth:`forward` on the repeated inputs, one model step cheaper per candidate.
+        the outputs of :meth:`forward` on the repeated inputs, with one model step less per
+        candidate and, of the first prediction step, only the levels the action reaches (the
+        encoder below the action input is the context's: ``first_step``).
 
         Args:
             context_frames: (B, C, 3, h, w) in [0, 1].
@@ -490,9 +534,10 @@ class FlowPredictor(nn.Module):
         for t in range(c - 1):
             cond = torch.cat((past_actions[:, t], last_state), dim=1)
             _, lstm_states = self.step(context_frames[:, t], cond, first_frame, lstm_states)
+        frame = context_frames[:, -1]
         return ContextEncoding(
-            lstm_states=lstm_states, frame=context_frames[:, -1], first_frame=first_frame,
-            last_state=last_state,
+            lstm_states=lstm_states, frame=frame, first_frame=first_frame, last_state=last_state,
+            first_step=self.lower(frame, lstm_states),
         )
 
     def rollout(
@@ -536,7 +581,9 @@ class FlowPredictor(nn.Module):
                     truth = future_frames[:, t - 1].to(frame.dtype)
                     frame = torch.where(use_truth[t - 1][:, None, None, None], truth, frame)
             cond = torch.cat((future_actions[:, t], encoding.last_state), dim=1)
-            prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states)
+            # the first step's input frame and states are the context's: its lower levels too
+            lower = encoding.first_step if t == 0 else None
+            prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states, lower)
             predictions.append(prediction)
         return torch.stack(predictions, dim=1) if stack else predictions
 
@@ -643,6 +690,7 @@ __all__ = [
     "PREDICTOR_PRESETS",
     "ContextEncoding",
     "ConvLSTMCell",
+    "LowerLevels",
     "FlowPredictor",
     "PredictorConfig",
     "count_parameters",
