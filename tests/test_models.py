@@ -355,17 +355,22 @@ def test_discriminator_logits_shape_and_validation():
         DiscriminatorConfig(loss="hinge")
 
 
-def test_discriminator_planning_path_equals_autograd_path():
-    """Without autograd D folds its input shift into the first conv and writes the 3-D convs'
-    input in one buffer (optionally from separate context / future features): same logits."""
-    disc = tiny_discriminator().eval()
-    frames = torch.rand(3, C + H, 3, *IMG)
-    actions = torch.rand(3, C - 1 + H, A) * 2 - 1
+@pytest.mark.parametrize("horizon", [H, H + 1])
+def test_discriminator_planning_path_equals_autograd_path(horizon):
+    """Without autograd D folds its input shift into the first conv, computes the tiled actions'
+    share of the first 3-D conv from the actions, and writes the features in one buffer
+    (optionally from separate context / future features): same logits."""
+    disc = TrajectoryDiscriminator(DiscriminatorConfig.from_preset("tiny", horizon=horizon)).eval()
+    frames = torch.rand(3, C + horizon, 3, *IMG)
+    actions = torch.rand(3, C - 1 + horizon, A) * 2 - 1
     ref = disc(frames.clone().requires_grad_(), actions).detach()
+    other = disc(frames.clone().requires_grad_(), actions.flip(1)).detach()
+    assert (other - ref).abs().max() > 1e-3  # the actions matter: the comparison can fail
     with torch.no_grad():
         torch.testing.assert_close(disc(frames, actions), ref, atol=1e-5, rtol=0)
         split = [disc.frame_features(frames[:, :C]), disc.frame_features(frames[:, C:])]
         torch.testing.assert_close(disc.score_features(split, actions), ref, atol=1e-5, rtol=0)
+        torch.testing.assert_close(disc(frames, actions.flip(1)), other, atol=1e-5, rtol=0)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             assert (disc.score_features(split, actions).float() - ref).abs().max() < 0.05
 

@@ -175,8 +175,9 @@ class TrajectoryDiscriminator(nn.Module):
         """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A).
 
         ``features`` may be a list of such tensors to join along time (e.g. the context frames'
-        and the predicted frames' features): they are written straight into the first 3-D conv's
-        input, with the tiled actions, without an intermediate concatenation.
+        and the predicted frames' features): without autograd they are written straight into the
+        first 3-D conv's input, without an intermediate concatenation, and the actions are not
+        tiled at all (their share of that conv is computed from the actions directly).
         """
         parts = [features] if isinstance(features, Tensor) else list(features)
         first = parts[0]
@@ -188,20 +189,56 @@ class TrajectoryDiscriminator(nn.Module):
             per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
             tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])
             x = torch.cat((x, tiled), dim=1)
-        else:
-            # one buffer in the dtype the conv computes in (autocast's, if on): no cast pass
-            device = first.device.type
-            dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else first.dtype
-            x = first.new_empty(b, ndf + a, t, *first.shape[3:], dtype=dtype)
-            start = 0
-            for part in parts:
-                x[:, :ndf, start : start + part.shape[1]] = part.transpose(1, 2)
-                start += part.shape[1]
-            x[:, ndf:, : t - 1] = actions.transpose(1, 2)[:, :, :, None, None]
-            x[:, ndf:, t - 1] = 0.0  # the last frame has no outgoing action
-        for conv in self.convs:
+            for conv in self.convs:
+                x = F.leaky_relu(conv(x), 0.2)
+            return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)
+        # Without autograd: the features go into one buffer in the dtype the conv computes in
+        # (autocast's, if on), and the tiled actions into none: they are constant over space, so
+        # their share of the first 3-D conv is a small product of the actions with the conv's
+        # spatially summed action weights (see _action_term); the conv reads the features only.
+        device = first.device.type
+        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else first.dtype
+        x = first.new_empty(b, ndf, t, *first.shape[3:], dtype=dtype)
+        start = 0
+        for part in parts:
+            x[:, :, start : start + part.shape[1]] = part.transpose(1, 2)
+            start += part.shape[1]
+        conv = self.convs[0]
+        weight = conv.weight
+        term = self._action_term(weight[:, ndf:], actions, x.shape[3:])
+        x = F.conv3d(x, weight[:, :ndf], conv.bias, conv.stride, conv.padding)
+        x = F.leaky_relu_(x.add_(term), 0.2)
+        for conv in self.convs[1:]:
             x = F.leaky_relu(conv(x), 0.2)
         return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)
+
+    def _action_term(self, weight: Tensor, actions: Tensor, in_hw) -> Tensor:
+        """The tiled actions' part of the first 3-D conv, (B, out, T', h', w'), without tiling.
+
+        ``weight`` (out, A, kt, kh, kw) are the conv's action-channel weights, ``in_hw`` the size
+        of its input maps. Action ``a_c(t)`` is constant over space, so its part of output
+        (t', y, x) is ``sum_{c, k} a_c(s t' + k - p) * S[c, k](y, x)``, where ``S[c, k]`` sums the
+        spatial taps of ``weight[:, c, k]`` that land inside the map (the zero padding drops the
+        others): a 2-D conv of a ones map. Frames past either end (the temporal zero padding) and
+        the last frame (no outgoing action) contribute 0.
+        """
+        conv = self.convs[0]
+        (st, sh, sw), (pt, ph, pw) = conv.stride, conv.padding
+        o, a, kt, kh, kw = weight.shape
+        b, steps = actions.shape[0], actions.shape[1] + 1  # T frames, T - 1 actions
+        t_out = (steps + 2 * pt - kt) // st + 1
+        with torch.autocast(actions.device.type, enabled=False):
+            ones = weight.new_ones(1, 1, *in_hw, dtype=torch.float32)
+            taps = weight.float().reshape(o * a * kt, 1, kh, kw)
+            spatial = F.conv2d(ones, taps, stride=(sh, sw), padding=(ph, pw))  # (1, o A kt, h', w')
+            out_hw = spatial.shape[2:]
+            spatial = spatial.view(o, a * kt, -1).transpose(0, 1).reshape(a * kt, -1)  # (A kt, o h'w')
+            padded = actions.new_zeros(b, a, pt + steps + pt + st, dtype=torch.float32)
+            padded[:, :, pt : pt + steps - 1] = actions.transpose(1, 2)
+            windows = padded.unfold(2, kt, st)[:, :, :t_out]  # (B, A, T', kt): the taps of output t'
+            windows = windows.permute(0, 2, 1, 3).reshape(b * t_out, a * kt)
+            term = windows @ spatial  # (B T', o h' w')
+        return term.view(b, t_out, o, *out_hw).transpose(1, 2)
 
     def _check_inputs(self, frames: Tensor, actions: Tensor) -> None:
         cfg = self.cfg

@@ -396,18 +396,42 @@ def run(cfg: BenchmarkConfig) -> dict:
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown benchmark section(s) {unknown}: valid are {', '.join(SECTIONS)}")
-    results: dict = {
-        "machine": {
-            "cpus": os.cpu_count(),
-            "processor": platform.processor() or platform.machine(),
-            "python": platform.python_version(),
-        }
-    }
+    results: dict = {"machine": _machine()}
     runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning}
     for name in chosen:
         results[name] = runners[name](cfg)
         print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)
     return results
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (Linux: /proc/cpuinfo), else what ``platform`` knows."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _machine() -> dict:
+    """What the timings depend on: CPU model and SIMD level (bf16 / AMX or not), torch version.
+    Timings from machines that differ here are not comparable (the goals were set on 2 cores
+    with AVX-512 + AMX)."""
+    import torch
+
+    from ..policy.configuration_advcurio import native_cpu_bf16
+
+    return {
+        "cpus": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_model": _cpu_model(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "native_cpu_bf16": native_cpu_bf16(),
+        "torch": torch.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def _short(value):
