@@ -314,6 +314,23 @@ def bilinear_upsample_matrix(n: int) -> Tensor:
 
 
 @dataclass
+class LowerLevels:
+    """The action-independent part of one predictor step: the two lower conv-LSTM levels' new
+    ``(h, c)`` and the bottleneck features before the action is tiled in."""
+
+    lstm1: tuple[Tensor, Tensor]
+    lstm2: tuple[Tensor, Tensor]
+    x3: Tensor
+
+    def map(self, fn) -> LowerLevels:
+        """``fn`` applied to every tensor."""
+        return LowerLevels(
+            lstm1=(fn(self.lstm1[0]), fn(self.lstm1[1])), lstm2=(fn(self.lstm2[0]), fn(self.lstm2[1])),
+            x3=fn(self.x3),
+        )
+
+
+@dataclass
 class ContextEncoding:
     """The predictor's recurrent state after the context frames (see ``encode_context``).
 
@@ -331,36 +348,22 @@ class ContextEncoding:
     def select(self, index: Tensor) -> ContextEncoding:
         """The encoding of batch elements ``index`` (repeats allowed): one per rollout.
 
-        With a single encoded context (B = 1) the rollouts share it as broadcast views (no copies);
-        every consumer (convolution inputs, gate math) reads them without writing.
+        With a single encoded context (B = 1) and no autograd, the rollouts share it as broadcast
+        views (no copies); every consumer (convolution inputs, gate math) only reads them.
         """
-        if self.frame.shape[0] == 1 and not torch.is_grad_enabled():
-            n = index.shape[0]
-            pick = lambda t: t.expand(n, *t.shape[1:])  # noqa: E731
-        else:
-            pick = lambda t: t[index]  # noqa: E731
+        n = index.shape[0]
+
+        def pick(t: Tensor) -> Tensor:
+            if self.frame.shape[0] == 1 and not torch.is_grad_enabled():
+                return t.expand(n, *t.shape[1:])
+            return t[index]
+
         lstm = [None if s is None else (pick(s[0]), pick(s[1])) for s in self.lstm_states]
-        first = None
-        if self.first_step is not None:
-            first = LowerLevels(
-                lstm1=(pick(self.first_step.lstm1[0]), pick(self.first_step.lstm1[1])),
-                lstm2=(pick(self.first_step.lstm2[0]), pick(self.first_step.lstm2[1])),
-                x3=pick(self.first_step.x3),
-            )
         return ContextEncoding(
             lstm_states=lstm, frame=pick(self.frame), first_frame=pick(self.first_frame),
-            last_state=pick(self.last_state), first_step=first,
+            last_state=pick(self.last_state),
+            first_step=None if self.first_step is None else self.first_step.map(pick),
         )
-
-
-@dataclass
-class LowerLevels:
-    """The action-independent part of one predictor step: the two lower conv-LSTM levels' new
-    ``(h, c)`` and the bottleneck features before the action is tiled in."""
-
-    lstm1: tuple[Tensor, Tensor]
-    lstm2: tuple[Tensor, Tensor]
-    x3: Tensor
 
 
 class FlowPredictor(nn.Module):
