@@ -21,6 +21,10 @@ Sections (``--only`` takes a comma list):
   against a measured matmul, in fp32 and with bf16 autocast, plus how often bf16 and fp32 scoring
   pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per torch
   thread on CPU), the bare rollout in the same threads. On a GPU the same runs use CUDA.
+
+Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
+turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
+of the per-round ratios, so that the machine's speed drifting between runs stays out of them.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -166,19 +171,28 @@ def _synthetic_batch(policy, batch_size: int, device) -> dict:
     }
 
 
-def _best_time(fn, repeats: int) -> float:
+def _interleaved_times(fns: dict, repeats: int) -> dict[str, list[float]]:
+    """Seconds of each of ``fns`` over ``repeats`` rounds, every round running each fn once in
+    turn. Ratios of the same round are paired: this machine's speed drifts by tens of percent
+    within minutes, so timing one variant after the other would put the drift into the ratio."""
     import torch
 
-    times = []
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(repeats):
-        if torch.cuda.is_available():
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        fn()
-        if torch.cuda.is_available():
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for name, fn in fns.items():
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            fn()
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def _paired_ratio(times: list[float], base: list[float]) -> float:
+    """Median over rounds of ``times[i] / base[i]`` (see :func:`_interleaved_times`)."""
+    return statistics.median(t / b for t, b in zip(times, base, strict=True))
 
 
 def bench_train(cfg: BenchmarkConfig) -> dict:
@@ -187,7 +201,7 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
     device = _device(cfg)
     out: dict = {"device": str(device), "batch_size": cfg.train_batch_size}
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
-        row = {}
+        row, steps = {}, {}
         for name, overrides in (("l1_only", {"adv_weight": 0.0, "discriminator_weight": 0.0}), ("l1_gan", {})):
             torch.manual_seed(0)
             policy = _policy(preset, device, **overrides).train()
@@ -199,7 +213,7 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
                 saved[0] += t.numel() * t.element_size()
                 return t
 
-            def step():
+            def step(policy=policy, opt=opt, batch=batch):
                 loss, _ = policy.forward(batch)
                 opt.zero_grad()
                 loss.backward()
@@ -207,16 +221,18 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
 
             step()  # warm-up
             with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
-                saved[0] = 0
                 loss, _ = policy.forward(batch)
             del loss
-            if device.type == "cuda":
-                torch.cuda.reset_peak_memory_stats()
-            row[f"{name}_step_s"] = _best_time(step, cfg.repeats)
             row[f"{name}_saved_activation_mb"] = saved[0] / 2**20
-            if device.type == "cuda":
+            steps[name] = step
+        times = _interleaved_times(steps, cfg.repeats)
+        for name, t in times.items():
+            row[f"{name}_step_s"] = min(t)
+            if device.type == "cuda":  # one more step on its own for the allocator's peak
+                torch.cuda.reset_peak_memory_stats()
+                steps[name]()
                 row[f"{name}_cuda_peak_mb"] = torch.cuda.max_memory_allocated() / 2**20
-        row["time_ratio"] = row["l1_gan_step_s"] / row["l1_only_step_s"]
+        row["time_ratio"] = _paired_ratio(times["l1_gan"], times["l1_only"])
         row["memory_ratio"] = row["l1_gan_saved_activation_mb"] / row["l1_only_saved_activation_mb"]
         row["goal_ratio"] = 1.35
         out[preset] = row
@@ -232,7 +248,7 @@ def _matmul_gflops(device) -> dict:
         a = torch.randn(n, n, device=device, dtype=dtype)
         b = torch.randn(n, n, device=device, dtype=dtype)
         a @ b
-        secs = _best_time(lambda: a @ b, 5)
+        secs = min(_interleaved_times({"matmul": lambda: a @ b}, 5)["matmul"])
         res[str(dtype).replace("torch.", "")] = 2 * n**3 / secs / 1e9
     return res
 
@@ -317,9 +333,13 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
             runs = [("rollout", {}), ("curiosity", {})]
             if preset in cfg.disagreement_presets.split(",") and not channels_last:
                 runs += [(f"disagreement_k{k}", {"ensemble_size": k}) for k in _ints(cfg.ensemble_sizes)]
+            timers: dict = {}
             for name, extra in runs:
                 objective = "curiosity" if name == "rollout" else name.split("_")[0]
                 k = extra.get("ensemble_size", 1)
+                if objective == "disagreement" and k == 1:  # one member: the variance is 0 by definition
+                    res[name] = {"note": "K=1 is a bare rollout"}
+                    continue
                 torch.manual_seed(0)
                 policy = _policy(
                     preset, device, cem_bf16=bf16, channels_last=channels_last,
@@ -329,19 +349,21 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
                 if name == "rollout":
                     if channels_last:  # the weights carry the layout; the convs propagate it
                         policy.predictor.to(memory_format=torch.channels_last)
-                    res[name] = {"replan_s": _best_time(_bare_rollout(policy, device, bf16), cfg.repeats)}
-                    continue
-                if objective == "disagreement" and k == 1:  # one member: the variance is 0 by definition
-                    res[name] = {"replan_s": res["rollout"]["replan_s"], "note": "K=1 is a bare rollout"}
+                    timers[name] = _bare_rollout(policy, device, bf16)
+                    res[name] = {}
                     continue
                 replan, obs = _replan_timer(policy, device)
                 replan()
-                flops = _replan_flops(policy, obs)
-                t = _best_time(replan, cfg.repeats)
-                res[name] = {"replan_s": t, "gflop_per_replan": flops / 1e9, "achieved_gflops": flops / 1e9 / t}
-            base = res["rollout"]["replan_s"]
+                res[name] = {"gflop_per_replan": _replan_flops(policy, obs) / 1e9}
+                timers[name] = replan
+            # all variants timed in turn, round by round: the ratios to the bare rollout are paired
+            times = _interleaved_times(timers, cfg.repeats)
             for name, r in res.items():
-                r["over_rollout"] = r["replan_s"] / base
+                t = times.get(name, times["rollout"])  # K=1 disagreement: the bare rollout
+                r["replan_s"] = min(t)
+                r["over_rollout"] = _paired_ratio(t, times["rollout"])
+                if "gflop_per_replan" in r:
+                    r["achieved_gflops"] = r["gflop_per_replan"] / r["replan_s"]
             row[mode] = res
         if device.type == "cpu" or device.type == "cuda":
             row["bf16_elite_agreement"] = _elite_agreement(preset, device)
