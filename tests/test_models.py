@@ -308,7 +308,7 @@ def _moving_square(n: int, horizon: int, gen: torch.Generator):
     return frames[:, :C], actions, states[:, :C], frames[:, C:]
 
 
-def test_tiny_predictor_learns_moving_square():
+def test_tiny_predictor_learns_moving_square(one_torch_thread):
     """150 Adam steps beat the copy-last-frame baseline on held-out clips."""
     horizon = 4
     gen = torch.Generator().manual_seed(0)
