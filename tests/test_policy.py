@@ -166,7 +166,7 @@ def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a, one_torch
     policy.train()
     for _ in range(250):
         idx = torch.randint(len(train), (8,), generator=g)
-        loss, info = policy.forward(batch_of([train[i] for i in idx], pre))
+        loss, _ = policy.forward(batch_of([train[i] for i in idx], pre))
         opt.zero_grad()
         loss.backward()
         opt.step()
