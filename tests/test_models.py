@@ -262,6 +262,13 @@ def test_predictor_inference_mode_channels_last_and_bf16_autocast():
         ref = model(ctx, actions, states)
         with torch.autocast("cpu", dtype=torch.bfloat16):  # default layout, bf16 convs
             out_bf16_default = model(ctx, actions, states)
+        for layout in ("mixed", "channels_last"):  # activations channels-last, parameters as they were
+            model.set_planning_layout(layout)
+            torch.testing.assert_close(model(ctx, actions, states), ref, atol=1e-4, rtol=0)
+        model.set_planning_layout("default")
+        assert all(p.is_contiguous() for p in model.parameters())
+        with pytest.raises(ValueError, match="planning layout"):
+            model.set_planning_layout("nhwc")
         model_cl = model.to(memory_format=torch.channels_last)
         ctx_cl = ctx.flatten(0, 1).contiguous(memory_format=torch.channels_last)
         ctx_cl = ctx_cl.unflatten(0, (3, C))
@@ -358,8 +365,8 @@ def test_discriminator_logits_shape_and_validation():
 @pytest.mark.parametrize("horizon", [H, H + 1])
 def test_discriminator_planning_path_equals_autograd_path(horizon):
     """Without autograd D folds its input shift into the first conv, computes the tiled actions'
-    share of the first 3-D conv from the actions, and writes the features in one buffer
-    (optionally from separate context / future features): same logits."""
+    share of the first 3-D conv from the actions, and sums that conv frame by frame (optionally
+    from separate context / future features, the context as a broadcast view): same logits."""
     disc = TrajectoryDiscriminator(DiscriminatorConfig.from_preset("tiny", horizon=horizon)).eval()
     frames = torch.rand(3, C + horizon, 3, *IMG)
     actions = torch.rand(3, C - 1 + horizon, A) * 2 - 1
@@ -371,6 +378,11 @@ def test_discriminator_planning_path_equals_autograd_path(horizon):
         split = [disc.frame_features(frames[:, :C]), disc.frame_features(frames[:, C:])]
         torch.testing.assert_close(disc.score_features(split, actions), ref, atol=1e-5, rtol=0)
         torch.testing.assert_close(disc(frames, actions.flip(1)), other, atol=1e-5, rtol=0)
+        # one context shared by every trajectory, passed as a broadcast view (a replan's case)
+        shared = frames[:1, :C].expand(3, -1, -1, -1, -1)
+        want = disc(torch.cat([shared, frames[:, C:]], dim=1).clone().requires_grad_(), actions).detach()
+        views = [disc.frame_features(frames[:1, :C]).expand(3, -1, -1, -1, -1), split[1]]
+        torch.testing.assert_close(disc.score_features(views, actions), want, atol=1e-5, rtol=0)
         with torch.autocast("cpu", dtype=torch.bfloat16):
             assert (disc.score_features(split, actions).float() - ref).abs().max() < 0.05
 

@@ -111,8 +111,13 @@ def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
         loss.backward()
         opt.step()
     policy.eval()
+    policy.config.cem_samples, policy.config.cem_elites = 16, 4
+    with torch.inference_mode():  # a replan first: its convolution layout must not reach the files
+        policy.predict_action_chunk({k: v[:1, -1] for k, v in batch.items() if k.startswith("observation.") and v.ndim > 2})
+    assert policy._planning_layout == "mixed" and all(p.is_contiguous() for p in policy.parameters())
     policy.save_pretrained(tmp_path / "saved")
     loaded = AdvCurioPolicy.from_pretrained(tmp_path / "saved")
+    loaded.predictor.set_planning_layout("mixed")  # bit-exact in the same layout
     x = policy._split(batch)
     with torch.no_grad():
         a = policy.predictor(x["context"], x["actions"], x["states"])
@@ -249,6 +254,12 @@ def test_planning_precision_follows_the_config_and_the_hardware():
     for preset in ("tiny", "small"):  # None: where the CPU computes bf16 natively
         assert AdvCurioConfig(preset=preset).planning_bf16("cpu") is native_cpu_bf16()
     assert tiny_config(cem_bf16=True).planning_bf16("meta") is False  # no autocast there
+    # convolution layout: "mixed" for fp32 on CPU unless channels_last says otherwise
+    assert tiny_config(cem_bf16=False).planning_layout("cpu") == "mixed"
+    assert tiny_config(cem_bf16=True).planning_layout("cpu") == "default"
+    assert tiny_config(channels_last=True).planning_layout("cpu") == "channels_last"
+    assert tiny_config(channels_last=False).planning_layout("cpu") == "default"
+    assert tiny_config(channels_last=True).planning_layout("cuda") == "channels_last"
     assert tiny_config(cem_workers=0).cem_config("cpu").workers == torch.get_num_threads()
     assert tiny_config(cem_workers=0).cem_config("cuda").workers == 1
     with pytest.raises(ValueError, match="cem_workers"):

@@ -175,14 +175,14 @@ class TrajectoryDiscriminator(nn.Module):
         """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A).
 
         ``features`` may be a list of such tensors to join along time (e.g. the context frames'
-        and the predicted frames' features): without autograd they are written straight into the
-        first 3-D conv's input, without an intermediate concatenation, and the actions are not
-        tiled at all (their share of that conv is computed from the actions directly).
+        and the predicted frames' features): without autograd they are never joined (the first
+        3-D conv is summed frame by frame), a part may be a broadcast view of one sample
+        (``expand``; it is then convolved once), and the actions are not tiled at all (their share
+        of that conv is computed from the actions directly).
         """
         parts = [features] if isinstance(features, Tensor) else list(features)
         first = parts[0]
         b, ndf, a = first.shape[0], first.shape[2], actions.shape[2]
-        t = sum(p.shape[1] for p in parts)
         if torch.is_grad_enabled():
             x = torch.cat(parts, dim=1).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
             last = actions.new_zeros(b, 1, a)
@@ -192,22 +192,40 @@ class TrajectoryDiscriminator(nn.Module):
             for conv in self.convs:
                 x = F.leaky_relu(conv(x), 0.2)
             return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)
-        # Without autograd: the features go into one buffer in the dtype the conv computes in
-        # (autocast's, if on), and the tiled actions into none: they are constant over space, so
-        # their share of the first 3-D conv is a small product of the actions with the conv's
-        # spatially summed action weights (see _action_term); the conv reads the features only.
-        device = first.device.type
-        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else first.dtype
-        x = first.new_empty(b, ndf, t, *first.shape[3:], dtype=dtype)
-        start = 0
-        for part in parts:
-            x[:, :, start : start + part.shape[1]] = part.transpose(1, 2)
-            start += part.shape[1]
+        # Without autograd the first 3-D conv is computed frame by frame, as 2-D convs of each
+        # frame's features with the temporal taps that frame meets, summed into the output: no
+        # (B, ndf, T, h/2, w/2) buffer of all the features, and a part given as a broadcast view
+        # of one sample (the context of every candidate of a replan) is convolved once. The tiled
+        # actions are never built: they are constant over space, so their share of the conv is a
+        # small product of the actions with its spatially summed action weights (_action_term),
+        # which with the bias starts the sum.
         conv = self.convs[0]
         weight = conv.weight
-        term = self._action_term(weight[:, ndf:], actions, x.shape[3:])
-        x = F.conv3d(x, weight[:, :ndf], conv.bias, conv.stride, conv.padding)
-        x = F.leaky_relu_(x.add_(term), 0.2)
+        (st, sh, sw), (pt, ph, pw) = conv.stride, conv.padding
+        o, kt = weight.shape[0], weight.shape[2]
+        term = self._action_term(weight[:, ndf:], actions, first.shape[3:])  # (B, o, T', h', w')
+        x = torch.add(term, conv.bias[:, None, None, None], out=term.new_empty(term.shape))
+        t_out = x.shape[2]
+        features_weight = weight[:, :ndf]
+        stacked: dict[tuple[int, ...], Tensor] = {}  # the taps' weights as one 2-D conv's
+        frame = 0
+        for part in parts:
+            if part.shape[0] > 1 and part.stride(0) == 0:
+                part = part[:1]  # the same sample for all: convolve it once, broadcast the sum
+            for j in range(part.shape[1]):
+                # output step u reads frames st * u - pt + k for the taps k
+                taps = [(k, (frame + pt - k) // st) for k in range(kt)
+                        if (frame + pt - k) % st == 0 and 0 <= (frame + pt - k) // st < t_out]
+                frame += 1
+                if not taps:
+                    continue
+                key = tuple(k for k, _ in taps)
+                if key not in stacked:
+                    stacked[key] = torch.cat([features_weight[:, :, k] for k in key])
+                y = F.conv2d(part[:, j], stacked[key], None, (sh, sw), (ph, pw))
+                for n, (_, u) in enumerate(taps):
+                    x[:, :, u] += y[:, n * o : (n + 1) * o]
+        x = F.leaky_relu_(x, 0.2)
         for conv in self.convs[1:]:
             x = F.leaky_relu(conv(x), 0.2)
         return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)

@@ -181,16 +181,18 @@ def _conv_format(conv: nn.Conv2d, like: Tensor) -> tuple[torch.dtype, torch.memo
     """(dtype, layout) in which ``conv`` reads its input while planning, or None to leave it as is.
 
     Without autograd, an activation that only a convolution reads can be written directly in the
-    dtype the conv computes in (the autocast dtype) and in the layout of its weights (channels-last
-    weights make oneDNN run channels-last): the same values the conv's own cast and reorder would
-    give, without their extra passes over the tensor. With autograd: None (plain ops).
+    dtype the conv computes in (the autocast dtype) and in the conv's layout: channels-last if
+    :meth:`FlowPredictor.set_planning_layout` chose it for this conv or its weights are
+    channels-last (a channels-last input makes oneDNN run channels-last): the same values the
+    conv's own cast and reorder would give, without their extra passes over the tensor. With
+    autograd: None (plain ops).
     """
     if torch.is_grad_enabled():
         return None
     device = like.device.type
     dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else like.dtype
-    layout = torch.channels_last if _channels_last(conv.weight) else torch.contiguous_format
-    return dtype, layout
+    channels_last = getattr(conv, "channels_last_input", False) or _channels_last(conv.weight)
+    return dtype, torch.channels_last if channels_last else torch.contiguous_format
 
 
 def _to_conv_format(x: Tensor, conv: nn.Conv2d) -> Tensor:
@@ -269,20 +271,50 @@ class ConvLSTMCell(nn.Module):
             zeros = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[2:], dtype=torch.float32)
             state = (zeros, zeros)
         h, c = state
-        gates = self.norm(self.conv(_cat_for_conv([x, h], self.conv)))
-        # One sigmoid over the three sigmoid gates at once (one kernel instead of three).
+        pre = self.conv(_cat_for_conv([x, h], self.conv))
         n = self.hidden_channels
+        if _sigmoid_tanh(pre):
+            return self._planning_gates(pre, c)
+        gates = self.norm(pre)
+        # One sigmoid over the three sigmoid gates at once (one kernel instead of three).
         sig = torch.sigmoid(gates[:, : 3 * n])
         i, f, o = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n :]
         g = torch.tanh(gates[:, 3 * n :])
         c = f * c + i * g
-        # h is read only by convolutions (this cell's next step, the next encoder level, the
-        # decoder): write it in their input format (the convs share one format)
+        return self._write_h(o, torch.tanh(c), c), c
+
+    def _write_h(self, o: Tensor, tanh_c: Tensor, c: Tensor) -> Tensor:
+        """``h = o * tanh(c)``. h is read only by convolutions (this cell's next step, the next
+        encoder level, the decoder): without autograd it is written in their input format (the
+        convs share one format)."""
         fmt = _conv_format(self.conv, c)
         if fmt is None or fmt == (c.dtype, torch.contiguous_format):
-            return o * torch.tanh(c), c
+            return o * tanh_c
         h = torch.empty_like(c, dtype=fmt[0], memory_format=fmt[1])
-        return torch.mul(o, torch.tanh(c), out=h), c
+        return torch.mul(o, tanh_c, out=h)
+
+    def _planning_gates(self, pre: Tensor, c: Tensor) -> tuple[Tensor, Tensor]:
+        """The gate math of :meth:`forward` without autograd on a CPU, with every tanh computed as
+        ``tanh(z) = 2 sigmoid(2 z) - 1``: torch's CPU tanh is ~3x slower than its sigmoid, and the
+        candidate gate's factor 2 is folded into the norm's affine, so one sigmoid gives all four
+        gates. Same values up to float rounding (~1e-7)."""
+        n = self.hidden_channels
+        norm = self.norm
+        scale = pre.new_ones(4 * n, dtype=torch.float32)
+        scale[3 * n :] = 2.0
+        pre = pre.to(torch.float32, memory_format=torch.contiguous_format)
+        sig = torch.sigmoid_(F.group_norm(pre, 4, norm.weight.float() * scale, norm.bias.float() * scale, norm.eps))
+        i, f, o, s = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n : 3 * n], sig[:, 3 * n :]
+        # c' = f c + i g with g = 2 s - 1
+        c = torch.mul(f, c).addcmul_(i, s, value=2.0).sub_(i)
+        t = torch.mul(c, 2.0).sigmoid_().mul_(2.0).sub_(1.0)  # tanh(c')
+        return self._write_h(o, t, c), c
+
+
+def _sigmoid_tanh(x: Tensor) -> bool:
+    """Whether gate math on ``x`` computes tanh through sigmoid: a CPU without autograd (on a GPU
+    torch's tanh is as fast as its sigmoid, and the extra passes would cost)."""
+    return x.device.type == "cpu" and not torch.is_grad_enabled()
 
 
 def _channels_last(x: Tensor) -> bool:
@@ -311,6 +343,14 @@ def bilinear_upsample_matrix(n: int) -> Tensor:
 
 # --------------------------------------------------------------------------------------------
 # The predictor
+
+# Convolution layouts for planning (see FlowPredictor.set_planning_layout).
+PLANNING_LAYOUTS = ("default", "channels_last", "mixed")
+# "mixed": the convs whose inputs are concatenations written for them anyway (the decoder, the
+# conv-LSTMs) and whose outputs are small enough to convert back cheaply (not the h/2 conv-LSTM's
+# gates). Measured on 2 AVX2 cores in fp32 (AMD EPYC): tiny replans 0.91x, small 0.94x of the
+# default layout; every conv channels-last gave 0.96x and 0.99x.
+_MIXED_CHANNELS_LAST = ("dec1", "dec2", "lstm2", "lstm3")
 
 
 @dataclass
@@ -432,6 +472,24 @@ class FlowPredictor(nn.Module):
             "base_grid_k", base.unsqueeze(1).expand(h, k, w, 2).reshape(h, k * w * 2).contiguous(),
             persistent=False,
         )
+
+    def set_planning_layout(self, layout: str) -> None:
+        """Which convolutions run channels-last without autograd (planning, evaluation).
+
+        ``"default"``: none (torch's default layout); ``"channels_last"``: all but the first,
+        3-channel one; ``"mixed"``: the decoder's and the two lower conv-LSTMs'. Only the layout
+        in which activations are written changes (oneDNN runs a conv channels-last when its input
+        is), not the parameters: saving and training are unaffected. Outputs are the same up to
+        float rounding.
+        """
+        if layout not in PLANNING_LAYOUTS:
+            raise ValueError(f"unknown planning layout {layout!r}; valid: {', '.join(PLANNING_LAYOUTS)}")
+        for name, module in self.named_modules():
+            if isinstance(module, nn.Conv2d):
+                top = name.split(".")[0]
+                module.channels_last_input = layout == "channels_last" or (
+                    layout == "mixed" and top in _MIXED_CHANNELS_LAST
+                )
 
     # ---- one step ---------------------------------------------------------------------------
 
@@ -690,6 +748,7 @@ def count_parameters(module: nn.Module) -> int:
 
 
 __all__ = [
+    "PLANNING_LAYOUTS",
     "PREDICTOR_PRESETS",
     "ContextEncoding",
     "ConvLSTMCell",

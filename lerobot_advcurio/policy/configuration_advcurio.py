@@ -86,8 +86,12 @@ class AdvCurioConfig(PreTrainedConfig):
             small replans 1.7x faster, tiny 1.1x; on a trained small model the top-10 candidates
             agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
-        channels_last: run the predictor's convolutions channels-last when planning (measured on CPU
-            with bf16: about even for tiny, slower for small; see the benchmark).
+        channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
+            on a CPU scoring in fp32, the decoder's and the two lower conv-LSTMs' convolutions run
+            channels-last (``"mixed"`` in ``FlowPredictor.set_planning_layout``; measured on 2 AVX2
+            cores: tiny replans 0.91x, small 0.94x), elsewhere the default layout. True = every
+            convolution channels-last (measured with bf16: about even for tiny, slower for small);
+            false = the default layout. Same plans up to float rounding.
     """
 
     # Inputs / normalisation
@@ -137,7 +141,7 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_chunk_size: int = 64
     cem_workers: int = 0
     cem_bf16: bool | None = None
-    channels_last: bool = False
+    channels_last: bool | None = None
 
     def __post_init__(self):
         super().__post_init__()
@@ -189,6 +193,13 @@ class AdvCurioConfig(PreTrainedConfig):
             return torch.cuda.is_bf16_supported()
         # on CPUs without native bf16 it is emulated and slower than fp32
         return native_cpu_bf16()
+
+    def planning_layout(self, device: torch.device | str) -> str:
+        """The predictor's convolution layout for planning on ``device`` (see ``channels_last``)."""
+        if self.channels_last is not None:
+            return "channels_last" if self.channels_last else "default"
+        device = torch.device(device)
+        return "mixed" if device.type == "cpu" and not self.planning_bf16(device) else "default"
 
     def cem_config(self, device: torch.device | str | None = None) -> CEMConfig:
         """The planner's settings (raises ValueError on inconsistent ``cem_*`` fields)."""

@@ -267,10 +267,11 @@ class AdvCurioPolicy(PreTrainedPolicy):
         One encoding per predictor the objective uses (the whole ensemble for ``disagreement``).
         """
         c = self.config
-        if c.channels_last and not getattr(self, "_channels_last", False):
+        layout = c.planning_layout(context.device)
+        if getattr(self, "_planning_layout", None) != layout:
             for member in self.ensemble:
-                member.to(memory_format=torch.channels_last)  # 4-D conv weights
-            self._channels_last = True
+                member.set_planning_layout(layout)
+            self._planning_layout = layout
         if c.planning_objective == "random":
             return []
         members = self.ensemble if c.planning_objective == "disagreement" else [self.predictor]
@@ -314,7 +315,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
             frames = self.predictor.rollout(encodings[0], candidates, index, stack=False)
             features = d.frame_features([context] + [f.to(context.dtype)[:, None] for f in frames])
             if index is not None:
-                features[0], past_actions = features[0][index], past_actions[index]
+                if context.shape[0] == 1:  # one context: its features as a broadcast view, no copy
+                    def pick(t: Tensor) -> Tensor:
+                        return t.expand(index.shape[0], *t.shape[1:])
+                else:
+                    def pick(t: Tensor) -> Tensor:
+                        return t[index]
+                features[0], past_actions = pick(features[0]), pick(past_actions)
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 

@@ -20,7 +20,8 @@ Sections (``--only`` takes a comma list):
   FLOPs per replan (torch's FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s
   against a measured matmul, in fp32 and with bf16 autocast, plus how often bf16 and fp32 scoring
   pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per torch
-  thread on CPU), the bare rollout in the same threads. On a GPU the same runs use CUDA.
+  thread on CPU), the bare rollout in the same threads and convolution layout (``conv_layout``:
+  fp32 on CPU plans in the ``mixed`` layout). On a GPU the same runs use CUDA.
 
 Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
 turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
@@ -322,8 +323,8 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
             for preset in ("tiny", "small", "paper")
         },
     }
-    # fp32 and bf16 autocast in the default layout; on CPU also channels_last + bf16 (rollout and
-    # curiosity only), the layout oneDNN prefers for wide convolutions.
+    # fp32 and bf16 autocast in the layout planning picks (channels_last=None: "mixed" for fp32 on
+    # CPU); on CPU also every conv channels-last + bf16 (rollout and curiosity only).
     modes = ("fp32", "bf16", "bf16_channels_last") if device.type == "cpu" else ("fp32", "bf16")
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row: dict = {}
@@ -347,10 +348,8 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
                     **extra,
                 ).eval()
                 if name == "rollout":
-                    if channels_last:  # the weights carry the layout; the convs propagate it
-                        policy.predictor.to(memory_format=torch.channels_last)
                     timers[name] = _bare_rollout(policy, device, bf16)
-                    res[name] = {}
+                    res[name] = {"conv_layout": policy.config.planning_layout(device)}
                     continue
                 replan, obs = _replan_timer(policy, device)
                 replan()
@@ -388,6 +387,7 @@ def _bare_rollout(policy, device, bf16: bool):
     from ..planning.cem import map_chunks
 
     c = policy.config
+    policy.predictor.set_planning_layout(c.planning_layout(device))  # the layout planning uses
     n = c.cem_samples * c.cem_iterations
     context = torch.rand(1, c.context_frames, 3, 48, 64, device=device)
     past = torch.rand(1, c.context_frames - 1, 5, device=device) * 2 - 1
