@@ -1,5 +1,9 @@
 """advcurio-benchmark's measurement helpers: variants a goal compares are timed in turn."""
 
+import pytest
+import torch
+
+from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
 from lerobot_advcurio.scripts import benchmark
 
 
@@ -16,3 +20,12 @@ def test_machine_record_says_what_timings_depend_on():
     machine = benchmark._machine()
     assert {"cpu_model", "cpu_capability", "native_cpu_bf16", "torch", "cpus"} <= set(machine)
     assert isinstance(machine["native_cpu_bf16"], bool) and machine["cpu_model"]
+
+
+def test_planning_precisions_skip_emulated_bf16_and_reject_unknown_names():
+    cpu = torch.device("cpu")
+    auto = benchmark._precisions(benchmark.BenchmarkConfig(), cpu)
+    assert auto == (("fp32", "bf16", "bf16_channels_last") if native_cpu_bf16() else ("fp32",))
+    assert benchmark._precisions(benchmark.BenchmarkConfig(precisions="fp32,bf16"), cpu) == ("fp32", "bf16")
+    with pytest.raises(ValueError, match="precisions"):
+        benchmark.run(benchmark.BenchmarkConfig(only="planning", precisions="fp8"))

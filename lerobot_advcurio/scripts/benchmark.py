@@ -61,6 +61,10 @@ class BenchmarkConfig:
     device: ``auto`` (cuda if present), ``cpu`` or ``cuda``.
     ensemble_sizes: K values of the disagreement objective.
     disagreement_presets: presets for which disagreement is measured (K=8 small is slow on CPU).
+    precisions: planning variants to time: a comma list of ``fp32``, ``bf16``, ``bf16_channels_last``
+        (CPU only), or ``auto``: all of them where the device computes bf16 natively (a CUDA GPU
+        with bf16, a CPU with AVX512-BF16 / AMX), else fp32 only (emulated bf16 is many times
+        slower and never the default there).
     """
 
     only: str = ""
@@ -74,6 +78,7 @@ class BenchmarkConfig:
     device: str = "auto"
     ensemble_sizes: str = "1,2,4,8"
     disagreement_presets: str = "tiny"
+    precisions: str = "auto"
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
@@ -325,7 +330,7 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
     }
     # fp32 and bf16 autocast in the layout planning picks (channels_last=None: "mixed" for fp32 on
     # CPU); on CPU also every conv channels-last + bf16 (rollout and curiosity only).
-    modes = ("fp32", "bf16", "bf16_channels_last") if device.type == "cpu" else ("fp32", "bf16")
+    modes = _precisions(cfg, device)
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row: dict = {}
         for mode in modes:
@@ -343,7 +348,7 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
                     continue
                 torch.manual_seed(0)
                 policy = _policy(
-                    preset, device, cem_bf16=bf16, channels_last=channels_last,
+                    preset, device, cem_bf16=bf16, channels_last=True if channels_last else None,
                     planning_objective="disagreement" if (objective == "disagreement" and k > 1) else "curiosity",
                     **extra,
                 ).eval()
@@ -364,7 +369,7 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
                 if "gflop_per_replan" in r:
                     r["achieved_gflops"] = r["gflop_per_replan"] / r["replan_s"]
             row[mode] = res
-        if device.type == "cpu" or device.type == "cuda":
+        if "bf16" in modes:
             row["bf16_elite_agreement"] = _elite_agreement(preset, device)
         row["goals"] = {
             "curiosity_replan_s": {"tiny": 1.0, "small": 5.0}.get(preset),
@@ -373,6 +378,25 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         }
         out[preset] = row
     return out
+
+
+def _precisions(cfg: BenchmarkConfig, device) -> tuple[str, ...]:
+    """The planning variants ``--precisions`` asks for on ``device``."""
+    import torch
+
+    from ..policy.configuration_advcurio import native_cpu_bf16
+
+    valid = ("fp32", "bf16", "bf16_channels_last") if device.type == "cpu" else ("fp32", "bf16")
+    if cfg.precisions.strip() == "auto":
+        native = torch.cuda.is_bf16_supported() if device.type == "cuda" else native_cpu_bf16()
+        return valid if native else ("fp32",)
+    modes = tuple(m.strip() for m in cfg.precisions.split(",") if m.strip())
+    unknown = [m for m in modes if m not in valid]
+    if unknown or not modes:
+        raise ValueError(
+            f"--precisions={cfg.precisions!r}: valid on {device.type} are auto or a comma list of {', '.join(valid)}"
+        )
+    return modes
 
 
 def _ints(text: str) -> list[int]:
@@ -418,6 +442,8 @@ def run(cfg: BenchmarkConfig) -> dict:
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown benchmark section(s) {unknown}: valid are {', '.join(SECTIONS)}")
+    if "planning" in chosen:
+        _precisions(cfg, _device(cfg))  # a bad --precisions fails before any section runs
     results: dict = {"machine": _machine()}
     runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning}
     for name in chosen:
