@@ -314,14 +314,11 @@ class AdvCurioPolicy(PreTrainedPolicy):
             d = self.discriminator
             frames = self.predictor.rollout(encodings[0], candidates, index, stack=False)
             features = d.frame_features([context] + [f.to(context.dtype)[:, None] for f in frames])
-            if index is not None:
-                if context.shape[0] == 1:  # one context: its features as a broadcast view, no copy
-                    def pick(t: Tensor) -> Tensor:
-                        return t.expand(index.shape[0], *t.shape[1:])
-                else:
-                    def pick(t: Tensor) -> Tensor:
-                        return t[index]
-                features[0], past_actions = pick(features[0]), pick(past_actions)
+            if index is not None and context.shape[0] == 1:  # one context: broadcast views, no copies
+                features[0] = features[0].expand(index.shape[0], -1, -1, -1, -1)
+                past_actions = past_actions.expand(index.shape[0], -1, -1)
+            elif index is not None:
+                features[0], past_actions = features[0][index], past_actions[index]
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
         return curiosity(realism(logits.float(), c.gan_loss))
 
