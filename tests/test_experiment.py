@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_advcurio.evaluation.experiment import PRESETS, ExperimentConfig, ExperimentError, arm_budgets
+from lerobot_advcurio.evaluation.experiment import PRESETS, ExperimentConfig, ExperimentError
 
 pytestmark = pytest.mark.slow
 
@@ -89,8 +89,6 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
 
 def test_both_arms_get_identical_budgets(experiment):
     out = experiment[0]
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["budgets"]["curious"] == m["budgets"]["random"]
     p = PRESETS["tiny"]
     # the fine-tuning runs really used the same settings, apart from the dataset
     seed, n = p.seeds[0], p.sample_counts[-1]
@@ -104,14 +102,14 @@ def test_both_arms_get_identical_budgets(experiment):
     assert cfgs["curious"]["dataset"]["root"] != cfgs["random"]["dataset"]["root"]
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    sizes = {arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}",
-                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta.total_episodes
+    metas = {arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}",
+                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta
              for arm in ("curious", "random")}
-    assert sizes["curious"] == sizes["random"] == p.n_max
+    assert metas["curious"].total_episodes == metas["random"].total_episodes == p.n_max
+    assert metas["curious"].total_frames == metas["random"].total_frames  # the same env steps
 
 
-def test_budget_assertion_and_bad_input():
-    assert arm_budgets(PRESETS["small"])["curious"] == arm_budgets(PRESETS["small"])["random"]
+def test_experiment_config_bad_input():
     with pytest.raises(ExperimentError, match="unknown preset"):
         ExperimentConfig(preset="huge").resolve()
     with pytest.raises(ExperimentError, match="sample_counts"):

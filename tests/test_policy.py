@@ -74,6 +74,18 @@ def test_config_delta_indices_and_optimizer_groups():
         AdvCurioConfig(horizon=9, action_repeat=2, device="cpu")
 
 
+def test_optimizer_groups_partition_every_parameter(data_a):
+    _, policy, _, _ = setup(data_a, tiny_config(ensemble_size=2, predictor_lr=3e-4, discriminator_lr=1e-4))
+    groups = policy.get_optim_params()
+    assert [(g["name"], g["lr"], g["betas"]) for g in groups] == [
+        ("predictor", 3e-4, (0.9, 0.999)), ("discriminator", 1e-4, (0.5, 0.999))]
+    ids = [[id(p) for p in g["params"]] for g in groups]
+    # every trainable parameter (both ensemble members and D) in exactly one group
+    assert sorted(ids[0] + ids[1]) == sorted(id(p) for p in policy.parameters() if p.requires_grad)
+    assert set(ids[1]) == {id(p) for p in policy.discriminator.parameters()}
+    assert {id(p) for p in policy.ensemble[1].parameters()} <= set(ids[0])
+
+
 def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
     out = tmp_path / "pretrain"
     lerobot_train("--policy.type=advcurio", "--policy.preset=tiny", "--dataset.repo_id=local/a",
@@ -114,10 +126,11 @@ def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
     policy.config.cem_samples, policy.config.cem_elites = 16, 4
     with torch.inference_mode():  # a replan first: its convolution layout must not reach the files
         policy.predict_action_chunk({k: v[:1, -1] for k, v in batch.items() if k.startswith("observation.") and v.ndim > 2})
-    assert policy._planning_layout == "mixed" and all(p.is_contiguous() for p in policy.parameters())
+    layout = policy.config.planning_layout("cpu")  # "mixed" in fp32, "default" where bf16 is native
+    assert policy._planning_layout == layout and all(p.is_contiguous() for p in policy.parameters())
     policy.save_pretrained(tmp_path / "saved")
     loaded = AdvCurioPolicy.from_pretrained(tmp_path / "saved")
-    loaded.predictor.set_planning_layout("mixed")  # bit-exact in the same layout
+    loaded.predictor.set_planning_layout(layout)  # bit-exact in the same layout
     x = policy._split(batch)
     with torch.no_grad():
         a = policy.predictor(x["context"], x["actions"], x["states"])
@@ -208,6 +221,23 @@ def test_select_action_batches_bounds_and_lowers_realism(data_a):
         info = policy.last_plan_info
         assert torch.all(info["plan_score"] < info["initial_mean_score"]), info
         assert len(policy._queue) == 1  # replan_interval=2: planned at calls 1 and 3, one action left
+        # Independently of the planner's fast scoring paths: D's realism of M's prediction, by the
+        # forward passes training uses, is lower for the plan than for random action sequences on average
+        # (a planner that maximised realism, or scored something else, fails this).
+        context = torch.stack(list(policy._frames), dim=1)
+        states = torch.stack(list(policy._states), dim=1)
+        past = torch.stack(list(policy._past_actions), dim=1)[:, :1]
+        plan = policy.predict_action_chunk(obs)
+        gen = torch.Generator().manual_seed(b)
+        rand = (torch.rand(b, 16, 5, 5, generator=gen) * 2 - 1).repeat_interleave(2, dim=2)  # 16 each
+        cands = torch.cat([plan[:, None], rand], dim=1)  # (b, 17, H, A): plan first
+        n = cands.shape[1]
+        actions = torch.cat([past.repeat_interleave(n, 0), cands.flatten(0, 1)], dim=1)
+        ctx = context.repeat_interleave(n, 0)
+        pred = policy.predictor(ctx, actions, states.repeat_interleave(n, 0))  # with autograd: the
+        logits = policy.discriminator(torch.cat([ctx, pred], dim=1), actions)  # training-time math
+        real = torch.sigmoid(logits.detach()).view(b, n)
+        assert torch.all(real[:, 0] < real[:, 1:].mean(dim=1)), real
     policy.reset()
     assert not policy._queue and not policy._frames
 
