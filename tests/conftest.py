@@ -3,7 +3,7 @@ import os
 import pytest
 import torch
 
-os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ["HF_HUB_OFFLINE"] = "1"  # always: a test must never reach the hub
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 

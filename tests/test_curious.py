@@ -129,5 +129,12 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     for key in ("l2", "copy_last_frame_l2", "psnr", "ssim", "copy_last_frame_psnr", "copy_last_frame_ssim"):
         assert np.isfinite(metrics[key]), key
     assert 0 < metrics["ssim"] <= 1 and metrics["copy_last_frame_l2"] > 0
+    # the baseline from the dataset's frames directly: frame t + 1 + k vs frame t of each window
+    ds = LeRobotDataset("local/control", root=tmp_path / "control", video_backend="pyav")
+    frames = np.stack([ds[i]["observation.images.top"].numpy() for i in range(len(ds))]).reshape(2, 30, 3, 48, 64)
+    starts = [t for t in range(0, 30, 3) if 1 <= t <= 19]
+    copy_l2 = [np.mean([((frames[e, t + 1 + k] - frames[e, t]) ** 2).mean() for e in (0, 1) for t in starts])
+               for k in range(10)]
+    assert metrics["per_step"]["copy_l2"] == pytest.approx(copy_l2, rel=1e-4)
     bad = run("lerobot_advcurio.scripts.evaluate", f"--policy_path={tmp_path}", check=False)
     assert bad.returncode == 2 and "is not a saved policy" in bad.stderr

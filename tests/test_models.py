@@ -436,12 +436,37 @@ def test_one_backward_separates_discriminator_and_generator_gradients():
 
 
 def test_discriminator_trains_in_train_mode_through_spectral_norm():
+    torch.manual_seed(0)
     disc = tiny_discriminator().train()
     frames = torch.rand(2, C + H, 3, *IMG)
     actions = torch.rand(2, C - 1 + H, A)
     loss = discriminator_loss(disc(frames, actions), call_detached(disc, frames, actions).detach())
     loss.backward()
-    assert all(p.grad is not None for p in disc.parameters())
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in disc.parameters())
+
+    # A few Adam steps separate two kinds of clips (dim "real" vs bright "fake"); spectral norm's
+    # power iteration runs in train mode only.
+    real, fake = 0.5 * torch.rand(4, C + H, 3, *IMG), 0.5 + 0.5 * torch.rand(4, C + H, 3, *IMG)
+    acts = torch.rand(4, C - 1 + H, A)
+    norms = [m for m in disc.modules() if hasattr(m, "_u")]
+    assert norms
+    u0 = [m._u.clone() for m in norms]
+    opt = torch.optim.Adam(disc.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(30):
+        loss = discriminator_loss(disc(real, acts), disc(fake, acts))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.5 * losses[0], losses
+    # (a layer with one output has a 1-D u: always 1)
+    assert all(not torch.equal(u, m._u) for u, m in zip(u0, norms) if u.numel() > 1)
+    disc.eval()
+    u1 = [m._u.clone() for m in norms]
+    with torch.no_grad():
+        disc(real, acts)
+    assert all(torch.equal(u, m._u) for u, m in zip(u1, norms))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -222,7 +222,14 @@ def test_a_new_domain_is_one_spec(monkeypatch):
         bin_rgba=(0.8, 0.2, 0.2, 1.0),
     )
     monkeypatch.setitem(domains.DOMAINS, "C", spec_c)
-    env = BinArmEnv(domain="C")
-    obs, _ = env.reset(seed=0)
-    assert obs["pixels"]["top"].shape == (48, 64, 3)
-    env.close()
+    frames = {}
+    for name in ("A", "C"):
+        env = BinArmEnv(domain=name)
+        obs, _ = env.reset(seed=0)
+        frames[name] = obs["pixels"]["top"].astype(np.float32)
+        env.close()
+    assert frames["C"].shape == (48, 64, 3)
+    # the spec's camera and bin colour reach the rendering: same seed, other pixels, a redder image
+    assert np.abs(frames["C"] - frames["A"]).mean() > 5.0
+    red = {k: f[..., 0].mean() - f[..., 1:].mean() for k, f in frames.items()}
+    assert red["C"] > red["A"] + 5.0, red

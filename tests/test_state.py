@@ -315,6 +315,7 @@ def test_utility_flops_grow_with_k_and_adversarial_is_cheap():
             flops[method, k] = ex.measure_flops()["utility_per_transition"]
             ex.env.close()
     assert flops["max", 8] > 6 * flops["max", 1]
+    assert flops["adversarial", 8] > flops["adversarial", 1]  # D on the mean of K predictions
     assert flops["adversarial", 1] < flops["max", 8]
 
 

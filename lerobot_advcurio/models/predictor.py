@@ -28,8 +28,8 @@ from torch import Tensor, nn
 
 # Width presets. `widths` are the channels of the three resolution levels (h/2, h/4, h/8).
 PREDICTOR_PRESETS: dict[str, dict] = {
-    # Unit tests and CLI smoke runs: a few hundred steps on CPU in well under a minute, and a CEM
-    # replan (600 rollouts of 10 frames) in ~1.0-1.2 s on 2 cores.
+    # Unit tests and CLI smoke runs: a few hundred training steps on CPU in a few minutes, and a CEM
+    # replan (600 rollouts of 10 frames) in ~1.0-1.3 s on 2 cores.
     "tiny": {"widths": (4, 8, 16), "num_flows": 2},
     # CPU-hours experiments on the sim domains. Narrow at the high-resolution levels: the conv-LSTM
     # at h/2 dominates the cost (its FLOPs grow with the square of its width).

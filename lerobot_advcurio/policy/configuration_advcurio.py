@@ -83,14 +83,14 @@ class AdvCurioConfig(PreTrainedConfig):
             cores; same scores). 0 = one per torch CPU thread, 1 on a GPU.
         cem_bf16: score candidates under bf16 autocast. None (default) = where the hardware computes
             bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (measured on 2 such cores:
-            small replans 1.7x faster, tiny 1.1x; on a trained small model the top-10 candidates
+            small replans ~1.6x faster, tiny ~1.1x; on a trained small model the top-10 candidates
             agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
         channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
             on a CPU scoring in fp32, the decoder's and the two lower conv-LSTMs' convolutions run
             channels-last (``"mixed"`` in ``FlowPredictor.set_planning_layout``; measured on 2 AVX2
             cores: tiny replans 0.91x, small 0.94x), elsewhere the default layout. True = every
-            convolution channels-last (measured with bf16: about even for tiny, slower for small);
+            convolution channels-last (measured with bf16 on an AMX CPU: slower, tiny +15 %, small +3 %);
             false = the default layout. Same plans up to float rounding.
     """
 
