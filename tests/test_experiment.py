@@ -124,7 +124,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "unknown preset" in proc.stderr
     assert not out.exists()
-    proc = subprocess.run([*CMD, f"--output_dir={out}", f"--domain_a_repo_id=local/a", f"--domain_a_root={tmp_path}"],
+    proc = subprocess.run([*CMD, f"--output_dir={out}", "--domain_a_repo_id=local/a", f"--domain_a_root={tmp_path}"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "not a LeRobotDataset" in proc.stderr and not out.exists()
 

@@ -31,11 +31,22 @@ class PushTask:
 
 
 def make_push_tasks(env, n: int, seed: int, distance: float = 0.06) -> list[PushTask]:
-    """``n`` tasks; task ``i`` resets the env with ``seed + i`` (so tasks are reproducible)."""
+    """``n`` tasks; task ``i`` resets the env with ``seed + i`` (so tasks are reproducible).
+
+    ``distance`` must be at most half the workspace's width less a 1 cm margin: then from any
+    start inside the workspace some direction (at least the one towards the centre) keeps the goal
+    inside it.
+    """
     rng = np.random.default_rng(seed)
     margin = 0.01
     low = np.asarray(WORKSPACE_LOW[:2]) + margin
     high = np.asarray(WORKSPACE_HIGH[:2]) - margin
+    centre, half_width = (low + high) / 2, float(np.min(high - low)) / 2
+    if not 0 < distance <= half_width:
+        raise ValueError(
+            f"push distance {distance} m must be in (0, {half_width:.3f}] m (half the workspace less a "
+            "1 cm margin) so that every goal stays inside the workspace"
+        )
     tasks = []
     for i in range(n):
         env.reset(seed=seed + i)
@@ -47,8 +58,9 @@ def make_push_tasks(env, n: int, seed: int, distance: float = 0.06) -> list[Push
             goal = start + distance * np.array([math.cos(angle), math.sin(angle)])
             if np.all(goal >= low) and np.all(goal <= high):
                 break
-        else:  # the object sits in a corner: push it towards the centre
-            goal = start - distance * start / max(np.linalg.norm(start), 1e-9)
+        else:  # no random direction fitted (an object at or past the border): towards the centre
+            to_centre = centre - start
+            goal = np.clip(start + distance * to_centre / max(np.linalg.norm(to_centre), 1e-9), low, high)
         tasks.append(PushTask(seed + i, k, tuple(map(float, start)), tuple(map(float, goal))))
     return tasks
 
@@ -68,7 +80,7 @@ def run_push_task(env, policy, task: PushTask, steps: int) -> dict:
     initial = float(np.linalg.norm(env.object_positions()[task.object_index, :2] - goal))
     for _ in range(steps):
         obs, _, terminated, truncated, _ = env.step(policy(obs))
-        if terminated:
+        if terminated or truncated:
             break
     final = float(np.linalg.norm(env.object_positions()[task.object_index, :2] - goal))
     return {**asdict(task), "initial_distance": initial, "final_distance": final,

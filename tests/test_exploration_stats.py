@@ -1,0 +1,323 @@
+"""Exploration statistics (coverage grid, grasp/contact fractions), push-task control and the goal objective.
+
+Expected numbers are worked out by hand from the documented grid: the workspace spans
+[-0.13, 0.13] m on x and y, ``CELLS = 10`` cells per axis of 0.026 m, so a point's column is
+floor((x + 0.13) / 0.026) and its row floor((y + 0.13) / 0.026); points on or past the border count
+in the border cell. Test points sit at cell centres (half a cell from any edge) unless on a border.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from torch import nn
+
+from lerobot_advcurio.evaluation.control import (
+    SUCCESS_RADIUS,
+    PushTask,
+    evaluate_control,
+    make_push_tasks,
+    run_push_task,
+)
+from lerobot_advcurio.evaluation.exploration import CELLS, exploration_stats, visit_counts
+from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
+from lerobot_advcurio.sim.env import BinArmEnv
+
+# (x, y) -> (row, column), worked out by hand
+POINTS = [
+    ((-0.117, -0.117), (0, 0)),  # (0.013 / 0.026, 0.013 / 0.026) = (0.5, 0.5)
+    ((0.091, -0.091), (1, 8)),  # x: 0.221 / 0.026 = 8.5, y: 0.039 / 0.026 = 1.5 -> row 1, column 8
+    ((0.091, -0.091), (1, 8)),
+    ((0.13, 0.13), (9, 9)),  # the upper corner: in the last cell, not dropped
+    ((0.13, 0.013), (5, 9)),  # upper x border only; y: 0.143 / 0.026 = 5.5
+    ((0.5, -0.5), (0, 9)),  # outside: clipped to the lower-y / upper-x border cell
+    ((-0.2, 0.039), (6, 0)),  # outside on x; y: 0.169 / 0.026 = 6.5
+    ((-0.13, -0.13), (0, 0)),  # the lower corner
+]
+
+
+def hand_grid() -> np.ndarray:
+    grid = np.zeros((CELLS, CELLS), dtype=np.int64)
+    for _, (row, col) in POINTS:
+        grid[row, col] += 1
+    return grid
+
+
+def test_visit_counts_rows_are_y_columns_are_x_and_borders_clip():
+    assert CELLS == 10
+    xy = np.array([p for p, _ in POINTS])
+    counts = visit_counts(xy)
+    assert counts.shape == (10, 10) and counts.dtype == np.int64
+    assert counts[1, 8] == 2 and counts[8, 1] == 0  # row = y bin, column = x bin
+    assert counts[9, 9] == 1 and counts[5, 9] == 1  # upper border in the last cells
+    assert counts[0, 9] == 1 and counts[6, 0] == 1  # outside points in the border cells
+    assert counts[0, 0] == 2
+    assert counts.sum() == len(POINTS)  # nothing dropped
+    np.testing.assert_array_equal(counts, hand_grid())
+
+
+def test_visit_counts_with_other_cell_counts():
+    # 2 cells: edges -0.13, 0, 0.13
+    xy = np.array([[0.05, -0.05], [0.06, -0.07], [-0.05, 0.05]])
+    np.testing.assert_array_equal(visit_counts(xy, cells=2), [[0, 2], [1, 0]])
+    # 13 cells of 0.02 m: x = 0.011 -> 0.141 / 0.02 = 7.05 -> column 7; y = -0.109 -> 0.021 / 0.02 -> row 1
+    counts = visit_counts(np.array([[0.011, -0.109]]), cells=13)
+    assert counts.shape == (13, 13) and counts[1, 7] == 1 and counts.sum() == 1
+
+
+def test_exploration_stats_coverage_grasp_and_contact_fractions():
+    rng = np.random.default_rng(0)
+    n = len(POINTS)
+    state = np.column_stack([np.array([p for p, _ in POINTS]), rng.uniform(-1, 1, (n, 3))])  # z, yaw, grip: unused
+    columns = {
+        "state": state,
+        # contact counts only above 1e-3 N: 0.002, 1.0 and 3.0
+        "gripper_force": np.array([0.0, 0.0005, 1e-3, 0.002, 1.0, 3.0, 0.0, 0.0]),
+        "grasped": np.array([False, False, False, False, True, True, False, False]),
+        "episode_index": np.array([0, 0, 0, 0, 1, 1, 1, 1]),
+    }
+    stats = exploration_stats(columns)
+    assert stats["frames"] == 8
+    assert stats["cells_total"] == 100
+    assert stats["cells_visited"] == 6  # (0,0) (1,8) (9,9) (5,9) (0,9) (6,0)
+    assert stats["visits"] == hand_grid().tolist()
+    assert stats["grasp_fraction"] == pytest.approx(2 / 8)
+    assert stats["contact_fraction"] == pytest.approx(3 / 8)
+    assert stats["mean_nonzero_force"] == pytest.approx((0.002 + 1.0 + 3.0) / 3)
+    assert isinstance(stats["grasp_fraction"], float) and isinstance(stats["cells_visited"], int)
+
+    small = exploration_stats(columns, cells=2)  # edges -0.13, 0, 0.13
+    # rows (y < 0, y >= 0) x columns (x < 0, x >= 0): (0,0) (0,1) (0,1) (1,1) (1,1) (0,1) (1,0) (0,0)
+    assert small["visits"] == [[2, 3], [1, 2]]
+    assert small["cells_visited"] == 4 and small["cells_total"] == 4
+
+
+def test_exploration_stats_of_an_empty_dataset_are_zero():
+    columns = {"state": np.zeros((0, 5)), "gripper_force": np.zeros(0), "grasped": np.zeros(0, dtype=bool),
+               "episode_index": np.zeros(0, dtype=np.int64)}
+    stats = exploration_stats(columns)
+    assert stats["frames"] == 0 and stats["cells_visited"] == 0
+    assert stats["grasp_fraction"] == stats["contact_fraction"] == stats["mean_nonzero_force"] == 0.0
+    assert stats["visits"] == np.zeros((10, 10), dtype=int).tolist()
+
+
+# ---------------------------------------------------------------------------- push tasks
+
+
+def test_make_push_tasks_are_reproducible_and_inside_the_workspace():
+    env = BinArmEnv("B", image_size=(48, 64), render_mode=None)
+    try:
+        tasks = make_push_tasks(env, 6, seed=7)
+        assert [t.seed for t in tasks] == list(range(7, 13))
+        for t in tasks:
+            env.reset(seed=t.seed)
+            positions = env.object_positions()[:, :2]
+            assert 0 <= t.object_index < len(positions)
+            np.testing.assert_allclose(t.start_xy, positions[t.object_index], atol=1e-12)
+            assert math.dist(t.start_xy, t.goal_xy) == pytest.approx(0.06, abs=1e-12)
+            assert all(-0.12 - 1e-12 <= v <= 0.12 + 1e-12 for v in t.goal_xy)  # workspace less 1 cm
+        assert make_push_tasks(env, 6, seed=7) == tasks
+        other = make_push_tasks(env, 6, seed=100)
+        assert [t.seed for t in other] == list(range(100, 106))
+        assert [t.goal_xy for t in other] != [t.goal_xy for t in tasks]
+    finally:
+        env.close()
+
+
+class FixedObjects:
+    """A stand-in env whose objects always reset to the given xy positions."""
+
+    def __init__(self, *xy):
+        self.positions = np.array([[x, y, 0.02] for x, y in xy])
+        self.seeds = []
+
+    def reset(self, seed=None):
+        self.seeds.append(seed)
+        return {}, {}
+
+    def object_positions(self):
+        return self.positions.copy()
+
+
+def test_make_push_tasks_from_a_corner_pushes_inwards():
+    # from the corner (0.12, 0.12) of the goal area only directions with cos <= 0 and sin <= 0 stay inside
+    env = FixedObjects((0.12, 0.12))
+    tasks = make_push_tasks(env, 20, seed=3)
+    assert env.seeds == list(range(3, 23))
+    for t in tasks:
+        assert t.object_index == 0 and t.start_xy == (0.12, 0.12)
+        assert math.dist(t.start_xy, t.goal_xy) == pytest.approx(0.06, abs=1e-12)
+        assert 0.06 - 1e-12 <= t.goal_xy[0] <= 0.12 + 1e-12 and 0.06 - 1e-12 <= t.goal_xy[1] <= 0.12 + 1e-12
+
+
+def test_make_push_tasks_falls_back_to_pushing_towards_the_centre():
+    # at (0.3, 0.4) every goal 6 cm away has x >= 0.24 > 0.12: no random direction fits, so the
+    # fallback moves it 6 cm towards the centre, (0.3, 0.4) - 0.06 * (0.6, 0.8) = (0.264, 0.352),
+    # and clips that into the goal area [-0.12, 0.12]^2
+    (task,) = make_push_tasks(FixedObjects((0.3, 0.4)), 1, seed=0)
+    assert task.start_xy == pytest.approx((0.3, 0.4))
+    assert task.goal_xy == pytest.approx((0.12, 0.12), abs=1e-12)
+    # past the border on one axis: (0.2, 0) -> 6 cm towards the centre (0.14, 0) -> clipped (0.12, 0)
+    (task,) = make_push_tasks(FixedObjects((0.2, 0.0)), 1, seed=0)
+    assert task.goal_xy == pytest.approx((0.12, 0.0), abs=1e-12)
+
+
+def test_make_push_tasks_refuses_a_distance_that_cannot_stay_inside():
+    for bad in (0.0, -0.01, 0.121, 0.4):
+        with pytest.raises(ValueError, match=r"push distance .* must be in \(0, 0\.120\]"):
+            make_push_tasks(FixedObjects((0.0, 0.0)), 1, seed=0, distance=bad)
+    # the largest allowed distance from the centre: every direction fits
+    (task,) = make_push_tasks(FixedObjects((0.0, 0.0)), 1, seed=0, distance=0.12)
+    assert np.hypot(*task.goal_xy) == pytest.approx(0.12) and max(map(abs, task.goal_xy)) <= 0.12 + 1e-12
+
+
+class ScriptedEnv:
+    """Object ``i`` starts at ``starts[i]``; ``step(action)`` moves object ``action[0]`` to ``action[1:3]``."""
+
+    def __init__(self, starts, terminate_at=None):
+        self.starts = np.array([[x, y, 0.02] for x, y in starts])
+        self.terminate_at = terminate_at
+        self.calls = []
+
+    def reset(self, seed=None):
+        self.positions, self.steps = self.starts.copy(), 0
+        self.calls.append(("reset", seed))
+        return {"t": 0}, {}
+
+    def object_positions(self):
+        return self.positions.copy()
+
+    def render_with_objects(self, xy):
+        self.calls.append(("render", dict(xy)))
+        image = np.zeros((4, 6, 3), dtype=np.uint8)
+        image[1, 2] = (255, 51, 0)
+        return image
+
+    def step(self, action):
+        self.positions[int(action[0]), :2] = action[1:3]
+        self.steps += 1
+        return {"t": self.steps}, 0.0, self.steps == self.terminate_at, False, {}
+
+
+class GoalRecorder(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.weight = nn.Parameter(torch.zeros(1))
+        self.goals = []
+
+    def set_goal(self, goal):
+        self.goals.append(goal)
+
+
+class ScriptedPolicy:
+    """Plays ``actions`` in order (the ``EnvPolicy`` interface: ``reset``, ``__call__``, ``.policy``)."""
+
+    def __init__(self, actions):
+        self.actions = list(actions)
+        self.policy = GoalRecorder()
+        self.seeds = []
+        self.observations = []
+
+    def reset(self, seed=None):
+        self.seeds.append(seed)
+
+    def __call__(self, obs):
+        self.observations.append(obs["t"])
+        return np.asarray(self.actions[len(self.observations) - 1], dtype=np.float64)
+
+
+@pytest.mark.parametrize(("final", "success"), [
+    ((0.0299, 0.0), True),
+    ((0.03, 0.0), False),  # the radius itself is a miss: strictly within
+    ((0.0301, 0.0), False),
+    ((0.021, 0.021), True),  # Euclidean: sqrt(2) * 0.021 = 0.0297
+    ((0.0213, 0.0213), False),  # sqrt(2) * 0.0213 = 0.0301, though each axis is within 3 cm
+])
+def test_run_push_task_success_is_strictly_within_the_radius(final, success):
+    assert SUCCESS_RADIUS == 0.03
+    env = ScriptedEnv([(-0.05, 0.05), (0.07, 0.0)])
+    task = PushTask(seed=11, object_index=1, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0))
+    # first move the other object onto the goal (must not count), then object 1 to ``final``
+    policy = ScriptedPolicy([(0, 0.0, 0.0), (1, *final)])
+    result = run_push_task(env, policy, task, steps=2)
+    assert result["success"] is success
+    assert result["initial_distance"] == pytest.approx(0.07)
+    assert result["final_distance"] == pytest.approx(math.hypot(*final))
+    assert result["seed"] == 11 and result["object_index"] == 1 and result["goal_xy"] == (0.0, 0.0)
+    assert env.calls == [("reset", 11), ("render", {1: (0.0, 0.0)})]
+    assert policy.seeds == [11] and policy.observations == [0, 1]
+    (goal,) = policy.policy.goals  # the rendered goal image as the predictor's frame: (1, 3, h, w) in [0, 1]
+    assert goal.shape == (1, 3, 4, 6) and goal.dtype == torch.float32
+    assert goal[0, :, 1, 2].tolist() == pytest.approx([1.0, 0.2, 0.0])
+    assert float(goal.sum()) == pytest.approx(1.2)
+
+
+def test_run_push_task_stops_when_the_episode_terminates_and_control_aggregates():
+    # terminated after the first step: the second (winning) move is never played
+    env = ScriptedEnv([(0.07, 0.0)], terminate_at=1)
+    task = PushTask(seed=0, object_index=0, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0))
+    policy = ScriptedPolicy([(0, 0.05, 0.0), (0, 0.0, 0.0)])
+    result = run_push_task(env, policy, task, steps=5)
+    assert policy.observations == [0]
+    assert result["final_distance"] == pytest.approx(0.05) and result["success"] is False
+
+    env = ScriptedEnv([(0.07, 0.0)])
+    tasks = [PushTask(1, 0, (0.07, 0.0), (0.0, 0.0)), PushTask(2, 0, (0.07, 0.0), (0.08, 0.0))]
+
+    class PerTask(ScriptedPolicy):  # task 1: to 0.01 from its goal (hit), task 2: 0.05 from its goal (miss)
+        def __call__(self, obs):
+            return np.array([0, 0.01, 0.0]) if self.seeds[-1] == 1 else np.array([0, 0.03, 0.0])
+
+    out = evaluate_control(env, PerTask([]), tasks, steps=1, progress=False)
+    assert out["success_rate"] == 0.5
+    assert out["mean_final_distance"] == pytest.approx((0.01 + 0.05) / 2)
+    assert out["mean_initial_distance"] == pytest.approx((0.07 + 0.01) / 2)
+    assert [r["success"] for r in out["tasks"]] == [True, False]
+    assert evaluate_control(env, PerTask([]), [], steps=1, progress=False)["success_rate"] == 0.0
+
+
+# ---------------------------------------------------------------------------- goal objective
+
+
+def goal_policy() -> AdvCurioPolicy:
+    cfg = AdvCurioConfig(preset="tiny", device="cpu", planning_objective="goal_distance", horizon=1,
+                         action_repeat=1, replan_interval=1, cem_samples=8, cem_elites=2, cem_iterations=1,
+                         cem_workers=1, cem_bf16=False, channels_last=False)
+    cfg.input_features = {"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
+                          "observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
+    torch.manual_seed(0)
+    return AdvCurioPolicy(cfg).eval()
+
+
+def test_goal_distance_needs_a_goal_and_scores_the_pixel_distance_to_it():
+    policy = goal_policy()
+    g = torch.Generator().manual_seed(0)
+    context = torch.rand(1, 2, 3, 48, 64, generator=g).expand(2, -1, -1, -1, -1).contiguous()  # C = 2
+    states = torch.randn(1, 2, 5, generator=g).expand(2, -1, -1).contiguous()
+    actions = torch.tensor([[[0.0] * 5, [1.0, 1.0, -1.0, 0.5, 1.0]],  # 1 past action + H = 1 future action
+                            [[0.0] * 5, [-1.0, -1.0, 1.0, -0.5, -1.0]]])
+    with pytest.raises(RuntimeError, match=r"goal_distance needs policy\.set_goal"):
+        policy.score(context, actions, states)
+    with pytest.raises(RuntimeError, match=r"set_goal"):  # also through the planner
+        policy.select_action({"observation.images.top": context[:1, -1], "observation.state": states[:1, -1]})
+
+    with torch.no_grad():
+        predicted = policy.predictor(context, actions, states)[:, -1]  # (2, 3, h, w): H = 1 frame each
+    assert float((predicted[0] - predicted[1]).abs().max()) > 1e-4  # the actions matter
+    policy.set_goal(predicted[:1].expand(2, -1, -1, -1))  # the goal: what the first actions lead to
+    scores = policy.score(context, actions, states)
+    assert scores.shape == (2,)
+    assert float(scores[0]) == pytest.approx(0.0, abs=1e-10)  # MSE of a frame to itself
+    assert float(scores[1]) == pytest.approx(float(((predicted[1] - predicted[0]) ** 2).mean()), rel=1e-4)
+    assert float(scores[1]) > 0
+
+    policy.reset()
+    action = policy.select_action({"observation.images.top": context[:1, -1], "observation.state": states[:1, -1]})
+    assert action.shape == (1, 5) and torch.all(action.abs() <= 1)
+    policy.set_goal(None)
+    with pytest.raises(RuntimeError, match=r"set_goal\(goal_image\) first"):
+        policy.score(context, actions, states)
