@@ -32,6 +32,8 @@ from ..sim.domains import get_domain
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "yaw", "gripper_aperture"]
 ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "grip"]
 IMAGE_KEY = "observation.images.top"
+# The CollectionSpec of a finished dataset, next to LeRobot's own metadata.
+SPEC_FILE = "meta/advcurio_collection.json"
 
 
 class CollectionError(ValueError):
@@ -143,8 +145,21 @@ def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     os.replace(tmp, path)
 
 
+def _spec_diff(recorded: dict, spec: CollectionSpec) -> dict:
+    """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one."""
+    return {k: (recorded.get(k), v) for k, v in _jsonable(spec).items() if recorded.get(k) != v}
+
+
 def _check_existing(root: Path, spec: CollectionSpec) -> int:
     """Episodes already in the dataset at ``root`` (which must match ``spec``)."""
+    recorded = root / SPEC_FILE
+    if recorded.is_file():  # written by every collection since this file exists; older ones: features only
+        diff = _spec_diff(json.loads(recorded.read_text())["spec"], spec)
+        if diff:
+            raise CollectionError(
+                f"cannot resume: the dataset at {root} was collected with other settings (dataset, "
+                f"requested): {diff}; pass the same flags or choose another --root"
+            )
     info = json.loads((root / "meta" / "info.json").read_text())
     expected = dataset_features(spec.image_size, spec.video)
     have = info.get("features", {})
@@ -181,6 +196,9 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
             os.replace(old, root)
     if root.exists() and not root.is_dir():
         raise CollectionError(f"--root {root} is a file, not a folder; choose a folder path")
+    blocking = next((p for p in root.parents if p.exists()), None)
+    if blocking is not None and not blocking.is_dir():
+        raise CollectionError(f"--root {root} is inside {blocking}, which is a file; choose a folder path")
     done = 0
     if root.exists() and is_dataset(root):
         if not resume:
@@ -203,8 +221,7 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
         if manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
             shutil.rmtree(staging)
         elif manifest["spec"] != _jsonable(spec):
-            diff = {k: (manifest["spec"].get(k), v) for k, v in _jsonable(spec).items()
-                    if manifest["spec"].get(k) != v}
+            diff = _spec_diff(manifest["spec"], spec)
             raise CollectionError(
                 f"cannot resume: the staged collection at {staging} was made with other settings "
                 f"(staged, requested): {diff}"
@@ -298,6 +315,8 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
         grasped += int(arrays["grasped"].sum())
         force_sum += float(arrays["gripper_force"].sum())
     ds.finalize()
+    # how the dataset was made, so that a later --resume can refuse other settings
+    (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
     swap_into_place(building, root)
     return {
         "frames": frames,

@@ -146,8 +146,9 @@ class ExperimentConfig:
             raise ExperimentError(f"--seeds must be distinct non-negative integers, got {list(p.seeds)}")
         if not p.sample_counts or min(p.sample_counts) < 1:
             raise ExperimentError(f"--sample_counts must be positive integers, got {list(p.sample_counts)}")
-        if p.pretrain_steps < 1 or p.finetune_steps < 1:
-            raise ExperimentError("--pretrain_steps and --finetune_steps must be >= 1")
+        for name in ("pretrain_steps", "finetune_steps"):
+            if getattr(p, name) < 1:
+                raise ExperimentError(f"--{name} must be >= 1, got {getattr(p, name)}")
         if (self.domain_a_repo_id is None) != (self.domain_a_root is None):
             raise ExperimentError("give both --domain_a_repo_id and --domain_a_root (an existing dataset), or neither")
         if self.domain_a_root is not None and not (Path(self.domain_a_root) / "meta" / "info.json").is_file():

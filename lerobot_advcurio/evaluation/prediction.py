@@ -56,7 +56,10 @@ def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
     windows = [i for i in range(0, len(ds), stride)
                if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
     if not windows:
-        raise ValueError(f"no complete {c}+{h}-frame window in {root}: episodes are too short")
+        raise ValueError(
+            f"no complete {c}+{h}-frame window in {root}: episodes are too short (a window needs "
+            f"{c + h} frames; collect with --episode_length >= {c + h})"
+        )
     return ds, windows
 
 

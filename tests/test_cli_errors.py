@@ -1,0 +1,227 @@
+"""Bad input to the CLIs: a one-line error naming the problem and the fix, a non-zero exit, nothing written.
+
+Covers advcurio-collect (finished dataset without --resume, --resume with other settings, nothing
+to do, --root that is a file), advcurio-evaluate (missing dataset, episodes too short for one
+window) and advcurio-experiment (--seeds, --pretrain_steps). One tiny dataset (one 6-step episode)
+and one untrained tiny checkpoint are shared by the module; every test checks that the files next
+to and inside them are untouched.
+"""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+from lerobot_advcurio.data.collect import CollectionSpec, collect
+from lerobot_advcurio.data.random_policy import RandomPolicy
+from lerobot_advcurio.evaluation.experiment import ExperimentConfig, ExperimentError
+from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.sim.env import BinArmEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+REPO_ID = "local/cli_errors"
+EPISODE_LENGTH = 6  # < context 2 + horizon 10 of the tiny preset: no complete prediction window
+# the advcurio-collect flags that reproduce the shared dataset
+DATASET_FLAGS = ["--domain=A", "--policy=random", "--seed=1", f"--episode_length={EPISODE_LENGTH}", "--video=false",
+                 f"--repo_id={REPO_ID}"]
+
+
+def cli(module: str, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", f"lerobot_advcurio.scripts.{module}", "--progress=false", *args]
+    return subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def snapshot(folder: Path) -> dict:
+    """Every path under ``folder`` with its kind, size and mtime: any write shows up as a difference."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        st = p.stat()
+        out[str(p.relative_to(folder))] = (p.is_dir(), 0 if p.is_dir() else st.st_size, st.st_mtime_ns)
+    return out
+
+
+def assert_one_line_error(out: subprocess.CompletedProcess, prog: str, *phrases: str) -> str:
+    assert out.returncode == 2, f"exit {out.returncode}\n{out.stdout[-2000:]}\n{out.stderr[-3000:]}"
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr[-3000:]  # one line, no traceback, no log noise
+    line = lines[0]
+    assert line.startswith(f"{prog}: error: "), line
+    for phrase in phrases:
+        assert phrase in line, (phrase, line)
+    return line
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    """A finished domain-A dataset of one 6-step episode (PNG frames), alone in its folder."""
+    root = tmp_path_factory.mktemp("cli_errors") / "ds"
+    spec = CollectionSpec("A", "random", 1, (48, 64), False, EPISODE_LENGTH, True, REPO_ID)
+    env = BinArmEnv("A", episode_length=EPISODE_LENGTH)
+    try:
+        collect(env, RandomPolicy(1), spec, root, 1, progress=False)
+    finally:
+        env.close()
+    return root
+
+
+@pytest.fixture(scope="module")
+def checkpoint(dataset, tmp_path_factory) -> Path:
+    """An untrained tiny advcurio policy saved like lerobot-train saves one (< 1 s, no training)."""
+    meta = LeRobotDataset(REPO_ID, root=dataset, video_backend="pyav").meta
+    cfg = AdvCurioConfig(preset="tiny", device="cpu")
+    assert cfg.observation_delta_indices == list(range(-1, 11))  # 2 context + 10 future frames > 6 steps
+    torch.manual_seed(0)
+    policy = make_policy(cfg, ds_meta=meta)
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    path = tmp_path_factory.mktemp("ckpt") / "pretrained_model"
+    policy.save_pretrained(path)
+    pre.save_pretrained(path)
+    post.save_pretrained(path)
+    return path
+
+
+# ----------------------------------------------------------------------------------------------
+# advcurio-collect
+
+
+def test_collect_into_finished_dataset_without_resume_is_refused(dataset):
+    before = snapshot(dataset.parent)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=2", f"--root={dataset}")
+    assert_one_line_error(out, "advcurio-collect", f"a dataset already exists at {dataset}", "--resume=true",
+                          "choose another --root")
+    assert out.stdout == ""
+    assert snapshot(dataset.parent) == before
+
+
+@pytest.mark.parametrize(
+    "flags,phrases",
+    [
+        (["--domain=B"], ["'domain': ('A', 'B')"]),
+        (["--image_size=[32,48]"], ["'image_size': ([48, 64], [32, 48])"]),
+    ],
+    ids=["domain", "image_size"],
+)
+def test_resume_with_other_settings_is_refused(dataset, flags, phrases):
+    before = snapshot(dataset.parent)
+    # the flags that differ come last: draccus takes the last value of a repeated flag
+    out = cli("collect", *DATASET_FLAGS, "--episodes=2", "--resume=true", f"--root={dataset}", *flags)
+    assert_one_line_error(out, "advcurio-collect", f"cannot resume: the dataset at {dataset}", *phrases,
+                          "pass the same flags or choose another --root")
+    assert out.stdout == ""
+    assert snapshot(dataset.parent) == before
+
+
+def test_resume_of_a_dataset_without_a_recorded_spec_checks_the_robot(dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(dataset, root)
+    (root / "meta" / "advcurio_collection.json").unlink()  # as written before the spec was recorded
+    before = snapshot(tmp_path)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=2", "--resume=true", f"--root={root}", "--domain=B")
+    assert_one_line_error(out, "advcurio-collect", f"dataset at {root}",
+                          "is from robot 'advcurio_sawyer_sim', not 'advcurio_baxter_sim' (domain B)",
+                          "choose another --root")
+    assert snapshot(tmp_path) == before
+
+
+def test_resume_with_another_episode_length_is_refused(dataset, tmp_path):
+    root = tmp_path / "ds"
+    shutil.copytree(dataset, root)  # were it extended, the shared one stays intact
+    before = snapshot(tmp_path)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=2", "--resume=true", f"--root={root}", "--episode_length=9")
+    assert_one_line_error(out, "advcurio-collect", "cannot resume", "'episode_length': (6, 9)", "same flags")
+    assert snapshot(tmp_path) == before
+
+
+def test_resume_of_a_dataset_that_holds_the_episodes_has_nothing_to_do(dataset):
+    before = snapshot(dataset.parent)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=1", "--resume=true", f"--root={dataset}")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.splitlines()[0] == f"{dataset} already holds 1 episodes; nothing to do"
+    assert '"new_episodes": 0' in out.stdout
+    assert '"up_to_date": true' in out.stdout
+    assert "error" not in out.stderr
+    assert snapshot(dataset.parent) == before  # no staging, build or backup folder either
+
+
+def test_root_that_is_a_regular_file_is_refused(tmp_path):
+    file = tmp_path / "ds"
+    file.write_text("keep me")
+    before = snapshot(tmp_path)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=1", f"--root={file}")
+    assert_one_line_error(out, "advcurio-collect", f"--root {file} is a file, not a folder", "choose a folder path")
+    assert snapshot(tmp_path) == before
+    assert file.read_text() == "keep me"
+
+
+def test_root_inside_a_regular_file_is_refused(tmp_path):
+    file = tmp_path / "afile"
+    file.write_text("keep me")
+    before = snapshot(tmp_path)
+    out = cli("collect", *DATASET_FLAGS, "--episodes=1", f"--root={file / 'ds'}")
+    assert_one_line_error(out, "advcurio-collect", f"is inside {file}, which is a file", "choose a folder path")
+    assert snapshot(tmp_path) == before
+
+
+# ----------------------------------------------------------------------------------------------
+# advcurio-evaluate
+
+
+def test_evaluate_missing_dataset_root_is_refused(checkpoint, tmp_path):
+    missing = tmp_path / "no_such_dataset"
+    output = tmp_path / "eval" / "metrics.json"
+    out = cli("evaluate", f"--policy_path={checkpoint}", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={missing}",
+              f"--output={output}")
+    assert_one_line_error(out, "advcurio-evaluate", f"--dataset.root {missing} is not a LeRobot dataset",
+                          "no meta/info.json")
+    assert list(tmp_path.iterdir()) == []  # neither the dataset folder nor the output's
+
+
+def test_evaluate_episodes_too_short_for_a_window_is_refused(checkpoint, dataset, tmp_path):
+    before = snapshot(dataset.parent)
+    output = tmp_path / "eval" / "metrics.json"
+    out = cli("evaluate", f"--policy_path={checkpoint}", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={dataset}",
+              f"--output={output}")
+    assert_one_line_error(out, "advcurio-evaluate", f"no complete 2+10-frame window in {dataset}",
+                          "episodes are too short", "--episode_length >= 12")
+    assert '"windows"' not in out.stdout  # no metrics printed
+    assert list(tmp_path.iterdir()) == []
+    assert snapshot(dataset.parent) == before
+
+
+# ----------------------------------------------------------------------------------------------
+# advcurio-experiment
+
+
+@pytest.mark.parametrize(
+    "overrides,message",
+    [
+        ({"seeds": []}, r"--seeds must be distinct non-negative integers, got \[\]"),
+        ({"seeds": [0, 0]}, r"--seeds must be distinct non-negative integers, got \[0, 0\]"),
+        ({"seeds": [1, -2]}, r"--seeds must be distinct non-negative integers, got \[1, -2\]"),
+        ({"pretrain_steps": 0}, r"^--pretrain_steps must be >= 1, got 0$"),
+        ({"finetune_steps": -5}, r"^--finetune_steps must be >= 1, got -5$"),
+    ],
+    ids=["no-seeds", "repeated-seed", "negative-seed", "zero-pretrain-steps", "negative-finetune-steps"],
+)
+def test_experiment_seeds_and_pretrain_steps_validation(overrides, message):
+    with pytest.raises(ExperimentError, match=message) as err:
+        ExperimentConfig(preset="tiny", **overrides).resolve()
+    assert "\n" not in str(err.value)
+
+
+def test_experiment_valid_seeds_and_pretrain_steps_override_the_preset():
+    p = ExperimentConfig(preset="tiny", seeds=[3, 0], pretrain_steps=1).resolve()
+    assert p.seeds == (3, 0)
+    assert p.pretrain_steps == 1
+
+
+def test_experiment_cli_bad_seeds_is_one_line_and_writes_nothing(tmp_path):
+    out_dir = tmp_path / "exp"
+    out = cli("experiment", "--preset=tiny", "--seeds=[0,0]", f"--output_dir={out_dir}")
+    assert_one_line_error(out, "advcurio-experiment", "--seeds must be distinct non-negative integers, got [0, 0]")
+    assert list(tmp_path.iterdir()) == []
