@@ -148,23 +148,17 @@ def test_resume_of_a_dataset_that_holds_the_episodes_has_nothing_to_do(dataset):
     assert snapshot(dataset.parent) == before  # no staging, build or backup folder either
 
 
-def test_root_that_is_a_regular_file_is_refused(tmp_path):
+@pytest.mark.parametrize("inside", [False, True], ids=["root-is-a-file", "root-inside-a-file"])
+def test_root_that_is_or_is_inside_a_regular_file_is_refused(tmp_path, inside):
     file = tmp_path / "ds"
     file.write_text("keep me")
+    root = file / "ds" if inside else file
+    message = f"is inside {file}, which is a file" if inside else f"--root {file} is a file, not a folder"
     before = snapshot(tmp_path)
-    out = cli("collect", *DATASET_FLAGS, "--episodes=1", f"--root={file}")
-    assert_one_line_error(out, "advcurio-collect", f"--root {file} is a file, not a folder", "choose a folder path")
+    out = cli("collect", *DATASET_FLAGS, "--episodes=1", f"--root={root}")
+    assert_one_line_error(out, "advcurio-collect", message, "choose a folder path")
     assert snapshot(tmp_path) == before
     assert file.read_text() == "keep me"
-
-
-def test_root_inside_a_regular_file_is_refused(tmp_path):
-    file = tmp_path / "afile"
-    file.write_text("keep me")
-    before = snapshot(tmp_path)
-    out = cli("collect", *DATASET_FLAGS, "--episodes=1", f"--root={file / 'ds'}")
-    assert_one_line_error(out, "advcurio-collect", f"is inside {file}, which is a file", "choose a folder path")
-    assert snapshot(tmp_path) == before
 
 
 # ----------------------------------------------------------------------------------------------
