@@ -347,3 +347,72 @@ def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data
         policy.reset()
         policy.predict_action_chunk(obs)
     assert policy.last_plan_info["plan_score"].abs().item() == 0.0
+
+
+def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
+    """``planning_objective=random``: i.i.d. uniform scores, no model involved; the torch seed
+    (what ``EnvPolicy.reset(seed)`` sets) fixes the plans. One scoring thread: with several,
+    the threads draw the random scores from the global generator in a racy order (the xfail below).
+    """
+    kw = dict(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=1)
+    ds, policy, pre, _ = setup(data_a, tiny_config(**kw))
+    torch.manual_seed(1)
+    other = make_policy(tiny_config(**kw), ds_meta=ds.meta)  # other weights: must not matter
+    assert not all(torch.equal(x, y) for x, y in zip(policy.parameters(), other.parameters()))
+    obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
+               "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)])})
+
+    def act(p, seed: int) -> torch.Tensor:
+        p.eval()
+        p.reset()
+        torch.manual_seed(seed)
+        with torch.inference_mode():
+            return torch.stack([p.select_action(obs) for _ in range(4)])  # (4 steps, B, A): two plans
+
+    a = act(policy, 0)
+    assert a.shape == (4, 2, 5) and a.dtype == torch.float32
+    assert torch.all(a.abs() <= 1.0)  # CEM clamps every candidate to the normalised bounds
+    # action_repeat=2 holds each sampled action 2 steps, replan_interval=2 executes 2 per plan
+    assert torch.equal(a[0], a[1]) and torch.equal(a[2], a[3])
+    assert not torch.equal(a[0], a[2]) and not torch.equal(a[:, 0], a[:, 1])  # new plan, other element
+    assert policy.last_plan_info["plan_score"].shape == (2,)
+    assert torch.equal(act(policy, 0), a)  # same seed: same actions
+    assert torch.equal(act(other, 0), a)  # the objective ignores M and D
+    b = act(policy, 1)
+    assert not torch.equal(b, a) and torch.all(b.abs() <= 1.0)  # another seed: other plans
+
+
+def test_env_policy_from_checkpoint_rejects_an_unknown_config_field(data_a, tmp_path):
+    from lerobot_advcurio.policy.runner import EnvPolicy
+
+    meta = LeRobotDataset("local/a", root=data_a, video_backend="pyav").meta
+    cfg = tiny_config()
+    torch.manual_seed(0)
+    policy = make_policy(cfg, ds_meta=meta)  # untrained: only the loading path matters
+    pre, post = make_pre_post_processors(cfg, dataset_stats=meta.stats)
+    ckpt = tmp_path / "pretrained_model"
+    for obj in (policy, pre, post):
+        obj.save_pretrained(ckpt)
+    with pytest.raises(ValueError, match="advcurio config has no field 'cem_sampels'"):
+        EnvPolicy.from_checkpoint(ckpt, cem_sampels=8)  # a typo of cem_samples
+    with pytest.raises(ValueError, match="advcurio config has no field 'cem_config'"):
+        EnvPolicy.from_checkpoint(ckpt, cem_config=1)  # a method of the config, not a field
+    with pytest.raises(ValueError, match=r"elites \(20\) must be in \[1, samples=8\]"):
+        EnvPolicy.from_checkpoint(ckpt, cem_samples=8, cem_elites=20)  # known fields, inconsistent values
+    actor = EnvPolicy.from_checkpoint(ckpt, task="t", cem_samples=8, cem_elites=2)  # known fields are set
+    assert (actor.policy.config.cem_samples, actor.policy.config.cem_elites, actor.task) == (8, 2, "t")
+
+
+def test_random_objective_is_reproducible_with_scoring_threads(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config(planning_objective="random", cem_samples=16, cem_elites=4,
+                                                   cem_iterations=2, cem_workers=4))
+    policy.eval()
+    obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
+               "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)])})
+    plans = set()
+    for _ in range(40):  # with 4 scoring threads: 13 different plans in 200 same-seed replans
+        policy.reset()
+        torch.manual_seed(0)
+        with torch.inference_mode():
+            plans.add(policy.predict_action_chunk(obs).numpy().tobytes())
+    assert len(plans) == 1

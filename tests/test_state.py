@@ -374,3 +374,29 @@ def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
     metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())
     assert metrics["runs"] == 120 and len(metrics["seeds"]) >= 3
     assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+
+
+@pytest.mark.parametrize("env, method", [("half_cheetah", "adversarial"), ("ant_maze", "jdrx")])
+def test_same_seed_gives_the_same_run_and_another_seed_another(env, method, one_torch_thread):
+    """``--seed`` "seeds the env, the networks and the sampling" (advcurio-state-explore): a run is a
+    function of its settings. HalfCheetah + adversarial covers the seeded action noise, SAC's sampling,
+    the imagined rollouts and the model's bootstrap batches; the ant maze + jdrx the reactive SAC
+    updates and the coverage curve. One torch thread for speed (tiny models, see the fixture)."""
+    def run(seed: int):
+        ex = Explorer(ExploreSettings(env=env, method=method, ensemble_size=2, seed=seed, **TINY))
+        result = ex.run()
+        result.pop("timing")  # wall clock
+        return result, ex.buffer.data()
+
+    first, data = run(3)
+    again, data_again = run(3)
+    assert all(torch.equal(x, y) for x, y in zip(data, data_again))  # the same real transitions, exactly
+    assert again == first  # every metric exactly: model losses, returns / coverage curve, D's change, FLOPs
+    assert math.isfinite(first["model"]["nll"]) and first["discriminator_param_change"] > 0  # D was trained
+    other, data_other = run(4)
+    assert all(not torch.equal(x, y) for x, y in zip(data, data_other))
+    assert other["model"]["nll"] != first["model"]["nll"]
+    assert other["discriminator_param_change"] != first["discriminator_param_change"]
+    assert all(other["tasks"][k]["return"] != first["tasks"][k]["return"] for k in first["tasks"])
+    if env == "ant_maze":
+        assert len(first["coverage_curve"]) == TINY["steps"] // TINY["coverage_every"]

@@ -204,7 +204,9 @@ class AdvCurioConfig(PreTrainedConfig):
     def cem_config(self, device: torch.device | str | None = None) -> CEMConfig:
         """The planner's settings (raises ValueError on inconsistent ``cem_*`` fields)."""
         return CEMConfig(
-            workers=self.cem_workers_for(device),
+            # random scores cost nothing to parallelise, and drawn in one thread they follow the
+            # torch seed (threads would draw from the global generator in a racy order)
+            workers=1 if self.planning_objective == "random" else self.cem_workers_for(device),
             samples=self.cem_samples, iterations=self.cem_iterations, elites=self.cem_elites,
             init_std=self.cem_init_std, min_std=self.cem_min_std, repeat=self.action_repeat,
             chunk_size=self.cem_chunk_size, noise_correlation=self.cem_noise_correlation,

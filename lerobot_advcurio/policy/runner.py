@@ -6,6 +6,8 @@ observation conversion, the policy's pre/post-processors and ``select_action``.
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import numpy as np
@@ -43,8 +45,9 @@ class EnvPolicy:
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", task: str = "", **config_overrides) -> EnvPolicy:
         """Load a saved advcurio policy; ``config_overrides`` set config fields (e.g. ``cem_samples``)."""
         policy, pre, post = load_policy(path, device=device)
+        names = {f.name for f in dataclasses.fields(policy.config)}
         for name, value in config_overrides.items():
-            if not hasattr(policy.config, name):
+            if name not in names:  # not hasattr: a method's name is no field either
                 raise ValueError(f"advcurio config has no field {name!r}")
             setattr(policy.config, name, value)
         policy.config.cem_config()  # validate the overridden planner settings
