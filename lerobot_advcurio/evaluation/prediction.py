@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 from tqdm.auto import tqdm
 
 from ..policy.runner import load_policy  # noqa: F401  (re-exported: evaluation's entry point)
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def psnr_from_mse(per_step_mse: list[float]) -> float:
@@ -64,7 +68,7 @@ def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
 
 
 @torch.no_grad()
-def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0) -> dict[str, "np.ndarray"]:
+def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0) -> dict[str, np.ndarray]:
     """Ground truth and each model's open-loop prediction of one held-out window.
 
     ``models``: name -> ``(policy, preprocessor)`` (same context and horizon). Returns name ->
