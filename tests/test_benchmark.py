@@ -1,5 +1,7 @@
 """advcurio-benchmark's measurement helpers: variants a goal compares are timed in turn."""
 
+import json
+
 import pytest
 import torch
 
@@ -29,3 +31,43 @@ def test_planning_precisions_skip_emulated_bf16_and_reject_unknown_names():
     assert benchmark._precisions(benchmark.BenchmarkConfig(precisions="fp32,bf16"), cpu) == ("fp32", "bf16")
     with pytest.raises(ValueError, match="precisions"):
         benchmark.run(benchmark.BenchmarkConfig(only="planning", precisions="fp8"))
+
+
+def test_cli_env_section_writes_the_machine_record_and_positive_numbers(tmp_path, capsys):
+    out = tmp_path / "bench" / "b.json"  # the parent folder is created
+    benchmark.main(["--only=env", "--env_episodes=1", f"--output={out}"])  # returns: exit status 0
+    results = json.loads(out.read_text())
+    assert set(results) == {"machine", "env"}  # only the chosen section ran
+    assert {"cpu_model", "cpu_capability", "native_cpu_bf16", "torch", "cpus"} <= set(results["machine"])
+    env = results["env"]
+    assert set(env) == {"steps", "steps_per_s", "steps_per_s_without_resets", "reset_ms", "render_ms",
+                        "goal_steps_per_s"}
+    assert env["steps"] == 30  # 1 episode x the env's 30 steps
+    for key in ("steps_per_s", "steps_per_s_without_resets", "reset_ms", "render_ms"):
+        assert isinstance(env[key], float) and env[key] > 0, (key, env[key])
+    assert env["steps_per_s_without_resets"] >= env["steps_per_s"]  # the same steps in less time
+    printed = capsys.readouterr().out
+    assert printed.startswith("[env] {") and json.loads(printed[printed.index("\n") + 1:]) == results
+
+
+def test_cli_unknown_section_exits_2_with_one_line_naming_the_valid_ones(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        benchmark.main(["--only=env,gpu", f"--output={tmp_path / 'b.json'}"])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert err.count("\n") == 0, err
+    assert err.startswith("advcurio-benchmark: error: unknown benchmark section(s) ['gpu']"), err
+    assert "valid are env, collect, train, planning" in err
+    assert captured.out == "" and list(tmp_path.iterdir()) == []  # failed before any section ran or wrote
+
+
+@pytest.mark.parametrize("flag", ["--env_episodes=0", "--collect_episodes=-1", "--repeats=0"])
+def test_cli_counts_below_one_exit_2_before_any_section(tmp_path, capsys, flag):
+    with pytest.raises(SystemExit) as exc:
+        benchmark.main(["--only=env", flag, f"--output={tmp_path / 'b.json'}"])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    name, value = flag[2:].split("=")
+    assert captured.err.strip() == f"advcurio-benchmark: error: --{name} must be >= 1, got {value}"
+    assert captured.out == "" and list(tmp_path.iterdir()) == []

@@ -348,3 +348,71 @@ def test_converted_dataset_trains_with_lerobot_train(converted, tmp_path):
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     assert (out_dir / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_target_adim_4_keeps_the_4d_actions_as_stored(robonet, tmp_path, capsys):
+    src, files = robonet
+    folder = tmp_path / "src"
+    folder.mkdir()
+    for name in ("sawyer_mp4_rgb_4d.hdf5", "baxter_jpg_rgb_4d.hdf5", "sawyer_jpg_bgr_5d.hdf5"):
+        (folder / name).write_bytes((src / name).read_bytes())
+    root = tmp_path / "ds4"
+    main(["--progress=false", f"--src={folder}", "--repo_id=local/robonet4", f"--root={root}", "--target_adim=4",
+          "--video=false"])  # returns (exit 0): at least one file converted
+    out = capsys.readouterr()
+    summary = json.loads(out.out.strip().splitlines()[-1])
+    assert (summary["files"], summary["converted"], summary["imputed_gripper"]) == (3, 2, 0)
+    assert summary["skipped"] == [{"file": "sawyer_jpg_bgr_5d.hdf5", "reason": "actions are 5-D but --target_adim=4"}]
+    ds = load(root, "local/robonet4")
+    feats = ds.meta.features
+    assert tuple(feats["action"]["shape"]) == (4,) and feats["action"]["names"] == [f"action_{i}" for i in range(4)]
+    assert tuple(feats["observation.state"]["shape"]) == (5,)
+    eps = episodes(ds)
+    assert sorted(eps) == ["baxter_jpg_rgb_4d.hdf5", "sawyer_mp4_rgb_4d.hdf5"]
+    for name, (_, states, actions) in eps.items():
+        source = files[name]
+        assert source["adim"] == 4 and actions.shape == (source["T"] - 1, 4)
+        np.testing.assert_array_equal(actions, source["actions"])  # all T-1 actions, nothing appended or cut
+        np.testing.assert_array_equal(states, source["state"][: source["T"] - 1])
+    sources = json.loads((root / "meta" / "robonet_sources.json").read_text())
+    assert {s["file"]: (s["imputed_gripper"], s["source_action_dim"]) for s in sources} == {
+        "baxter_jpg_rgb_4d.hdf5": (False, 4), "sawyer_mp4_rgb_4d.hdf5": (False, 4)}
+
+
+def test_file_with_another_state_size_is_skipped_naming_the_dimension(robonet, tmp_path, capsys):
+    src, files = robonet
+    folder = tmp_path / "src"
+    folder.mkdir()
+    for name in ("sawyer_jpg_bgr_5d.hdf5", "baxter_jpg_rgb_4d.hdf5"):
+        (folder / name).write_bytes((src / name).read_bytes())
+    write_robonet(folder / "state_7d.hdf5", T=5, encoding="jpg", image_format="BGR", adim=5, seed=5)
+    state7 = np.random.default_rng(5).uniform(-1, 1, size=(5, 7)).astype(np.float32)
+    with h5py.File(folder / "state_7d.hdf5", "a") as f:
+        del f["env/state"]
+        f["env"].create_dataset("state", data=state7)
+    root = tmp_path / "ds"
+    main(["--progress=false", f"--src={folder}", "--repo_id=local/sdim", f"--root={root}", "--video=false"])
+    out = capsys.readouterr()  # no SystemExit: exit status 0, the other files were converted
+    reason = "state is 7-D but --target_sdim=5 (a dataset has one state size)"
+    assert f"advcurio-convert-robonet: skipped state_7d.hdf5: {reason}" in out.err.splitlines()
+    summary = json.loads(out.out.strip().splitlines()[-1])
+    assert summary["skipped"] == [{"file": "state_7d.hdf5", "reason": reason}]
+    assert (summary["files"], summary["converted"]) == (3, 2)
+    assert "converted 2 of 3 RoboNet file(s) (1 skipped, 0 filtered)" in out.out
+    ds = load(root, "local/sdim")
+    assert tuple(ds.meta.features["observation.state"]["shape"]) == (5,)
+    assert sorted(ds.meta.tasks.index) == ["robonet baxter: baxter_jpg_rgb_4d.hdf5",
+                                           "robonet sawyer: sawyer_jpg_bgr_5d.hdf5"]
+    assert ds.num_frames == (files["sawyer_jpg_bgr_5d.hdf5"]["T"] - 1) + (files["baxter_jpg_rgb_4d.hdf5"]["T"] - 1)
+
+    # the same folder with --target_sdim=7: now the 7-D file is the one kept, its state stored as is
+    root7 = tmp_path / "ds7"
+    main(["--progress=false", f"--src={folder}", "--repo_id=local/sdim7", f"--root={root7}", "--target_sdim=7",
+          "--video=false"])
+    out = capsys.readouterr()
+    for name in ("sawyer_jpg_bgr_5d.hdf5", "baxter_jpg_rgb_4d.hdf5"):
+        reason = "state is 5-D but --target_sdim=7 (a dataset has one state size)"
+        assert f"advcurio-convert-robonet: skipped {name}: {reason}" in out.err.splitlines()
+    eps = episodes(load(root7, "local/sdim7"))
+    assert list(eps) == ["state_7d.hdf5"]
+    np.testing.assert_array_equal(eps["state_7d.hdf5"][1], state7[:4])

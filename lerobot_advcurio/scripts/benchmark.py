@@ -442,6 +442,9 @@ def run(cfg: BenchmarkConfig) -> dict:
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown benchmark section(s) {unknown}: valid are {', '.join(SECTIONS)}")
+    for name in ("env_episodes", "collect_episodes", "train_batch_size", "repeats"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
     if "planning" in chosen:
         _precisions(cfg, _device(cfg))  # a bad --precisions fails before any section runs
     results: dict = {"machine": _machine()}
