@@ -73,7 +73,11 @@ def test_jrd_zero_for_identical_members_and_positive_otherwise():
     mu = torch.randn(1, 5, 3).expand(8, 5, 3)
     var = (torch.rand(1, 5, 3) + 0.1).expand(8, 5, 3)
     assert torch.allclose(jensen_renyi_divergence(mu, var), torch.zeros(5), atol=1e-5)
-    assert torch.allclose(jensen_renyi_divergence(mu[:1], var[:1]), torch.zeros(5), atol=1e-6)  # K = 1
+    # K = 1: exactly zero, not rounding noise (the explorers scale rewards to unit std, which would
+    # turn ~1e-6 noise into an O(1) random reward: MAX K = 1 must be SAC on a zero reward)
+    gen = torch.Generator().manual_seed(0)
+    mu1, var1 = 3 * torch.randn(1, 512, 17, generator=gen), torch.rand(1, 512, 17, generator=gen) + 0.01
+    assert torch.equal(jensen_renyi_divergence(mu1, var1), torch.zeros(512))
     spread = jensen_renyi_divergence(torch.randn(8, 5, 3), var)
     assert (spread > 0).all()
 
@@ -332,6 +336,44 @@ def test_state_explore_cli(tmp_path, capsys):
         main(["--method=nope", "--progress=false", *args])
     assert e.value.code == 2
     assert "unknown method 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag,message", [
+    ("--coverage_every=0", "--coverage_every must be >= 1, got 0"),
+    ("--hidden=0", "--hidden must be >= 1, got 0"),
+    ("--eval_steps=-1", "--eval_steps must be >= 1, got -1"),
+    ("--seed=-1", "--seed must be >= 0, got -1"),
+    ("--cell_size=0", "--cell_size must be > 0, got 0"),
+    ("--steps=abc", "bad flag value"),
+    ("--output={tmp}", "is a folder; give a file path"),
+])
+def test_state_cli_bad_input_is_one_line_before_any_run(tmp_path, capsys, flag, message):
+    from lerobot_advcurio.scripts.state_explore import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--env=ant_maze", "--progress=false", flag.format(tmp=tmp_path)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("advcurio-state-explore: error: ") and message in err and "\n" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_state_experiment_output_dir_that_is_a_file_or_holds_damaged_settings(tmp_path, capsys):
+    from lerobot_advcurio.scripts.state_experiment import main
+
+    file = tmp_path / "out"
+    file.write_text("x")
+    damaged = tmp_path / "sweep"
+    damaged.mkdir()
+    (damaged / "settings.json").write_text("{not json")
+    for out, message in ((file, "is a file, not a folder"), (damaged, "is not valid JSON")):
+        with pytest.raises(SystemExit) as e:
+            main(["--preset=tiny", f"--output_dir={out}"])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("advcurio-state-experiment: error: ") and message in err and "\n" not in err, err
+    assert file.read_text() == "x" and (damaged / "settings.json").read_text() == "{not json"
+    assert sorted(p.name for p in damaged.iterdir()) == ["settings.json"]
 
 
 @pytest.mark.slow

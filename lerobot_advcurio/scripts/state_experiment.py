@@ -20,15 +20,22 @@ import draccus
 from ..state.experiment import StateExperimentConfig, StateExperimentError
 
 
+def _fail(message: str) -> None:
+    print(f"advcurio-state-experiment: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(StateExperimentConfig, args=sys.argv[1:] if argv is None else argv)
+    try:
+        cfg = draccus.parse(StateExperimentConfig, args=sys.argv[1:] if argv is None else argv)
+    except draccus.utils.DecodingError as e:
+        _fail(f"bad flag value: {' '.join(str(e).split())}")
     try:
         from ..state.experiment import run_sweep
 
         result = run_sweep(cfg)
     except StateExperimentError as e:
-        print(f"advcurio-state-experiment: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        _fail(str(e))
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 

@@ -53,17 +53,26 @@ class StateExploreConfig(ExploreSettings):
     progress: bool = True
 
 
+def _fail(message: str) -> None:
+    print(f"advcurio-state-explore: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(StateExploreConfig, args=sys.argv[1:] if argv is None else argv)
+    try:
+        cfg = draccus.parse(StateExploreConfig, args=sys.argv[1:] if argv is None else argv)
+    except draccus.utils.DecodingError as e:
+        _fail(f"bad flag value: {' '.join(str(e).split())}")
     fields = {f.name for f in dataclasses.fields(ExploreSettings)}
     settings = ExploreSettings(**{k: v for k, v in dataclasses.asdict(cfg).items() if k in fields})
+    if cfg.output and Path(cfg.output).is_dir():  # checked now, not after the run
+        _fail(f"--output {cfg.output} is a folder; give a file path, e.g. {Path(cfg.output) / 'run.json'}")
     try:
         from ..state.explore import explore
 
         result = explore(settings, progress=cfg.progress)
     except ExploreError as e:
-        print(f"advcurio-state-explore: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        _fail(str(e))
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.output).write_text(json.dumps(result, indent=2))

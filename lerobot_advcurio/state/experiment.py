@@ -133,9 +133,17 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
     p = cfg.resolve()
     out = Path(cfg.output_dir)
     settings = {"preset": cfg.preset, **jsonable(dataclasses.asdict(p))}
+    if out.exists() and not out.is_dir():
+        raise StateExperimentError(f"--output_dir {out} is a file, not a folder; choose a folder path")
     spath = out / "settings.json"
     if spath.exists():
-        old = json.loads(spath.read_text())
+        try:
+            old = json.loads(spath.read_text())
+        except json.JSONDecodeError:
+            raise StateExperimentError(
+                f"{spath} is not valid JSON (a damaged sweep?); delete it to rerun with these settings, or use "
+                "another --output_dir"
+            ) from None
         if old != settings:
             diff = {k: (old.get(k), v) for k, v in settings.items() if old.get(k) != v}
             raise StateExperimentError(f"{out} holds a sweep with other settings (theirs, yours): {diff}; "

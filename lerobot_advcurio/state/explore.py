@@ -78,9 +78,14 @@ class ExploreSettings:
         if self.steps < 1 or self.warmup_steps < 1 or self.warmup_steps > self.steps:
             raise ExploreError(f"need 1 <= --warmup_steps <= --steps, got {self.warmup_steps} and {self.steps}")
         for name in ("train_every", "model_iters", "model_batch", "n_actors", "horizon", "plan_rounds",
-                     "sac_updates", "sac_batch", "episode_length"):
+                     "sac_updates", "sac_batch", "episode_length", "hidden", "layers", "disc_hidden",
+                     "disc_layers", "sac_hidden", "eval_steps", "coverage_every"):
             if getattr(self, name) < 1:
                 raise ExploreError(f"--{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ExploreError(f"--seed must be >= 0, got {self.seed}")
+        if not self.cell_size > 0:
+            raise ExploreError(f"--cell_size must be > 0, got {self.cell_size}")
 
 
 class Buffer:
@@ -186,7 +191,7 @@ class Explorer:
             self.train_in_model(self.sac, self._utility, cfg.plan_rounds)
         elif cfg.method in REACTIVE:
             s_all, a_all, s2_all = self.buffer.data()
-            self.sac.set_obs_normalization(s_all.mean(0), s_all.std(0))
+            self.sac.set_obs_normalization(s_all.mean(0), s_all.std(0) if len(s_all) > 1 else torch.ones(self.obs_dim))
             for _ in range(cfg.plan_rounds * cfg.sac_updates):
                 idx = torch.randint(0, len(s_all), (cfg.sac_batch,), generator=self.gen)
                 s, a, s2 = s_all[idx], a_all[idx], s2_all[idx]

@@ -44,7 +44,14 @@ def mixture_renyi2_entropy(mu: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
 
 
 def jensen_renyi_divergence(mu: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
-    """MAX's utility: H2(mixture) - mean_k H2(member k); >= 0, and 0 when all members agree."""
+    """MAX's utility: H2(mixture) - mean_k H2(member k); >= 0, and 0 when all members agree.
+
+    Exactly 0 for K = 1 (one member agrees with itself): computed, the difference of the two
+    entropies is float32 rounding noise (~1e-6), which the explorers' reward scaling to unit std
+    would turn into an O(1) random reward.
+    """
+    if mu.shape[0] < 2:
+        return torch.zeros(mu.shape[1], dtype=mu.dtype, device=mu.device)
     return mixture_renyi2_entropy(mu, var) - gaussian_renyi2_entropy(var).mean(0)
 
 
