@@ -219,3 +219,28 @@ def test_experiment_cli_bad_seeds_is_one_line_and_writes_nothing(tmp_path):
     out = cli("experiment", "--preset=tiny", "--seeds=[0,0]", f"--output_dir={out_dir}")
     assert_one_line_error(out, "advcurio-experiment", "--seeds must be distinct non-negative integers, got [0, 0]")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_collect_spec_and_staging_edge_cases(tmp_path, monkeypatch):
+    from lerobot_advcurio.data.collect import CollectionError, prepare
+
+    spec = CollectionSpec("A", "random", 1, (48, 64), False, EPISODE_LENGTH, True, REPO_ID)
+    # AV1 encoding of narrow frames dies in the encoder: refused up front
+    with pytest.raises(CollectionError, match="video encoding needs frames at least 32 pixels wide, got width 24"):
+        CollectionSpec("A", "random", 1, (48, 24), True, EPISODE_LENGTH, True, REPO_ID).validate()
+    CollectionSpec("A", "random", 1, (48, 24), False, EPISODE_LENGTH, True, REPO_ID).validate()  # PNG frames: fine
+    # a staging folder left without its manifest (killed right after creating it) is dropped on resume
+    root = tmp_path / "ds"
+    (tmp_path / "ds.partial").mkdir()
+    assert prepare(root, spec, 1, resume=True) == 0 and not (tmp_path / "ds.partial").exists()
+    # ... unless it holds episodes, whose settings nobody knows then
+    (tmp_path / "ds.partial").mkdir()
+    (tmp_path / "ds.partial" / "ep_000000.npz").write_bytes(b"")
+    (tmp_path / "ds.partial" / "manifest.json").write_text('{"spec": ')  # torn write
+    with pytest.raises(CollectionError, match="holds episodes but no readable manifest.json; delete that folder"):
+        prepare(root, spec, 1, resume=True)
+    # "." has no name for the staging siblings: resolved first
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.chdir(empty)
+    assert prepare(Path("."), spec, 1, resume=False) == 0

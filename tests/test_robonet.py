@@ -416,3 +416,28 @@ def test_file_with_another_state_size_is_skipped_naming_the_dimension(robonet, t
     eps = episodes(load(root7, "local/sdim7"))
     assert list(eps) == ["state_7d.hdf5"]
     np.testing.assert_array_equal(eps["state_7d.hdf5"][1], state7[:4])
+
+
+def test_a_file_without_states_is_skipped_and_video_needs_a_wide_enough_frame(robonet, tmp_path, capsys):
+    src, _ = robonet
+    folder = tmp_path / "src"
+    folder.mkdir()
+    (folder / "sawyer_jpg_bgr_5d.hdf5").write_bytes((src / "sawyer_jpg_bgr_5d.hdf5").read_bytes())
+    write_robonet(folder / "empty.hdf5", T=3, encoding="jpg", image_format="BGR", adim=5, seed=6)
+    with h5py.File(folder / "empty.hdf5", "a") as f:  # no observations, no actions
+        for key in ("env/state", "policy/actions"):
+            del f[key]
+        f["env"].create_dataset("state", data=np.zeros((0, 5), np.float32))
+        f["policy"].create_dataset("actions", data=np.zeros((0, 5), np.float32))
+    main(["--progress=false", f"--src={folder}", "--repo_id=local/empty", f"--root={tmp_path / 'ds'}", "--video=false"])
+    out = capsys.readouterr()  # the run goes on: the good file is converted, the empty one reported
+    skipped = [line for line in out.err.splitlines() if "skipped empty.hdf5" in line]
+    assert len(skipped) == 1 and "no frames to convert" in skipped[0], out.err
+    assert load(tmp_path / "ds", "local/empty").num_episodes == 1
+
+    with pytest.raises(SystemExit) as e:
+        main(["--progress=false", f"--src={folder}", "--repo_id=local/narrow", f"--root={tmp_path / 'narrow'}",
+              "--image_size=48,24"])
+    assert e.value.code == 2
+    assert "video encoding needs frames at least 32 pixels wide, got width 24" in capsys.readouterr().err
+    assert not (tmp_path / "narrow").exists()

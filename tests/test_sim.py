@@ -233,3 +233,13 @@ def test_a_new_domain_is_one_spec(monkeypatch):
     assert np.abs(frames["C"] - frames["A"]).mean() > 5.0
     red = {k: f[..., 0].mean() - f[..., 1:].mean() for k, f in frames.items()}
     assert red["C"] > red["A"] + 5.0, red
+
+
+def test_reset_rejects_a_non_finite_start_pose():
+    env = BinArmEnv("A", render_mode=None)
+    try:
+        with pytest.raises(ValueError, match=r"options\['ee_start'\] must be finite"):
+            env.reset(seed=0, options={"ee_start": [float("nan"), 0.0, 0.1, 0.0]})
+        env.reset(seed=0, options={"ee_start": [0.0, 0.0, 0.1, 0.0]})  # a finite one still works
+    finally:
+        env.close()

@@ -32,6 +32,9 @@ from ..sim.domains import get_domain
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "yaw", "gripper_aperture"]
 ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "grip"]
 IMAGE_KEY = "observation.images.top"
+# LeRobot's AV1 encoding of narrower frames dies in the encoder (SIGFPE, no message): widths of 8-24
+# pixels crashed here, 25 and up worked; 32 leaves a margin.
+MIN_VIDEO_WIDTH = 32
 # The CollectionSpec of a finished dataset, next to LeRobot's own metadata.
 SPEC_FILE = "meta/advcurio_collection.json"
 
@@ -61,6 +64,11 @@ class CollectionSpec:
         h, w = self.image_size
         if h < 8 or w < 8:
             raise CollectionError(f"image_size must be at least 8x8, got {h}x{w}")
+        if self.video and w < MIN_VIDEO_WIDTH:
+            raise CollectionError(
+                f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {w}; use a wider "
+                "--image_size or --video=false (PNG frames)"
+            )
         if self.episode_length < 2:
             raise CollectionError(f"episode_length must be >= 2, got {self.episode_length}")
         if "/" not in self.repo_id:
@@ -145,6 +153,15 @@ def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     os.replace(tmp, path)
 
 
+def _read_manifest(staging: Path) -> dict | None:
+    """The staging folder's manifest, or None if it is missing or unreadable."""
+    try:
+        manifest = json.loads((staging / "manifest.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    return manifest if isinstance(manifest, dict) and {"spec", "start_episode"} <= set(manifest) else None
+
+
 def _spec_diff(recorded: dict, spec: CollectionSpec) -> dict:
     """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one."""
     return {k: (recorded.get(k), v) for k, v in _jsonable(spec).items() if recorded.get(k) != v}
@@ -185,6 +202,7 @@ def _jsonable(spec: CollectionSpec) -> dict:
 
 def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> int:
     """Check inputs and on-disk state before anything is written; return episodes already done."""
+    root = Path(root).resolve()  # "." or "x/.." have no name to put the staging siblings next to
     spec.validate()
     if episodes < 1:
         raise CollectionError(f"--episodes must be >= 1, got {episodes}")
@@ -217,8 +235,15 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
                 f"an interrupted collection is staged at {staging}; pass --resume=true to continue it "
                 "or delete that folder"
             )
-        manifest = json.loads((staging / "manifest.json").read_text())
-        if manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
+        manifest = _read_manifest(staging)
+        if manifest is None:  # died between creating the staging folder and writing its manifest
+            if any(staging.glob("ep_*.npz")):
+                raise CollectionError(
+                    f"the staging folder {staging} holds episodes but no readable manifest.json; delete that "
+                    "folder to collect them again"
+                )
+            shutil.rmtree(staging)
+        elif manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
             shutil.rmtree(staging)
         elif manifest["spec"] != _jsonable(spec):
             diff = _spec_diff(manifest["spec"], spec)
@@ -239,7 +264,7 @@ def collect(
     progress: bool = True,
 ) -> dict:
     """Collect ``episodes`` episodes into the LeRobotDataset at ``root``; returns a summary dict."""
-    root = Path(root)
+    root = Path(root).resolve()
     done = prepare(root, spec, episodes, resume)
     if done >= episodes:
         return {"root": str(root), "episodes": done, "new_episodes": 0, "up_to_date": True}
@@ -248,7 +273,9 @@ def collect(
     staging.mkdir(parents=True, exist_ok=True)
     manifest = staging / "manifest.json"
     if not manifest.exists():
-        manifest.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
+        tmp = manifest.with_name(manifest.name + ".tmp")
+        tmp.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
+        os.replace(tmp, manifest)  # atomic: a staging folder's manifest is whole or absent
     start = json.loads(manifest.read_text())["start_episode"]
     if start != done:
         raise CollectionError(

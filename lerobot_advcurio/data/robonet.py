@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import IMAGE_KEY, dataset_features, is_dataset
+from .collect import IMAGE_KEY, MIN_VIDEO_WIDTH, dataset_features, is_dataset
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
@@ -95,6 +95,11 @@ class ConvertSpec:
         h, w = self.image_size
         if h < 8 or w < 8:
             raise ConversionError(f"image_size must be at least 8x8, got {h}x{w}; e.g. --image_size=48,64")
+        if self.video and w < MIN_VIDEO_WIDTH:
+            raise ConversionError(
+                f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {w}; use a wider "
+                "--image_size or --video=false (PNG frames)"
+            )
         if self.camera < 0:
             raise ConversionError(f"--camera must be >= 0, got {self.camera}")
         if self.target_adim < 1 or self.target_sdim < 1:
@@ -258,6 +263,8 @@ def _read_images(env, spec: ConvertSpec, n_states: int) -> tuple[np.ndarray, dic
             raise RoboNetFileError(f"no jpg frames in {cam.name} (cam_encoding is jpg)")
         fmt = _image_format(cam["frame0"] if "frame0" in cam else cam, encoding)
         raw = [_decode_jpg(cam, t) for t in range(min(n_states, count))]
+    if not raw:
+        raise RoboNetFileError(f"no frames to convert in {cam.name} ({n_states} states)")
     source_shape = [int(v) for v in raw[0].shape]
     images = np.stack([_resize(img, spec.image_size) for img in raw])  # decoders give (H, W, 3) uint8
     if fmt == "BGR":

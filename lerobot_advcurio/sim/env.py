@@ -127,6 +127,8 @@ class BinArmEnv(gym.Env):
             start = np.asarray(options["ee_start"], dtype=np.float64)
             if start.shape != (4,):
                 raise ValueError(f"options['ee_start'] must be (x, y, z, yaw), got shape {start.shape}")
+            if not np.isfinite(start).all():
+                raise ValueError(f"options['ee_start'] must be finite, got {start.tolist()}")
             start[:3] = np.clip(start[:3], self._low, self._high)
             start[3] = float(np.clip(start[3], -YAW_LIMIT, YAW_LIMIT))
         else:

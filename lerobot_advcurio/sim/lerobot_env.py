@@ -78,7 +78,7 @@ class AdvCurioEnvConfig(EnvConfig):
         kwargs = self.gym_kwargs
 
         def make_one():
-            return gym.make(self.gym_id, disable_env_checker=True, **kwargs)
+            return gym.make(self.gym_id, disable_env_checker=self.disable_env_checker, **kwargs)
 
         extra = {"context": "forkserver"} if env_cls is gym.vector.AsyncVectorEnv else {}
         vec = env_cls(
