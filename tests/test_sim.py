@@ -243,3 +243,29 @@ def test_reset_rejects_a_non_finite_start_pose():
         env.reset(seed=0, options={"ee_start": [0.0, 0.0, 0.1, 0.0]})  # a finite one still works
     finally:
         env.close()
+
+
+def test_render_before_reset_or_after_close_says_what_to_call():
+    env = BinArmEnv("A")
+    with pytest.raises(RuntimeError, match=r"call reset\(\) before step\(\) or render\(\)"):
+        env.render()
+    env.reset(seed=0)
+    assert env.render().shape == (48, 64, 3)
+    env.close()
+    with pytest.raises(RuntimeError, match=r"not after close\(\)"):
+        env.render()
+
+
+def test_sim_robot_refuses_a_second_connect():
+    from lerobot_advcurio.sim.lerobot_robot import AdvCurioSimRobot, AdvCurioSimRobotConfig
+
+    robot = AdvCurioSimRobot(AdvCurioSimRobotConfig(domain="A"))
+    robot.connect()
+    try:
+        first = robot.env
+        with pytest.raises(ConnectionError, match="already connected; call disconnect"):
+            robot.connect()
+        assert robot.env is first
+    finally:
+        robot.disconnect()
+    assert not robot.is_connected

@@ -193,7 +193,12 @@ class BinArmEnv(gym.Env):
     def render(self):
         if self.render_mode is None:
             return None
-        return self._camera.render(self.data)
+        return self._require_camera().render(self.data)
+
+    def _require_camera(self):
+        if self._camera is None:  # created by the first reset, released by close
+            raise RuntimeError("BinArmEnv has no camera: call reset() before step() or render(), not after close()")
+        return self._camera
 
     def close(self):
         if self._camera is not None:
@@ -232,7 +237,7 @@ class BinArmEnv(gym.Env):
             adr = m.jnt_qposadr[m.body_jntadr[self._object_bodies[i]]]  # free joint: x, y, z, quat
             d.qpos[adr : adr + 2] = (x, y)
         mujoco.mj_kinematics(m, d)
-        image = self._camera.render(d)
+        image = self._require_camera().render(d)
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
         return image
@@ -263,7 +268,7 @@ class BinArmEnv(gym.Env):
         if self.render_mode is None:
             pixels = np.zeros((*self.image_size, 3), dtype=np.uint8)
         else:
-            pixels = self._camera.render(self.data)
+            pixels = self._require_camera().render(self.data)
         return {"pixels": {"top": pixels}, "agent_pos": agent_pos}
 
     def _info(self, force: float, grasped: bool, applied: np.ndarray) -> dict:

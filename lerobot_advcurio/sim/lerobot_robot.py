@@ -75,6 +75,8 @@ class AdvCurioSimRobot(Robot):
     def connect(self, calibrate: bool = True) -> None:
         from .env import BinArmEnv
 
+        if self.is_connected:  # a second env would leak the first one's GL context
+            raise ConnectionError("advcurio_sim is already connected; call disconnect() first")
         c = self.config
         self.env = BinArmEnv(domain=c.domain, image_size=(c.image_height, c.image_width), autograsp=c.autograsp,
                              episode_length=c.episode_length)
