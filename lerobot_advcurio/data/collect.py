@@ -39,6 +39,14 @@ MIN_VIDEO_WIDTH = 32
 SPEC_FILE = "meta/advcurio_collection.json"
 
 
+def video_width_problem(width: int) -> str | None:
+    """Why frames ``width`` pixels wide cannot be stored as video (None: they can)."""
+    if width >= MIN_VIDEO_WIDTH:
+        return None
+    return (f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {width}; use a wider "
+            "--image_size or --video=false (PNG frames)")
+
+
 class CollectionError(ValueError):
     """Bad collection input or an inconsistent resume; the message says what to fix."""
 
@@ -64,11 +72,8 @@ class CollectionSpec:
         h, w = self.image_size
         if h < 8 or w < 8:
             raise CollectionError(f"image_size must be at least 8x8, got {h}x{w}")
-        if self.video and w < MIN_VIDEO_WIDTH:
-            raise CollectionError(
-                f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {w}; use a wider "
-                "--image_size or --video=false (PNG frames)"
-            )
+        if self.video and (problem := video_width_problem(w)):
+            raise CollectionError(problem)
         if self.episode_length < 2:
             raise CollectionError(f"episode_length must be >= 2, got {self.episode_length}")
         if "/" not in self.repo_id:

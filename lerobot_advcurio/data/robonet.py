@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import IMAGE_KEY, MIN_VIDEO_WIDTH, dataset_features, is_dataset
+from .collect import IMAGE_KEY, dataset_features, is_dataset, video_width_problem
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
@@ -95,11 +95,8 @@ class ConvertSpec:
         h, w = self.image_size
         if h < 8 or w < 8:
             raise ConversionError(f"image_size must be at least 8x8, got {h}x{w}; e.g. --image_size=48,64")
-        if self.video and w < MIN_VIDEO_WIDTH:
-            raise ConversionError(
-                f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {w}; use a wider "
-                "--image_size or --video=false (PNG frames)"
-            )
+        if self.video and (problem := video_width_problem(w)):
+            raise ConversionError(problem)
         if self.camera < 0:
             raise ConversionError(f"--camera must be >= 0, got {self.camera}")
         if self.target_adim < 1 or self.target_sdim < 1:

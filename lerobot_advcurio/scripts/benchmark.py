@@ -41,8 +41,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import draccus
 import numpy as np
+
+from ._cli import parse
 
 SECTIONS = ("env", "collect", "train", "planning")
 
@@ -490,7 +491,7 @@ def _short(value):
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(BenchmarkConfig, args=sys.argv[1:] if argv is None else argv)
+    cfg = parse(BenchmarkConfig, "advcurio-benchmark", argv)
     try:
         results = run(cfg)
     except ValueError as e:

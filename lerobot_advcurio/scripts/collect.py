@@ -14,9 +14,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import draccus
-
 from ..data.lerobot_io import PushError
+from ._cli import parse
 
 POLICIES = ("random", "curious")
 
@@ -159,7 +158,7 @@ def push(repo_id: str, root: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     from ..data.collect import CollectionError
 
-    cfg = draccus.parse(CollectConfig, args=sys.argv[1:] if argv is None else argv)
+    cfg = parse(CollectConfig, "advcurio-collect", argv)
     try:
         summary = run(cfg)
     except (CollectionError, PushError) as e:

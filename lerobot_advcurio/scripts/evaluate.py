@@ -17,7 +17,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import draccus
+from ._cli import parse
 
 
 @dataclass
@@ -65,7 +65,7 @@ def run(cfg: EvaluateConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(EvaluateConfig, args=sys.argv[1:] if argv is None else argv)
+    cfg = parse(EvaluateConfig, "advcurio-evaluate", argv)
     try:
         metrics = run(cfg)
     except ValueError as e:

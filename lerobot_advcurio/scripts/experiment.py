@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import sys
 
-import draccus
-
 from ..evaluation.experiment import Experiment, ExperimentConfig, ExperimentError
+from ._cli import parse
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(ExperimentConfig, args=sys.argv[1:] if argv is None else argv)
+    cfg = parse(ExperimentConfig, "advcurio-experiment", argv)
     try:
         experiment = Experiment(cfg)
         result = experiment.run()

@@ -13,29 +13,20 @@ Rerun the same command after an interruption: finished runs are skipped.
 
 from __future__ import annotations
 
-import sys
-
-import draccus
-
 from ..state.experiment import StateExperimentConfig, StateExperimentError
+from ._cli import fail, parse
 
-
-def _fail(message: str) -> None:
-    print(f"advcurio-state-experiment: error: {message}", file=sys.stderr)
-    sys.exit(2)
+PROG = "advcurio-state-experiment"
 
 
 def main(argv: list[str] | None = None) -> None:
-    try:
-        cfg = draccus.parse(StateExperimentConfig, args=sys.argv[1:] if argv is None else argv)
-    except draccus.utils.DecodingError as e:
-        _fail(f"bad flag value: {' '.join(str(e).split())}")
+    cfg = parse(StateExperimentConfig, PROG, argv)
     try:
         from ..state.experiment import run_sweep
 
         result = run_sweep(cfg)
     except StateExperimentError as e:
-        _fail(str(e))
+        fail(PROG, str(e))
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 

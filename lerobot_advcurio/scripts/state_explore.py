@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import draccus
-
 from ..state.explore import ExploreError, ExploreSettings
+from ._cli import fail, parse
+
+PROG = "advcurio-state-explore"
 
 
 @dataclass
@@ -53,26 +53,18 @@ class StateExploreConfig(ExploreSettings):
     progress: bool = True
 
 
-def _fail(message: str) -> None:
-    print(f"advcurio-state-explore: error: {message}", file=sys.stderr)
-    sys.exit(2)
-
-
 def main(argv: list[str] | None = None) -> None:
-    try:
-        cfg = draccus.parse(StateExploreConfig, args=sys.argv[1:] if argv is None else argv)
-    except draccus.utils.DecodingError as e:
-        _fail(f"bad flag value: {' '.join(str(e).split())}")
+    cfg = parse(StateExploreConfig, PROG, argv)
     fields = {f.name for f in dataclasses.fields(ExploreSettings)}
     settings = ExploreSettings(**{k: v for k, v in dataclasses.asdict(cfg).items() if k in fields})
     if cfg.output and Path(cfg.output).is_dir():  # checked now, not after the run
-        _fail(f"--output {cfg.output} is a folder; give a file path, e.g. {Path(cfg.output) / 'run.json'}")
+        fail(PROG, f"--output {cfg.output} is a folder; give a file path, e.g. {Path(cfg.output) / 'run.json'}")
     try:
         from ..state.explore import explore
 
         result = explore(settings, progress=cfg.progress)
     except ExploreError as e:
-        _fail(str(e))
+        fail(PROG, str(e))
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.output).write_text(json.dumps(result, indent=2))
