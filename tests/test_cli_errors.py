@@ -244,3 +244,19 @@ def test_collect_spec_and_staging_edge_cases(tmp_path, monkeypatch):
     empty.mkdir()
     monkeypatch.chdir(empty)
     assert prepare(Path("."), spec, 1, resume=False) == 0
+
+
+@pytest.mark.parametrize("module,flag", [
+    ("collect", "--episodes=abc"), ("evaluate", "--batch_size=abc"), ("experiment", "--seeds=abc"),
+    ("benchmark", "--repeats=abc"), ("state_explore", "--steps=abc"), ("state_experiment", "--seeds=abc"),
+])
+def test_a_flag_value_of_the_wrong_type_is_one_line(module, flag, capsys):
+    import importlib
+
+    main = importlib.import_module(f"lerobot_advcurio.scripts.{module}").main
+    with pytest.raises(SystemExit) as e:
+        main([flag])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    prog = "advcurio-" + module.replace("_", "-")
+    assert err.startswith(f"{prog}: error: bad flag value:") and "\n" not in err, err
