@@ -10,9 +10,10 @@ import draccus
 T = TypeVar("T")
 
 
-def fail(prog: str, message: str) -> NoReturn:
+def fail(prog: str, message: str, code: int = 2) -> NoReturn:
+    """Print ``prog: error: message`` on stderr and exit with ``code`` (2: bad input)."""
     print(f"{prog}: error: {message}", file=sys.stderr)
-    sys.exit(2)
+    sys.exit(code)
 
 
 def parse(config_class: type[T], prog: str, argv: list[str] | None) -> T:

@@ -35,7 +35,6 @@ import os
 import platform
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -43,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._cli import parse
+from ._cli import fail, parse
 
 SECTIONS = ("env", "collect", "train", "planning")
 
@@ -495,8 +494,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         results = run(cfg)
     except ValueError as e:
-        print(f"advcurio-benchmark: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        fail("advcurio-benchmark", str(e))
     text = json.dumps(results, indent=2)
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)

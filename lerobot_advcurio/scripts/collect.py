@@ -10,12 +10,11 @@ Examples::
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.lerobot_io import PushError
-from ._cli import parse
+from ._cli import fail, parse
 
 POLICIES = ("random", "curious")
 
@@ -162,8 +161,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         summary = run(cfg)
     except (CollectionError, PushError) as e:
-        print(f"advcurio-collect: error: {e}", file=sys.stderr)
-        sys.exit(2 if isinstance(e, CollectionError) else 3)
+        fail("advcurio-collect", str(e), 2 if isinstance(e, CollectionError) else 3)
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
     else:

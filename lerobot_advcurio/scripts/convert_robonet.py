@@ -21,6 +21,7 @@ from pathlib import Path
 import draccus
 
 from ..data.lerobot_io import PushError
+from ._cli import fail
 
 PROG = "advcurio-convert-robonet"
 
@@ -143,14 +144,11 @@ def main(argv: list[str] | None = None) -> None:
     try:
         summary = run(cfg)
     except ConversionError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        fail(PROG, str(e))
     except NothingConverted as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        sys.exit(1)
+        fail(PROG, str(e), 1)
     except PushError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        sys.exit(3)
+        fail(PROG, str(e), 3)
     print(
         f"converted {summary['converted']} of {summary['files']} RoboNet file(s) ({len(summary['skipped'])} skipped, "
         f"{summary['filtered']} filtered) -> {summary['root']} ({summary['repo_id']}): {summary['frames']} frames, "

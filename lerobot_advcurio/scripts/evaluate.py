@@ -13,11 +13,10 @@ copy-last-frame baseline, and writes them as JSON.
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ._cli import parse
+from ._cli import fail, parse
 
 
 @dataclass
@@ -69,8 +68,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         metrics = run(cfg)
     except ValueError as e:
-        print(f"advcurio-evaluate: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        fail("advcurio-evaluate", str(e))
     ratio = metrics["l2"] / metrics["copy_last_frame_l2"]
     print(
         f"{metrics['windows']} windows, H={metrics['horizon']}: L2 {metrics['l2']:.5f} "

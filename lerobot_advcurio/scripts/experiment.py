@@ -13,10 +13,8 @@ Rerun the same command after an interruption: finished stages are skipped.
 
 from __future__ import annotations
 
-import sys
-
 from ..evaluation.experiment import Experiment, ExperimentConfig, ExperimentError
-from ._cli import parse
+from ._cli import fail, parse
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -25,8 +23,7 @@ def main(argv: list[str] | None = None) -> None:
         experiment = Experiment(cfg)
         result = experiment.run()
     except ExperimentError as e:
-        print(f"advcurio-experiment: error: {e}", file=sys.stderr)
-        sys.exit(2)
+        fail("advcurio-experiment", str(e))
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 
