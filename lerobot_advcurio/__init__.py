@@ -27,6 +27,7 @@ def _register() -> None:
         gym.register(id=GYM_ID, entry_point="lerobot_advcurio.sim.env:BinArmEnv")
     try:
         from .policy import configuration_advcurio  # noqa: F401  (registers policy type "advcurio")
+        from .policy import processor_advcurio  # noqa: F401  (registers the pinned (un)normaliser steps)
         from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
         from .sim import lerobot_robot  # noqa: F401  (registers RobotConfig type "advcurio_sim")
     except ImportError:  # lerobot not installed: the sim and gym id still work

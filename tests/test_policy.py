@@ -110,6 +110,28 @@ def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
     tuned = AdvCurioPolicy.from_pretrained(ft / "checkpoints" / "last" / "pretrained_model")
     before = dict(resumed.named_parameters())
     assert any(not torch.equal(p, before[k]) for k, p in tuned.named_parameters())
+    # the fine-tune normalises with the pretraining data's stats, exactly, not domain B's
+    assert_same_pinned_stats(last / "pretrained_model", ft / "checkpoints" / "last" / "pretrained_model")
+    b_stats = LeRobotDataset("local/b", root=data_b, video_backend="pyav").meta.stats
+    pre_ft, _ = make_pre_post_processors(tuned.config, pretrained_path=str(ft / "checkpoints" / "last" / "pretrained_model"))
+    pinned = next(st for st in pre_ft.steps if type(st).__name__ == "PinnedNormalizerStep")
+    assert not torch.allclose(pinned._tensor_stats["observation.state"]["mean"].float(),
+                              torch.as_tensor(b_stats["observation.state"]["mean"]).float())
+    for name in ("stats_state_mean", "stats_action_min", "stats_state_max"):
+        assert torch.equal(getattr(tuned, name), getattr(resumed, name))
+
+
+def assert_same_pinned_stats(pretrained: Path, finetuned: Path) -> None:
+    """Both checkpoints' pre/post-processors hold the same (un)normalisation stats tensors."""
+    from safetensors.torch import load_file
+
+    for pipeline in ("policy_preprocessor", "policy_postprocessor"):
+        config = json.loads((pretrained / f"{pipeline}.json").read_text())
+        files = [st["state_file"] for st in config["steps"] if st.get("registry_name", "").startswith("advcurio_pinned")]
+        assert files, f"no pinned normaliser in {pipeline}"
+        for name in files:
+            a, b = load_file(pretrained / name), load_file(finetuned / name)
+            assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
 
 
 def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
@@ -271,8 +293,8 @@ def test_planning_score_is_d_of_the_predicted_clip(data_a):
     with torch.no_grad():
         pred = policy.predictor(x["context"], x["actions"], x["states"])
         logits = policy.discriminator(torch.cat([x["context"], pred], dim=1), x["actions"])
-        direct = torch.sigmoid(logits)  # curiosity = D's realism (lower = less realistic)
-        assert torch.allclose(policy.score(x["context"], x["actions"], x["states"]), direct, atol=1e-5)
+        # curiosity = D's logit (lower = less realistic), not sigmoid(logit), which saturates to ties
+        assert torch.allclose(policy.score(x["context"], x["actions"], x["states"]), logits, atol=1e-5)
 
 
 def test_planning_precision_follows_the_config_and_the_hardware():
@@ -354,7 +376,9 @@ def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
     (what ``EnvPolicy.reset(seed)`` sets) fixes the plans. One scoring thread: with several,
     the threads draw the random scores from the global generator in a racy order (the xfail below).
     """
-    kw = dict(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=1)
+    # without the workspace projection, which shortens a held action that meets a wall
+    kw = dict(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=1,
+              motion_per_action=None, autograsp_z=None)
     ds, policy, pre, _ = setup(data_a, tiny_config(**kw))
     torch.manual_seed(1)
     other = make_policy(tiny_config(**kw), ds_meta=ds.meta)  # other weights: must not matter

@@ -83,9 +83,13 @@ class CollectionSpec:
 def dataset_features(
     image_size: tuple[int, int], video: bool, state_dim: int = 5, action_dim: int = 5, interaction: bool = True
 ) -> dict:
-    """The dataset schema: camera, state, action and (``interaction``) the gripper force / grasp flags.
+    """The dataset schema: camera, state, action and (``interaction``, sim data) the applied action and
+    the gripper force / grasp flags.
 
-    5-D states and actions get the sim's names; other sizes (converted data) get numbered names.
+    ``action`` is what the policy commanded (clipped to [-1, 1], the gripper as applied);
+    ``applied_action`` is the motion the workspace let through. The extras have no ``observation.``
+    prefix, so policies do not take them as inputs. 5-D states and actions get the sim's names;
+    other sizes (converted data) get numbered names.
     """
     h, w = image_size
     features = {
@@ -104,20 +108,22 @@ def dataset_features(
         },
     }
     if interaction:
+        features["applied_action"] = {"dtype": "float32", "shape": (action_dim,), "names": features["action"]["names"]}
         features["gripper_force"] = {"dtype": "float32", "shape": (1,), "names": ["newton"]}
         features["grasped"] = {"dtype": "bool", "shape": (1,), "names": ["grasped"]}
     return features
 
 
 def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, np.ndarray]:
-    """One episode: ``steps`` frames, frame t = (observation_t, action applied at t, force and grasp at t).
+    """One episode: ``steps`` frames, frame t = (observation_t, the action commanded at t and the motion
+    applied, force and grasp at t).
 
     The observation after the last action is not stored (LeRobot pairs every frame with an action).
     """
     obs, info = env.reset(seed=seed)
     if hasattr(policy, "reset"):
         policy.reset(seed=seed)
-    images, states, actions, forces, grasps = [], [], [], [], []
+    images, states, actions, applied, forces, grasps = [], [], [], [], [], []
     for _ in range(steps):
         action = policy(obs)
         images.append(obs["pixels"]["top"])
@@ -126,12 +132,14 @@ def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, n
         grasps.append(info["grasped"])
         obs, _, terminated, truncated, info = env.step(action)
         actions.append(info["action"])
+        applied.append(info["applied_action"])
         if terminated:
             break
     return {
         "images": np.stack(images).astype(np.uint8),
         "state": np.stack(states).astype(np.float32),
         "action": np.stack(actions).astype(np.float32),
+        "applied_action": np.stack(applied).astype(np.float32),
         "gripper_force": np.asarray(forces, dtype=np.float32)[:, None],
         "grasped": np.asarray(grasps, dtype=bool)[:, None],
     }
@@ -337,6 +345,7 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
                     IMAGE_KEY: arrays["images"][t],
                     "observation.state": arrays["state"][t],
                     "action": arrays["action"][t],
+                    "applied_action": arrays["applied_action"][t],
                     "gripper_force": arrays["gripper_force"][t],
                     "grasped": arrays["grasped"][t],
                     "task": domain.task,

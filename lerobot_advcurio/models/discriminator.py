@@ -191,7 +191,7 @@ class TrajectoryDiscriminator(nn.Module):
             x = torch.cat((x, tiled), dim=1)
             for conv in self.convs:
                 x = F.leaky_relu(conv(x), 0.2)
-            return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)
+            return self._logit(x)
         # Without autograd the first 3-D conv is computed frame by frame, as 2-D convs of each
         # frame's features with the temporal taps that frame meets, summed into the output: no
         # (B, ndf, T, h/2, w/2) buffer of all the features, and a part given as a broadcast view
@@ -228,7 +228,13 @@ class TrajectoryDiscriminator(nn.Module):
         x = F.leaky_relu_(x, 0.2)
         for conv in self.convs[1:]:
             x = F.leaky_relu(conv(x), 0.2)
-        return self.head(x.mean(dim=(2, 3, 4))).squeeze(1)
+        return self._logit(x)
+
+    def _logit(self, x: Tensor) -> Tensor:
+        """Pool and the linear head, in fp32 even under autocast: a planner ranks candidates by
+        small differences of this logit, which bf16 would round to ties (resolution ~0.03 at 4-16)."""
+        with torch.autocast(x.device.type, enabled=False):
+            return self.head(x.float().mean(dim=(2, 3, 4))).squeeze(1)
 
     def _action_term(self, weight: Tensor, actions: Tensor, in_hw) -> Tensor:
         """The tiled actions' part of the first 3-D conv, (B, out, T', h', w'), without tiling.

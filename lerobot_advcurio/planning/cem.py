@@ -25,6 +25,8 @@ from torch import Tensor
 
 # objective(candidates (N, H, A), batch_index (N,)) -> scores (N,); lower is better
 Objective = Callable[[Tensor, Tensor], Tensor]
+# feasible(samples (N, H, a), batch_index (N,)) -> the candidates the robot will execute (N, H, A)
+Feasible = Callable[[Tensor, Tensor], Tensor]
 
 
 @dataclass(frozen=True)
@@ -114,11 +116,21 @@ def cem_plan(
     device: torch.device | str = "cpu",
     dtype: torch.dtype = torch.float32,
     generator: torch.Generator | None = None,
+    feasible: Feasible | None = None,
 ) -> tuple[Tensor, dict[str, Tensor]]:
-    """Return the plan (B, H, A) = the final sampling mean, within [low, high], and diagnostics.
+    """Return the plan (B, H, A) and diagnostics.
+
+    The sampling distribution lives over ``action_dim`` dims within [low, high]. With
+    ``feasible``, every sample is turned into what the robot will execute before it is scored
+    (e.g. motion clipped to the workspace, the gripper set by a rule: then ``A`` may exceed
+    ``action_dim``); the distribution is refitted on the samples, and the returned plan is the
+    feasible form of the chosen sample.
 
     ``info``: ``initial_mean_score`` (B,) mean score of the first iteration's candidates,
-    ``plan_score`` (B,) score of the returned plan, ``best_score`` (B,) best candidate seen.
+    ``plan_score`` (B,) score of the returned plan, ``best_score`` (B,) best candidate seen,
+    ``tie_rate`` (B,) share of the first iteration's candidates whose score equals another's,
+    ``first_candidates`` (B, n, H, A) and ``first_scores`` (B, n): the first iteration's
+    (feasible) candidates, drawn from the initial distribution, and their scores.
     """
     if horizon % config.repeat:
         raise ValueError(f"horizon ({horizon}) must be a multiple of repeat ({config.repeat})")
@@ -135,6 +147,11 @@ def cem_plan(
     def expand(blocks_: Tensor) -> Tensor:
         return blocks_.repeat_interleave(config.repeat, dim=-2)
 
+    def executed(samples_: Tensor, index_: Tensor) -> Tensor:
+        """(b, m, blocks, a) samples -> (b * m, H, A) candidates as the robot will execute them."""
+        flat_ = expand(samples_).reshape(-1, horizon, action_dim)
+        return flat_ if feasible is None else feasible(flat_, index_)
+
     for it in range(config.iterations):
         noise = torch.randn(batch_size, n, blocks, action_dim, device=device, dtype=dtype, generator=generator)
         if config.noise_correlation > 0:
@@ -145,23 +162,37 @@ def cem_plan(
         if it > 0:
             samples[:, 0] = mean  # keep the current mean in the race
         samples = torch.maximum(torch.minimum(samples, high_t), low_t)
-        flat = expand(samples).reshape(batch_size * n, horizon, action_dim)
+        flat = executed(samples, index)
         scores = score_chunked(objective, flat, index, config.chunk_size, config.workers).view(batch_size, n)
         if it == 0:
             info["initial_mean_score"] = scores.mean(dim=1)
+            info["tie_rate"] = tie_rate(scores)
+            info["first_candidates"] = flat.view(batch_size, n, *flat.shape[1:])
+            info["first_scores"] = scores
         best = torch.minimum(best, scores.min(dim=1).values)
         elite_idx = scores.topk(config.elites, dim=1, largest=False).indices
         elites = torch.gather(samples, 1, elite_idx[:, :, None, None].expand(-1, -1, blocks, action_dim))
         if it == config.iterations - 1 and config.execute == "best":
-            plan = expand(elites[:, 0])
+            plan = flat.view(batch_size, n, *flat.shape[1:]).gather(
+                1, elite_idx[:, :1, None, None].expand(-1, -1, *flat.shape[1:])).squeeze(1)
             info["plan_score"] = torch.gather(scores, 1, elite_idx[:, :1]).squeeze(1)
             break
         mean = elites.mean(dim=1)
         std = elites.std(dim=1, unbiased=False).clamp_min(config.min_std) if config.elites > 1 else std
     else:
-        plan = expand(mean)
+        plan = executed(mean[:, None], torch.arange(batch_size, device=device))
         info["plan_score"] = score_chunked(
             objective, plan, torch.arange(batch_size, device=device), config.chunk_size, config.workers
         )
     info["best_score"] = torch.minimum(best, info["plan_score"])
     return plan, info
+
+
+def tie_rate(scores: Tensor) -> Tensor:
+    """Per row of (B, n) scores, the share of candidates whose score equals another candidate's."""
+    ordered = scores.sort(dim=1).values
+    equal = ordered[:, 1:] == ordered[:, :-1]
+    tied = torch.zeros_like(ordered, dtype=torch.bool)
+    tied[:, 1:] |= equal
+    tied[:, :-1] |= equal
+    return tied.float().mean(dim=1)

@@ -2,8 +2,8 @@
 
 Each takes tensors the caller produced with its models, so this module knows nothing of them:
 
-- :func:`curiosity` — the discriminator's realism of the predicted futures (adversarial
-  curiosity: prefer futures D finds least realistic).
+- :func:`curiosity` — the discriminator's logit of the predicted futures, which its realism
+  score is monotone in (adversarial curiosity: prefer futures D finds least realistic).
 - :func:`disagreement` — minus the variance of K ensemble members' predicted frames (the video
   analogue of MAX/TVAX: prefer futures the ensemble disagrees on); 0 for identical members.
 - :func:`goal_distance` — pixel distance of the predicted frames to a goal image (Finn & Levine
@@ -19,9 +19,11 @@ from torch import Tensor
 OBJECTIVES = ("curiosity", "disagreement", "goal_distance", "random")
 
 
-def curiosity(realism: Tensor) -> Tensor:
-    """``realism`` (N,) from the discriminator; lower = less realistic = more interesting."""
-    return realism.float()
+def curiosity(logits: Tensor) -> Tensor:
+    """D's ``logits`` (N,), or any score monotone in its realism; lower = less realistic = more
+    interesting. The logit, not ``sigmoid(logit)``: the sigmoid rounds to 1.0 for every candidate a
+    confident D calls real, and the ranking would be ties."""
+    return logits.float()
 
 
 def disagreement(predictions: Tensor) -> Tensor:

@@ -9,6 +9,7 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 from ..planning.cem import CEMConfig
+from ..planning.feasible import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
 from ..planning.objectives import OBJECTIVES
 
 PRESETS = ("tiny", "small", "paper")
@@ -86,6 +87,22 @@ class AdvCurioConfig(PreTrainedConfig):
             small replans ~1.6x faster, tiny ~1.1x; on a trained small model the top-10 candidates
             agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
+        normalization_mapping: LeRobot's own (un)normaliser steps: identities, because
+            ``lerobot-train --policy.path`` replaces their stats with the fine-tuning data's.
+        pinned_normalization_mapping: what the ``advcurio_pinned_(un)normalizer`` steps do, with the
+            stats of the data the model was first trained on, kept through every fine-tune
+            (state MEAN_STD; action MIN_MAX, so the planner works in [-1, 1] action units).
+        motion_per_action: state units that one action unit moves state dims 0, 1, ... (the sim:
+            3 cm in x, y, z, 0.1 rad in yaw). The planner clips each candidate's cumulative motion
+            so its target stays inside the workspace, as the robot will: no candidate asks M for
+            motion through a wall. None: candidates are only bounded to [-1, 1].
+        workspace_low / workspace_high: the workspace in those state dims (None: the training
+            data's ``observation.state`` min / max, pinned at pretraining).
+        autograsp_z: with RoboNet's autograsp primitive the robot sets the gripper itself: closed
+            while the target is below this height (state units), open above it unless it is holding
+            something (closed above the height already). The planner then samples only the other
+            action dims and derives the gripper per step from each candidate's target height
+            (visual_foresight's autograsp sampler). None: the gripper is sampled like the rest.
         channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
             on a CPU scoring in fp32, the decoder's and the two lower conv-LSTMs' convolutions run
             channels-last (``"mixed"`` in ``FlowPredictor.set_planning_layout``; measured on 2 AVX2
@@ -97,6 +114,13 @@ class AdvCurioConfig(PreTrainedConfig):
     # Inputs / normalisation
     n_obs_steps: int = 1
     normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+    pinned_normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
             "STATE": NormalizationMode.MEAN_STD,
@@ -143,6 +167,12 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_bf16: bool | None = None
     channels_last: bool | None = None
 
+    # What the robot will do: candidates inside the workspace, the gripper by the autograsp rule
+    motion_per_action: tuple[float, ...] | None = (XYZ_PER_UNIT, XYZ_PER_UNIT, XYZ_PER_UNIT, YAW_PER_UNIT)
+    workspace_low: tuple[float, ...] | None = None
+    workspace_high: tuple[float, ...] | None = None
+    autograsp_z: float | None = AUTOGRASP_Z
+
     def __post_init__(self):
         super().__post_init__()
         if self.preset not in PRESETS:
@@ -170,6 +200,17 @@ class AdvCurioConfig(PreTrainedConfig):
         if self.cem_workers < 0:
             raise ValueError(f"cem_workers must be >= 0 (0 = one per CPU thread), got {self.cem_workers}")
         self.cem_config()  # the planner validates its own settings
+        if self.motion_per_action is not None:
+            k = len(self.motion_per_action)
+            if k < 1 or any(not v > 0 for v in self.motion_per_action):
+                raise ValueError(f"motion_per_action must be positive state units per action unit, got "
+                                 f"{self.motion_per_action}")
+            for name in ("workspace_low", "workspace_high"):
+                value = getattr(self, name)
+                if value is not None and len(value) != k:
+                    raise ValueError(f"{name} needs {k} values (one per motion_per_action entry), got {value}")
+        if self.autograsp_z is not None and (self.motion_per_action is None or len(self.motion_per_action) < 3):
+            raise ValueError("autograsp_z needs motion_per_action for x, y, z (the rule follows the target height)")
         for name in ("l1_weight", "adv_weight", "discriminator_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")

@@ -10,6 +10,10 @@ backward gives D exactly the gradient of its own loss and M exactly the gradient
 
 Acting (``select_action``) is adversarial curiosity: CEM over action sequences minimising D's
 realism score of M's predicted future, gradient-free (lerobot-eval runs it under inference mode).
+Candidates are what the robot will do: each one's cumulative motion is clipped to the workspace
+and, with autograsp, the gripper follows the autograsp rule (``planning/feasible.py``). For that
+the policy keeps the stats of the data it was first trained on (buffers ``stats_*``, the same
+stats as its pinned normaliser), so it can read states and actions in robot units.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from collections import deque
 from pathlib import Path
 
 import torch
+from lerobot.configs import NormalizationMode
 from lerobot.policies.pretrained import PreTrainedPolicy
 from torch import Tensor, nn
 
@@ -36,10 +41,28 @@ from ..models import (
     scheduled_sampling_prob,
 )
 from ..planning import cem_plan, curiosity, disagreement, goal_distance, random_scores
+from ..planning.feasible import autograsp_grip, project_motion
 from .configuration_advcurio import AdvCurioConfig
 
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
+# the training data's stats the planner reads states and actions with (pinned at pretraining)
+STAT_BUFFERS = {"stats_state_mean": (STATE_KEY, "mean"), "stats_state_std": (STATE_KEY, "std"),
+                "stats_state_min": (STATE_KEY, "min"), "stats_state_max": (STATE_KEY, "max"),
+                "stats_action_min": (ACTION_KEY, "min"), "stats_action_max": (ACTION_KEY, "max")}
+EPS = 1e-8  # LeRobot's normaliser's
+
+
+def _normalise(x: Tensor, mode: NormalizationMode, lo: Tensor, hi: Tensor, inverse: bool = False) -> Tensor:
+    """LeRobot's MEAN_STD (``lo, hi`` = mean, std) or MIN_MAX (min, max) scaling, or its inverse."""
+    if mode is NormalizationMode.MEAN_STD:
+        return x * hi + lo if inverse else (x - lo) / (hi + EPS)
+    if mode is NormalizationMode.MIN_MAX:
+        span = torch.where(hi - lo == 0, torch.full_like(hi, EPS), hi - lo)
+        return (x + 1) / 2 * span + lo if inverse else 2 * (x - lo) / span - 1
+    if mode is NormalizationMode.IDENTITY:
+        return x
+    raise ValueError(f"the planner reads states and actions in MEAN_STD, MIN_MAX or IDENTITY units, not {mode}")
 
 
 class AdvCurioPolicy(PreTrainedPolicy):
@@ -81,6 +104,12 @@ class AdvCurioPolicy(PreTrainedPolicy):
         )
         # Training steps seen (drives scheduled sampling); saved with the weights so resuming continues.
         self.register_buffer("train_steps", torch.zeros((), dtype=torch.long))
+        # The stats of the data the model is first trained on; a fine-tune loads the pretrained ones.
+        for name, (key, _) in STAT_BUFFERS.items():
+            dim = config.state_dim if key == STATE_KEY else config.action_dim
+            self.register_buffer(name, torch.full((dim,), float("nan")))
+        if dataset_stats is not None:
+            self.pin_stats(dataset_stats)
         self.last_plan_info: dict[str, float] = {}
         self._goal: Tensor | None = None
         self.reset()
@@ -93,16 +122,32 @@ class AdvCurioPolicy(PreTrainedPolicy):
         """Goal image (B, 3, H, W) in [0, 1] for ``planning_objective=goal_distance``."""
         self._goal = goal_image
 
+    def pin_stats(self, stats: dict) -> None:
+        """Set the stats the planner reads states and actions with (``dataset.meta.stats`` layout).
+
+        Called with the training data's stats when a policy is first made; a fine-tune loads the
+        pretrained ones over them. Use the same stats as the pinned normaliser's.
+        """
+        for name, (key, stat) in STAT_BUFFERS.items():
+            if key in stats and stat in stats[key]:
+                value = torch.as_tensor(stats[key][stat], dtype=torch.float32).reshape(-1)
+                if value.shape == getattr(self, name).shape:
+                    getattr(self, name).copy_(value)
+
     # ------------------------------------------------------------------ LeRobot API
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
-        """Load weights strictly: a checkpoint that does not fit this policy is a clear error."""
+        """Load weights strictly: a checkpoint that does not fit this policy is a clear error.
+
+        A checkpoint without the ``stats_*`` buffers (made before they existed) loads with them
+        unknown: its planner then bounds candidates to [-1, 1] only.
+        """
         from safetensors import safe_open
         from safetensors.torch import load_file
 
         with safe_open(model_file, framework="pt") as f:
             saved = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
-        own = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        own = {k: tuple(v.shape) for k, v in model.state_dict().items() if k in saved or k not in STAT_BUFFERS}
         if saved != own:
             ckpt_cfg = Path(model_file).with_name("config.json")
             ckpt_dim = None
@@ -121,7 +166,10 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 f"first mismatching tensors: {diff[:3]}"
             )
         device = "cpu" if map_location in (None, "mps") else map_location
-        model.load_state_dict(load_file(model_file, device=str(device)), strict=True)
+        missing, unexpected = model.load_state_dict(load_file(model_file, device=str(device)), strict=False)
+        if unexpected or set(missing) - set(STAT_BUFFERS):
+            raise ValueError(f"checkpoint {model_file} does not fit this policy: missing {missing}, "
+                             f"unexpected {unexpected}")
         return model
 
     def get_optim_params(self) -> list[dict]:
@@ -320,7 +368,9 @@ class AdvCurioPolicy(PreTrainedPolicy):
             elif index is not None:
                 features[0], past_actions = features[0][index], past_actions[index]
             logits = d.score_features(features, torch.cat([past_actions, candidates], dim=1))
-        return curiosity(realism(logits.float(), c.gan_loss))
+        # ranked by D's fp32 logit (its last layer runs in fp32): realism is monotone in it, and
+        # log-loss realism, sigmoid(logit), saturates to ties at the logits a trained D gives
+        return curiosity(logits.float())
 
     @torch.no_grad()
     def score(self, context: Tensor, actions: Tensor, states: Tensor) -> Tensor:
@@ -376,12 +426,88 @@ class AdvCurioPolicy(PreTrainedPolicy):
             # candidates (N, H, A) for the batch elements ``index`` (N,)
             return self.score_candidates(encodings, context, past, candidates, index)
 
+        feasible = self.feasible_candidates(states[:, -1], past[:, -1] if past.shape[1] else None)
+        sampled_dims = c.action_dim - 1 if feasible is not None and c.autograsp_z is not None else c.action_dim
         plan, info = cem_plan(
-            objective, batch_size=b, horizon=c.horizon, action_dim=c.action_dim, config=cem,
-            low=-1.0, high=1.0, device=context.device, dtype=context.dtype,
+            objective, batch_size=b, horizon=c.horizon, action_dim=sampled_dims, config=cem,
+            low=-1.0, high=1.0, device=context.device, dtype=context.dtype, feasible=feasible,
         )
         self.last_plan_info = info
         return plan
+
+    # ------------------------------------------------------------------ feasible candidates
+    def _stats_mode(self, kind: str) -> NormalizationMode:
+        mode = self.config.pinned_normalization_mapping.get(kind, NormalizationMode.IDENTITY)
+        return NormalizationMode(mode)
+
+    def to_robot_units(self, state: Tensor | None = None, actions: Tensor | None = None) -> tuple:
+        """Normalised ``state`` (..., S) and ``actions`` (..., A) in the units of the training data."""
+        out = []
+        if state is not None:
+            mode = self._stats_mode("STATE")
+            lo, hi = (self.stats_state_mean, self.stats_state_std) if mode is NormalizationMode.MEAN_STD else (
+                self.stats_state_min, self.stats_state_max)
+            out.append(_normalise(state, mode, lo.to(state), hi.to(state), inverse=True))
+        if actions is not None:
+            out.append(self._action_units(actions, inverse=True))
+        return tuple(out)
+
+    def _action_units(self, actions: Tensor, inverse: bool) -> Tensor:
+        mode = self._stats_mode("ACTION")
+        if mode is not NormalizationMode.MIN_MAX and mode is not NormalizationMode.IDENTITY:
+            raise ValueError(f"the planner needs MIN_MAX or IDENTITY action normalisation, got {mode}")
+        lo, hi = self.stats_action_min.to(actions), self.stats_action_max.to(actions)
+        return _normalise(actions, mode, lo, hi, inverse=inverse)
+
+    def workspace(self) -> tuple[Tensor, Tensor] | None:
+        """The workspace (low, high) in the state dims ``motion_per_action`` covers, or None if unknown."""
+        c = self.config
+        if c.motion_per_action is None or c.state_dim < len(c.motion_per_action):
+            return None
+        k = len(c.motion_per_action)
+        low = torch.tensor(c.workspace_low) if c.workspace_low is not None else self.stats_state_min[:k].cpu()
+        high = torch.tensor(c.workspace_high) if c.workspace_high is not None else self.stats_state_max[:k].cpu()
+        if not (torch.isfinite(low).all() and torch.isfinite(high).all()):
+            return None
+        return low.float(), high.float()
+
+    def feasible_candidates(self, state: Tensor, last_action: Tensor | None):
+        """``feasible(samples, index)`` for CEM: samples (N, H, a) -> what the robot will do (N, H, A).
+
+        ``state`` (B, S) is the current normalised state, ``last_action`` (B, A) the normalised
+        action executed last (its gripper tells whether the gripper is closed). Returns None where
+        the policy cannot tell the workspace (no ``motion_per_action`` or no pinned stats, e.g.
+        a checkpoint made before they existed): candidates are then only bounded to [-1, 1].
+        """
+        c = self.config
+        box = self.workspace()
+        if box is None or not torch.isfinite(self.stats_action_min).all():
+            return None
+        k = len(c.motion_per_action)
+        if c.autograsp_z is not None and c.action_dim < k + 1:
+            raise ValueError(f"autograsp_z needs a gripper action after the {k} motion dims, got {c.action_dim}-D actions")
+        device, dtype = state.device, torch.float32
+        low, high = box[0].to(device, dtype), box[1].to(device, dtype)
+        scale = torch.tensor(c.motion_per_action, device=device, dtype=dtype)
+        (now,) = self.to_robot_units(state=state.float())
+        start = now[:, :k]
+        holding = torch.zeros(state.shape[0], dtype=torch.bool, device=device)
+        if c.autograsp_z is not None and last_action is not None:
+            (last,) = self.to_robot_units(actions=last_action.float())
+            holding = (last[:, -1] > 0) & (now[:, 2] >= c.autograsp_z)
+
+        def feasible(samples: Tensor, index: Tensor) -> Tensor:
+            full = samples.float()
+            if c.autograsp_z is not None:  # the gripper is not sampled: a placeholder, set below
+                full = torch.cat([full, full.new_zeros(*full.shape[:2], 1)], dim=2)
+            raw = self._action_units(full, inverse=True)
+            motion, targets = project_motion(raw[..., :k] * scale, start[index], low, high)
+            raw = torch.cat([motion / scale, raw[..., k:]], dim=2)
+            if c.autograsp_z is not None:
+                raw[..., -1] = autograsp_grip(targets[..., 2], c.autograsp_z, holding[index])
+            return self._action_units(raw, inverse=False).to(samples.dtype)
+
+        return feasible
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

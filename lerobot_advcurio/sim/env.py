@@ -3,8 +3,11 @@
 Action ``[dx, dy, dz, dyaw, grip]`` in [-1, 1]: ±1 moves the grasp point ±3 cm and turns the wrist
 ±0.1 rad per step (targets clipped to the workspace); ``grip > 0`` closes the gripper. With
 ``autograsp=True`` (RoboNet's primitive) the gripper instead closes when the grasp point goes below
-``AUTOGRASP_Z`` and reopens above it if nothing is held; ``info["action"]`` is the action actually
-applied (clipped, with the effective gripper command ±1), which is what datasets record.
+``AUTOGRASP_Z`` and reopens above it if nothing is held. ``info["action"]`` is the command as the
+robot took it (clipped to [-1, 1], the gripper as applied, ±1): what datasets record as ``action``,
+as RoboNet's ``policy/actions`` and ``lerobot-record`` do. ``info["applied_action"]`` is the motion
+the arm was given after the workspace clipped its target, in the same units: the two differ exactly
+where a command pushed through a wall.
 
 Observation: ``pixels = {"top": uint8 (H, W, 3)}``, ``agent_pos = float32 [ee_x, ee_y, ee_z, yaw,
 gripper_aperture]`` (measured, metres / radians). ``info``: ``ee_xy``, ``gripper_force`` (summed
@@ -141,7 +144,8 @@ class BinArmEnv(gym.Env):
         self._closed = False
         force, grasped = self._grasp_state()
         self._grasped = grasped
-        return self._observation(), self._info(force, grasped, np.zeros(5, dtype=np.float32))
+        zero = np.zeros(5, dtype=np.float32)
+        return self._observation(), self._info(force, grasped, zero, zero)
 
     def step(self, action):
         if self.data is None:
@@ -154,8 +158,9 @@ class BinArmEnv(gym.Env):
         a = np.clip(a, -1.0, 1.0)
 
         start, start_yaw = self._target.copy(), self._yaw
-        self._target = np.clip(self._target + a[:3] * XYZ_PER_UNIT, self._low, self._high)
-        self._yaw = float(np.clip(self._yaw + a[3] * YAW_PER_UNIT, -YAW_LIMIT, YAW_LIMIT))
+        wanted = np.array([*(start + a[:3] * XYZ_PER_UNIT), start_yaw + a[3] * YAW_PER_UNIT])
+        reached = np.clip(wanted, [*self._low, -YAW_LIMIT], [*self._high, YAW_LIMIT])
+        self._target, self._yaw = reached[:3], float(reached[3])
         if self.autograsp:
             if self._target[2] < AUTOGRASP_Z:
                 self._closed = True
@@ -177,18 +182,13 @@ class BinArmEnv(gym.Env):
         self._steps += 1
         force, grasped = self._grasp_state()
         self._grasped = grasped
-        applied = np.array(
-            [
-                (self._target[0] - start[0]) / XYZ_PER_UNIT,
-                (self._target[1] - start[1]) / XYZ_PER_UNIT,
-                (self._target[2] - start[2]) / XYZ_PER_UNIT,
-                (self._yaw - start_yaw) / YAW_PER_UNIT,
-                1.0 if self._closed else -1.0,
-            ],
-            dtype=np.float32,
-        )
+        grip = 1.0 if self._closed else -1.0
+        commanded = np.array([*a[:4], grip], dtype=np.float32)
+        # the motion the workspace let through; where nothing was clipped, the command exactly
+        moved = (reached - np.array([*start, start_yaw])) / (XYZ_PER_UNIT, XYZ_PER_UNIT, XYZ_PER_UNIT, YAW_PER_UNIT)
+        applied = np.array([*np.where(reached == wanted, a[:4], moved), grip], dtype=np.float32)
         truncated = self._steps >= self.episode_length
-        return self._observation(), 0.0, False, truncated, self._info(force, grasped, applied)
+        return self._observation(), 0.0, False, truncated, self._info(force, grasped, commanded, applied)
 
     def render(self):
         if self.render_mode is None:
@@ -206,6 +206,26 @@ class BinArmEnv(gym.Env):
             self._camera = None
 
     # ------------------------------------------------------------------ state
+    def get_state(self) -> dict:
+        """Everything the next steps depend on (MuJoCo's full integration state and the controller's),
+        for :meth:`set_state` within the same episode: what-if rollouts from one moment."""
+        if self.data is None:
+            raise RuntimeError("call reset() before get_state()")
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        physics = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, physics, spec)
+        return {"model": id(self.model), "physics": physics, "target": self._target.copy(), "yaw": self._yaw,
+                "closed": self._closed, "grasped": self._grasped, "steps": self._steps}
+
+    def set_state(self, state: dict) -> None:
+        """Return to a state from :meth:`get_state` of this episode (a later reset builds a new scene)."""
+        if self.data is None or state["model"] != id(self.model):
+            raise RuntimeError("set_state needs a state saved by get_state() since the last reset()")
+        mujoco.mj_setState(self.model, self.data, state["physics"], mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(self.model, self.data)
+        self._target, self._yaw = state["target"].copy(), state["yaw"]
+        self._closed, self._grasped, self._steps = state["closed"], state["grasped"], state["steps"]
+
     def ee_pose(self) -> np.ndarray:
         """Measured grasp-point pose [x, y, z, yaw]."""
         pos = self.data.xpos[self._hand]
@@ -271,12 +291,13 @@ class BinArmEnv(gym.Env):
             pixels = self._require_camera().render(self.data)
         return {"pixels": {"top": pixels}, "agent_pos": agent_pos}
 
-    def _info(self, force: float, grasped: bool, applied: np.ndarray) -> dict:
+    def _info(self, force: float, grasped: bool, commanded: np.ndarray, applied: np.ndarray) -> dict:
         pose = self.ee_pose()
         return {
             "ee_xy": pose[:2].astype(np.float32),
             "gripper_force": float(force),
             "grasped": bool(grasped),
-            "action": applied,
+            "action": commanded,
+            "applied_action": applied,
             "is_success": False,
         }
