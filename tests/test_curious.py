@@ -129,6 +129,7 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     for key in ("l2", "copy_last_frame_l2", "psnr", "ssim", "copy_last_frame_psnr", "copy_last_frame_ssim"):
         assert np.isfinite(metrics[key]), key
     assert 0 < metrics["ssim"] <= 1 and metrics["copy_last_frame_l2"] > 0
+    assert 0.0 <= metrics["d_auc"] <= 1.0
     # the baseline from the dataset's frames directly: frame t + 1 + k vs frame t of each window
     ds = LeRobotDataset("local/control", root=tmp_path / "control", video_backend="pyav")
     frames = np.stack([ds[i]["observation.images.top"].numpy() for i in range(len(ds))]).reshape(2, 30, 3, 48, 64)
@@ -138,3 +139,135 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     assert metrics["per_step"]["copy_l2"] == pytest.approx(copy_l2, rel=1e-4)
     bad = run("lerobot_advcurio.scripts.evaluate", f"--policy_path={tmp_path}", check=False)
     assert bad.returncode == 2 and "is not a saved policy" in bad.stderr
+
+
+def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkpoint, tmp_path):
+    """The oracle's restored-state rollouts give exactly the frames of a fresh run of the same actions."""
+    import torch
+
+    from lerobot_advcurio.evaluation.oracle import oracle_check
+    from lerobot_advcurio.evaluation.prediction import load_policy
+
+    policy, pre, post = load_policy(checkpoint)
+    policy.config.cem_samples, policy.config.cem_elites, policy.config.cem_iterations = 8, 2, 1
+    result = oracle_check(policy, pre, post, replans=2, candidates=4, seed=123, keep_frames=True, progress=False)
+    assert result["rho"]["n"] <= 2 and len(result["records"]) == 2
+    rec = result["records"][1]
+    assert len(rec["true_l2"]) == 4 and len(rec["executed_actions"]) == 6  # 4 spread + the plan + a random one
+    env = BinArmEnv("B", episode_length=60)
+    for k in (0, 3, 5):
+        env.reset(seed=rec["seed"])
+        for a in rec["prefix_actions"]:
+            env.step(np.asarray(a, dtype=np.float32))
+        frames = [env.step(np.asarray(a, dtype=np.float32))[0]["pixels"]["top"] for a in rec["executed_actions"][k]]
+        direct = torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2).float() / 255
+        assert torch.equal(direct, rec["true_frames"][k])
+    env.close()
+    # the scores are D's logits of the executed candidates, sorted (spread over the ranking)
+    assert rec["scores"] == sorted(rec["scores"])
+
+
+def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
+    out = tmp_path / "oracle.json"
+    run("lerobot_advcurio.scripts.evaluate", "--mode=oracle", f"--policy_path={checkpoint}", "--replans=2",
+        "--candidates=3", "--cem_samples=6", "--cem_iterations=1", f"--output={out}", "--progress=false")
+    result = json.loads(out.read_text())
+    for key in ("rho", "plan_l2", "random_candidate_l2", "plan_minus_random_l2", "tie_rate"):
+        assert {"mean", "se", "ci95", "n"} <= set(result[key]), key
+    assert all(np.isfinite(r["true_l2"]).all() for r in result["records"])
+    bad = run("lerobot_advcurio.scripts.evaluate", "--mode=oracles", f"--policy_path={checkpoint}", check=False)
+    assert bad.returncode == 2 and "valid modes are prediction, oracle" in bad.stderr
+
+
+def test_pinned_stats_can_be_refreshed_as_the_readme_shows(checkpoint, tmp_path):
+    """README: rebuild the processors and the policy's stats from another dataset and save them."""
+    import shutil
+
+    import torch
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
+    from lerobot_advcurio.policy.processor_advcurio import make_advcurio_pre_post_processors
+
+    spec = CollectionSpec("B", "random", 21, (48, 64), False, 30, True, "local/fresh")
+    env = BinArmEnv("B")
+    collect(env, RandomPolicy(21), spec, tmp_path / "fresh", 2, progress=False)
+    env.close()
+    ckpt = tmp_path / "ckpt"
+    shutil.copytree(checkpoint, ckpt)
+    policy = AdvCurioPolicy.from_pretrained(ckpt)
+    stats = LeRobotDataset("local/fresh", root=tmp_path / "fresh", video_backend="pyav").meta.stats
+    policy.pin_stats(stats)
+    policy.save_pretrained(ckpt)
+    for p in make_advcurio_pre_post_processors(policy.config, stats):
+        p.save_pretrained(ckpt)
+    pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
+    pinned = next(st for st in pre.steps if type(st).__name__ == "PinnedNormalizerStep")
+    want = torch.as_tensor(stats["observation.state"]["mean"]).float()
+    assert torch.allclose(pinned._tensor_stats["observation.state"]["mean"].float(), want)
+    assert torch.allclose(AdvCurioPolicy.from_pretrained(ckpt).stats_state_mean, want)
+
+
+ONLINE = ["--domain=B", "--policy=curious", "--episodes=4", "--episode_length=14", "--repo_id=local/online",
+          "--seed=3", "--video=false", "--progress=false", "--online_update_every=2", "--online_update_steps=2",
+          "--online_batch_size=2", "--cem_samples=8", "--cem_iterations=1"]
+
+
+def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_result(checkpoint, tmp_path):
+    import os
+    import signal
+    import time
+
+    from safetensors.torch import load_file
+
+    args = [*ONLINE, f"--policy_path={checkpoint}"]
+    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'whole'}")
+    refits = tmp_path / "whole.refits"
+    assert sorted(p.name for p in refits.iterdir()) == ["refit_000002", "refit_000004"]
+    pretrained = load_file(checkpoint / "model.safetensors")
+    refit = load_file(refits / "refit_000004" / "model.safetensors")
+    for prefix in ("predictor.", "discriminator."):  # both M and D were trained
+        assert any(not torch_equal(refit[k], pretrained[k]) for k in refit if k.startswith(prefix)), prefix
+    recorded = json.loads((tmp_path / "whole" / "meta" / "advcurio_collection.json").read_text())["spec"]
+    assert recorded["online_update_every"] == 2 and recorded["online_update_steps"] == 2
+    # a refit checkpoint is a policy LeRobot can load (the pinned processors included)
+    from lerobot_advcurio.evaluation.prediction import load_policy
+
+    load_policy(refits / "refit_000002")
+
+    # killed after the first refit, then resumed: the same episodes and the same refits
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "lerobot_advcurio.scripts.collect", *args, f"--root={cut}"],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = tmp_path / "cut.refits" / "refit_000002" / "model.safetensors"
+    deadline = time.time() + 300
+    while not first.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert first.exists() and not (cut / "meta" / "info.json").exists(), "the kill came too late to test resume"
+    run("lerobot_advcurio.scripts.collect", *args, f"--root={cut}", "--resume=true")
+    _, whole_actions = actions_of(tmp_path / "whole", "local/online")
+    _, cut_actions = actions_of(cut, "local/online")
+    assert np.array_equal(whole_actions, cut_actions)
+    for name in ("refit_000002", "refit_000004"):
+        a = load_file(refits / name / "model.safetensors")
+        b = load_file(tmp_path / "cut.refits" / name / "model.safetensors")
+        assert all(torch_equal(a[k], b[k]) for k in a), name
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return bool(torch.equal(a, b))
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--policy=random", "--online_update_every=2"], "needs --policy=curious"),
+    (["--policy=curious", "--online_update_every=0"], "--online_update_every must be >= 1"),
+])
+def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
+    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--episodes=1", *flags, f"--root={tmp_path / 'x'}",
+              check=False)
+    assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()

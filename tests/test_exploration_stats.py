@@ -321,3 +321,15 @@ def test_goal_distance_needs_a_goal_and_scores_the_pixel_distance_to_it():
     policy.set_goal(None)
     with pytest.raises(RuntimeError, match=r"set_goal\(goal_image\) first"):
         policy.score(context, actions, states)
+
+
+def test_wall_stats_count_clipped_motion_and_frames_near_the_side_walls():
+    from lerobot_advcurio.evaluation.exploration import wall_stats
+
+    state = np.array([[0.0, 0.0, 0.1], [0.12, 0.0, 0.1], [0.0, -0.115, 0.1], [0.05, 0.05, 0.1]])
+    action = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, -0.5, 0.5], [0, 0, 0]])
+    applied = np.array([[1.0, 0, 0], [0.25, 0, 0], [0, -0.5, 0.5], [0, 0, 0]])
+    stats = wall_stats(state, action, applied)
+    assert stats["lost_motion"] == pytest.approx(0.75 / 3.0)
+    assert stats["near_wall"] == pytest.approx(0.5)  # x = 0.12 and y = -0.115 are within 2 cm
+    assert wall_stats(state, np.zeros((4, 3)), np.zeros((4, 3)))["lost_motion"] == 0.0

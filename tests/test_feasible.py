@@ -130,3 +130,19 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
     free = policy.last_plan_info["first_candidates"][0]
     free_targets = raw[0, :3] + (free[..., :3] * feasible.XYZ_PER_UNIT).cumsum(1)
     assert ((free_targets < torch.tensor(WORKSPACE_LOW) - eps) | (free_targets > torch.tensor(WORKSPACE_HIGH) + eps)).any()
+
+
+def test_d_auc_is_one_on_separable_scores_and_half_on_identical():
+    from lerobot_advcurio.evaluation.prediction import roc_auc
+
+    assert roc_auc(torch.tensor([3.0, 2.5, 4.0]), torch.tensor([-1.0, 0.0, 2.4, 1.0])) == 1.0
+    assert roc_auc(torch.zeros(4), torch.zeros(4)) == 0.5
+
+
+def test_spearman():
+    from lerobot_advcurio.evaluation.oracle import spearman
+
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert spearman([1, 2, 2, 3], [1, 2, 3, 4]) == pytest.approx(0.9486833)  # average ranks for the ties
+    assert np.isnan(spearman([1, 1, 1], [1, 2, 3]))

@@ -21,7 +21,7 @@ import json
 import os
 import shutil
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +63,8 @@ class CollectionSpec:
     episode_length: int
     autograsp: bool
     repo_id: str
+    online_update_every: int = 0  # online refit of the collecting policy every so many episodes (0: none)
+    online_update_steps: int = 0
 
     def validate(self) -> None:
         try:
@@ -176,8 +178,11 @@ def _read_manifest(staging: Path) -> dict | None:
 
 
 def _spec_diff(recorded: dict, spec: CollectionSpec) -> dict:
-    """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one."""
-    return {k: (recorded.get(k), v) for k, v in _jsonable(spec).items() if recorded.get(k) != v}
+    """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one
+    (a field a record predates counts as its default)."""
+    defaults = {f.name: f.default for f in fields(CollectionSpec) if f.default is not MISSING}
+    return {k: (recorded.get(k, defaults.get(k)), v) for k, v in _jsonable(spec).items()
+            if recorded.get(k, defaults.get(k)) != v}
 
 
 def _check_existing(root: Path, spec: CollectionSpec) -> int:
@@ -258,7 +263,7 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
             shutil.rmtree(staging)
         elif manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
             shutil.rmtree(staging)
-        elif manifest["spec"] != _jsonable(spec):
+        elif _spec_diff(manifest["spec"], spec):
             diff = _spec_diff(manifest["spec"], spec)
             raise CollectionError(
                 f"cannot resume: the staged collection at {staging} was made with other settings "
@@ -275,12 +280,23 @@ def collect(
     episodes: int,
     resume: bool = False,
     progress: bool = True,
+    refit=None,
 ) -> dict:
-    """Collect ``episodes`` episodes into the LeRobotDataset at ``root``; returns a summary dict."""
+    """Collect ``episodes`` episodes into the LeRobotDataset at ``root``; returns a summary dict.
+
+    ``refit`` (e.g. ``policy.online.OnlineRefit``) updates the policy during collection: its
+    ``prepare(i, staging)`` runs before episode ``i`` and once after the last, and brings the
+    policy to the state it had when episode ``i`` was (or would have been) collected.
+    """
     root = Path(root).resolve()
     done = prepare(root, spec, episodes, resume)
     if done >= episodes:
         return {"root": str(root), "episodes": done, "new_episodes": 0, "up_to_date": True}
+    if refit is not None and done > 0:
+        raise CollectionError(
+            f"online refit trains on the episodes from the first one, but {root} already holds {done}; "
+            "collect into a new --root"
+        )
 
     staging, building, _ = _siblings(root)
     staging.mkdir(parents=True, exist_ok=True)
@@ -299,14 +315,22 @@ def collect(
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
     bar = tqdm(total=episodes - done, initial=episodes - done - len(todo), desc=f"collect {spec.domain}",
                unit="ep", disable=not progress)
+    if refit is not None:
+        refit.bind(root)
     for i in todo:
+        if refit is not None:
+            refit.prepare(i, staging)
         arrays = rollout_episode(env, policy, seed=spec.seed + i, steps=spec.episode_length)
         _write_atomic(staging / f"ep_{i:06d}.npz", arrays)
         bar.update(1)
     bar.close()
+    if refit is not None:
+        refit.prepare(episodes, staging)  # the refit after the last episodes, if one is due
 
     stats = _build(root, staging, building, spec, done, episodes, progress)
     shutil.rmtree(staging)
+    if refit is not None:
+        stats.update(refit.summary())
     return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False,
             **stats}
 

@@ -5,7 +5,9 @@ Read straight from a LeRobotDataset's tabular columns (no video decoding):
 - coverage: visits of the end effector (``observation.state[:, :2]`` = measured x, y) in a
   ``cells x cells`` grid over the arm's workspace, as the paper's coverage heat maps (its Fig. 6);
 - interaction: the fraction of frames with a grasp and the non-zero gripper contact forces (its
-  Fig. 7: curious data touch and hold objects more often).
+  Fig. 7: curious data touch and hold objects more often);
+- walls: the share of commanded motion the workspace clipped away (``action`` vs
+  ``applied_action``) and the share of frames near the workspace's side walls.
 """
 
 from __future__ import annotations
@@ -27,12 +29,32 @@ def dataset_columns(repo_id: str, root: str | Path) -> dict[str, np.ndarray]:
     from ..data.lerobot_io import video_backend
 
     table = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).hf_dataset.with_format("numpy")
-    return {
+    columns = {
         "state": np.stack(table["observation.state"]).astype(np.float64),
         "gripper_force": np.asarray(table["gripper_force"], dtype=np.float64).reshape(-1),
         "grasped": np.asarray(table["grasped"], dtype=bool).reshape(-1),
         "episode_index": np.asarray(table["episode_index"]).reshape(-1),
+        "action": np.stack(table["action"]).astype(np.float64),
     }
+    if "applied_action" in table.column_names:  # datasets from before it was recorded lack it
+        columns["applied_action"] = np.stack(table["applied_action"]).astype(np.float64)
+    return columns
+
+
+def wall_stats(state: np.ndarray, action: np.ndarray, applied: np.ndarray, margin: float = 0.02) -> dict:
+    """How much a dataset pushed into the walls.
+
+    ``lost_motion``: the share of the commanded x, y, z motion (L1, in action units) that the
+    workspace clipped away; ``near_wall``: the share of frames whose measured x or y lies within
+    ``margin`` metres of a side wall.
+    """
+    commanded = np.abs(action[:, :3]).sum()
+    lost = np.abs(action[:, :3] - applied[:, :3]).sum()
+    xy = state[:, :2]
+    low, high = np.asarray(WORKSPACE_LOW[:2]), np.asarray(WORKSPACE_HIGH[:2])
+    near = ((xy - low < margin) | (high - xy < margin)).any(axis=1)
+    return {"lost_motion": float(lost / commanded) if commanded > 0 else 0.0, "near_wall": float(near.mean()),
+            "frames": int(len(state))}
 
 
 def visit_counts(xy: np.ndarray, cells: int = CELLS) -> np.ndarray:

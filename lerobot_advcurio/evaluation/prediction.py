@@ -1,7 +1,8 @@
 """Held-out prediction metrics of an advcurio policy's video predictor.
 
 Per horizon step: L2 (mean squared error over pixels, frames in [0, 1]), PSNR and SSIM
-(torchmetrics), for the predictor's open-loop rollout and for the copy-last-frame baseline. The
+(torchmetrics), for the predictor's open-loop rollout and for the copy-last-frame baseline; and
+D's ROC-AUC telling the true futures from M's predictions of the same windows. The
 summary ``psnr`` is that of the per-step mean squared error (see :func:`psnr_from_mse`); the
 per-step lists keep torchmetrics' per-frame means.
 Only windows whose context and whole future lie inside one episode are scored.
@@ -29,6 +30,15 @@ def psnr_from_mse(per_step_mse: list[float]) -> float:
     reproduces a static frame exactly, and one infinite per-frame PSNR would make the mean infinite.
     """
     return sum(10.0 * math.log10(1.0 / max(m, 1e-10)) for m in per_step_mse) / len(per_step_mse)
+
+
+def roc_auc(real_logits: torch.Tensor, fake_logits: torch.Tensor) -> float:
+    """ROC-AUC of D telling real clips (positives) from predicted ones: 1 separates, 0.5 is chance."""
+    from torchmetrics.functional.classification import binary_auroc
+
+    scores = torch.cat([real_logits, fake_logits]).float()
+    labels = torch.cat([torch.ones(len(real_logits)), torch.zeros(len(fake_logits))]).long()
+    return float(binary_auroc(scores, labels))
 
 
 def _metrics(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -106,6 +116,7 @@ def evaluate_prediction(
     keys = [cfg.image_key, "observation.state", "action"]
     sums = {f"{name}_{k}": torch.zeros(h) for name in ("model", "copy") for k in ("l2", "psnr", "ssim")}
     window_l2: list[float] = []
+    real_logits, fake_logits = [], []
     policy.eval()
     for start in tqdm(range(0, len(windows), batch_size), desc="evaluate", unit="batch", disable=not progress):
         items = [ds[i] for i in windows[start : start + batch_size]]
@@ -114,6 +125,9 @@ def evaluate_prediction(
         pred = policy.predictor(x["context"], x["actions"], x["states"])
         copy_last = x["context"][:, -1:].expand_as(x["future"])
         window_l2 += (pred.float() - x["future"].float()).square().mean(dim=(1, 2, 3, 4)).tolist()
+        d = policy.discriminator
+        real_logits.append(d(torch.cat([x["context"], x["future"]], dim=1), x["actions"]).float().cpu())
+        fake_logits.append(d(torch.cat([x["context"], pred], dim=1), x["actions"]).float().cpu())
         for name, out in (("model", pred), ("copy", copy_last)):
             for k, v in _metrics(out.float(), x["future"].float()).items():
                 sums[f"{name}_{k}"] += v
@@ -132,4 +146,8 @@ def evaluate_prediction(
         "copy_last_frame_psnr": psnr_from_mse(per_step["copy_l2"]),
         "copy_last_frame_ssim": sum(per_step["copy_ssim"]) / h,
         "window_l2": window_l2,  # per window, mean over the horizon (for standard errors)
+        # can D still tell the true futures from M's predictions here? (0.5: it cannot)
+        "d_auc": roc_auc(torch.cat(real_logits), torch.cat(fake_logits)),
+        "d_real_logit": float(torch.cat(real_logits).mean()),
+        "d_fake_logit": float(torch.cat(fake_logits).mean()),
     }

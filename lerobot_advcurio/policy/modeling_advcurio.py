@@ -417,6 +417,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
         context = torch.stack(list(self._frames), dim=1)  # (B, C, 3, H, W)
         states = torch.stack(list(self._states), dim=1)  # (B, C, S)
         past = torch.stack(list(self._past_actions), dim=1)[:, : c.context_frames - 1]  # (B, C-1, A)
+        return self.plan(context, states, past)
+
+    @torch.no_grad()
+    def plan(self, context: Tensor, states: Tensor, past: Tensor) -> Tensor:
+        """CEM plan (B, H, A), normalised, from context frames (B, C, 3, H, W), states (B, C, S)
+        and the C - 1 actions between the frames (B, C - 1, A); diagnostics in ``last_plan_info``."""
+        c = self.config
         b = context.shape[0]
         cem = c.cem_config(context.device)
 

@@ -41,6 +41,11 @@ class CollectConfig:
         push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
         resume: continue an interrupted collection, or extend a finished dataset to ``episodes``.
         progress: show tqdm progress bars.
+        online_update_every: curious only: refit M and D on the episodes collected so far every
+            this many episodes (the paper's loop; None: collect with the pretrained model). Each
+            refit's checkpoint goes to ``<root>.refits/refit_<episodes>``; resumable.
+        online_update_steps: training steps per refit.
+        online_batch_size: windows per refit step.
     """
 
     domain: str = "A"
@@ -60,6 +65,9 @@ class CollectConfig:
     push_to_hub: bool = False
     resume: bool = False
     progress: bool = True
+    online_update_every: int | None = None
+    online_update_steps: int = 50
+    online_batch_size: int = 8
 
     def resolved(self) -> tuple[str, Path]:
         repo_id = self.repo_id or f"local/advcurio_{self.domain.lower()}_{self.policy}"
@@ -75,6 +83,19 @@ def policy_id(cfg: CollectConfig) -> str:
         return cfg.policy
     path = Path(cfg.policy_path).resolve() if cfg.policy_path else None
     return f"curious:{path}:samples={cfg.cem_samples}:iterations={cfg.cem_iterations}"
+
+
+def check_online(cfg: CollectConfig) -> None:
+    from ..data.collect import CollectionError
+
+    if cfg.online_update_every is None:
+        return
+    if cfg.policy != "curious":
+        raise CollectionError(f"--online_update_every refits the curious policy; it needs --policy=curious, "
+                              f"not --policy={cfg.policy}")
+    for name in ("online_update_every", "online_update_steps", "online_batch_size"):
+        if getattr(cfg, name) < 1:
+            raise CollectionError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
 
 
 def build_policy(cfg: CollectConfig):
@@ -125,9 +146,19 @@ def run(cfg: CollectConfig) -> dict:
         episode_length=cfg.episode_length,
         autograsp=cfg.autograsp,
         repo_id=repo_id,
+        online_update_every=cfg.online_update_every or 0,
+        online_update_steps=cfg.online_update_steps if cfg.online_update_every else 0,
     )
+    check_online(cfg)
     prepare(root, spec, cfg.episodes, cfg.resume)  # fail fast, before the sim starts
     policy = build_policy(cfg)
+    refit = None
+    if cfg.online_update_every:
+        from ..policy.online import OnlineRefit
+
+        refit = OnlineRefit(policy, every=cfg.online_update_every, steps=cfg.online_update_steps,
+                            batch_size=cfg.online_batch_size, seed=cfg.seed, source=cfg.policy_path,
+                            progress=cfg.progress)
 
     from ..sim.env import BinArmEnv
 
@@ -138,7 +169,8 @@ def run(cfg: CollectConfig) -> dict:
         episode_length=cfg.episode_length,
     )
     try:
-        summary = collect(env, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress)
+        summary = collect(env, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress,
+                          refit=refit)
     finally:
         env.close()
     summary["repo_id"] = repo_id
@@ -171,6 +203,9 @@ def main(argv: list[str] | None = None) -> None:
             f"grasping in {100 * summary['grasp_fraction']:.1f}% of frames, "
             f"mean gripper force {summary['mean_gripper_force']:.2f} N"
         )
+        if "refits" in summary:
+            print(f"online refit: {summary['refits']} refits, {summary['refit_steps']} training steps in "
+                  f"{summary['refit_seconds']:.0f} s; checkpoints in {summary['refits_folder']}")
     print(json.dumps(summary))
 
 

@@ -7,7 +7,12 @@ Example::
         --output=outputs/eval/a_heldout.json
 
 Prints per-horizon-step L2 (MSE), PSNR and SSIM of the predictor's open-loop rollout next to the
-copy-last-frame baseline, and writes them as JSON.
+copy-last-frame baseline and D's ROC-AUC real vs predicted, and writes them as JSON.
+
+``--mode=oracle`` measures instead, in the sim, whether D's realism tracks M's true error on the
+candidates the curiosity planner ranks (Spearman rho per replan, see ``evaluation/oracle.py``)::
+
+    advcurio-evaluate --mode=oracle --policy_path=.../pretrained_model --replans=32 --output=oracle.json
 """
 
 from __future__ import annotations
@@ -17,6 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._cli import fail, parse
+
+MODES = ("prediction", "oracle")
+ORACLE_SEED = 800_000  # evaluation.oracle.ORACLE_SEED (not imported: it would load torch for --help)
 
 
 @dataclass
@@ -34,8 +42,15 @@ class EvaluateConfig:
     batch_size: windows per forward pass.
     stride: score every ``stride``-th window (1 = all).
     device: torch device.
+    mode: ``prediction`` (held-out dataset metrics) or ``oracle`` (D's realism vs M's true error in
+        the sim; needs no dataset).
+    domain / replans / candidates / seed / episode_length: the oracle check's sim domain, number of
+        replans, candidates executed per replan (spread over D's ranking), first episode seed and
+        the episode length its random prefixes are drawn within.
+    cem_samples / cem_iterations: override the checkpoint's CEM budget (oracle mode).
     """
 
+    mode: str = "prediction"
     policy_path: str = ""
     dataset: EvalDatasetConfig = field(default_factory=EvalDatasetConfig)
     output: str | None = None
@@ -43,15 +58,45 @@ class EvaluateConfig:
     stride: int = 1
     device: str = "cpu"
     progress: bool = True
+    domain: str = "B"
+    replans: int = 32
+    candidates: int = 16
+    seed: int = ORACLE_SEED
+    episode_length: int = 30
+    cem_samples: int | None = None
+    cem_iterations: int | None = None
+
+
+def run_oracle(cfg: EvaluateConfig, path: Path) -> dict:
+    from ..evaluation.oracle import oracle_check
+    from ..evaluation.prediction import load_policy
+    from ..sim.domains import get_domain
+
+    get_domain(cfg.domain)  # a one-line error for an unknown domain, before the model loads
+    policy, pre, post = load_policy(path, device=cfg.device)
+    if cfg.cem_samples is not None:
+        policy.config.cem_samples = cfg.cem_samples
+        policy.config.cem_elites = min(policy.config.cem_elites, cfg.cem_samples)
+    if cfg.cem_iterations is not None:
+        policy.config.cem_iterations = cfg.cem_iterations
+    policy.config.cem_config()
+    result = oracle_check(policy, pre, post, domain=cfg.domain, replans=cfg.replans, candidates=cfg.candidates,
+                          seed=cfg.seed, episode_length=cfg.episode_length, progress=cfg.progress)
+    result["policy_path"] = str(path)
+    return result
 
 
 def run(cfg: EvaluateConfig) -> dict:
     from ..data.collect import is_dataset
     from ..evaluation.prediction import evaluate_prediction, load_policy
 
+    if cfg.mode not in MODES:
+        raise ValueError(f"unknown --mode {cfg.mode!r}: valid modes are {', '.join(MODES)}")
     path = Path(cfg.policy_path)
     if not (path / "config.json").is_file():
         raise ValueError(f"--policy_path {path or '(empty)'} is not a saved policy (no config.json)")
+    if cfg.mode == "oracle":
+        return run_oracle(cfg, path)
     root = Path(cfg.dataset.root) if cfg.dataset.root else Path("outputs/datasets") / cfg.dataset.repo_id
     if not is_dataset(root):
         raise ValueError(f"--dataset.root {root} is not a LeRobot dataset (no meta/info.json)")
@@ -69,13 +114,24 @@ def main(argv: list[str] | None = None) -> None:
         metrics = run(cfg)
     except ValueError as e:
         fail("advcurio-evaluate", str(e))
+    if cfg.mode == "oracle":
+        rho, gap = metrics["rho"], metrics["plan_minus_random_l2"]
+        print(f"{metrics['replans']} replans x {metrics['candidates']} executed candidates: Spearman rho(D unrealism, "
+              f"M true L2) {rho['mean']:.3f} (95% CI {rho['ci95'][0]:.3f} .. {rho['ci95'][1]:.3f}); chosen plan L2 "
+              f"{metrics['plan_l2']['mean']:.5f} vs a random candidate's {metrics['random_candidate_l2']['mean']:.5f} "
+              f"(difference {gap['mean']:+.5f} +- {gap['se']:.5f} SE); tie rate {metrics['tie_rate']['mean']:.3f}")
+        if cfg.output:
+            Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
+            Path(cfg.output).write_text(json.dumps(metrics, indent=2))
+        print(json.dumps({k: v for k, v in metrics.items() if k != "records"}))
+        return
     ratio = metrics["l2"] / metrics["copy_last_frame_l2"]
     print(
         f"{metrics['windows']} windows, H={metrics['horizon']}: L2 {metrics['l2']:.5f} "
         f"(copy-last-frame {metrics['copy_last_frame_l2']:.5f}, ratio {ratio:.3f}); at step H: "
         f"{metrics['l2_at_h']:.5f} vs {metrics['copy_last_frame_l2_at_h']:.5f} "
         f"(ratio {metrics['l2_at_h'] / metrics['copy_last_frame_l2_at_h']:.3f}); PSNR {metrics['psnr']:.2f} dB, "
-        f"SSIM {metrics['ssim']:.3f}"
+        f"SSIM {metrics['ssim']:.3f}; D AUC real vs predicted {metrics['d_auc']:.3f}"
     )
     if cfg.output:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
