@@ -152,3 +152,12 @@ def test_psnr_stays_finite_when_a_baseline_is_exact_on_some_frames():
 
     assert psnr_from_mse([1e-2, 1e-2]) == pytest.approx(20.0)
     assert math.isfinite(psnr_from_mse([0.0, 1e-3]))
+
+
+def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
+    from lerobot_advcurio.evaluation.curiosity_checks import README_END, README_START, readme_block
+    from lerobot_advcurio.results_io import read_block
+
+    root = Path(__file__).resolve().parents[1]
+    metrics = json.loads((root / "docs" / "results" / "curiosity_small" / "metrics.json").read_text())
+    assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()

@@ -516,3 +516,13 @@ def test_realism_scores():
     logits = torch.tensor([-2.0, 0.0, 3.0])
     torch.testing.assert_close(realism(logits, "log"), torch.sigmoid(logits))
     torch.testing.assert_close(realism(logits, "lsgan"), logits)
+
+
+def test_one_sided_label_smoothing_moves_only_the_real_target():
+    logits = torch.tensor([2.0, -1.0])
+    smooth = discriminator_loss(logits, logits, real_target=0.9)
+    real = -(0.9 * torch.log(torch.sigmoid(logits)) + 0.1 * torch.log(1 - torch.sigmoid(logits))).mean()
+    fake = -torch.log(1 - torch.sigmoid(logits)).mean()
+    assert smooth.item() == pytest.approx((real + fake).item(), rel=1e-6)
+    assert discriminator_loss(logits, logits, kind="lsgan", real_target=0.9).item() == pytest.approx(
+        ((logits - 0.9) ** 2).mean().item() + (logits**2).mean().item())

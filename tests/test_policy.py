@@ -440,3 +440,18 @@ def test_random_objective_is_reproducible_with_scoring_threads(data_a):
         with torch.inference_mode():
             plans.add(policy.predict_action_chunk(obs).numpy().tobytes())
     assert len(plans) == 1
+
+
+def test_instance_noise_reaches_d_in_training_only(data_a):
+    ds, policy, pre, _ = setup(data_a, tiny_config(d_instance_noise=0.1, scheduled_sampling_k=0.0))
+    batch = batch_of([ds[i] for i in (3, 40)], pre)
+    state = copy.deepcopy(policy.state_dict())
+
+    def d_loss(noise: float, train: bool) -> float:
+        policy.load_state_dict(state)
+        policy.config.d_instance_noise = noise
+        policy.train(train)
+        return float(policy.compute_losses(batch, generator=torch.Generator().manual_seed(0))["d_loss"])
+
+    assert d_loss(0.1, True) != d_loss(0.0, True)
+    assert d_loss(0.1, False) == d_loss(0.0, False)

@@ -335,23 +335,26 @@ def discriminator_loss(
     kind: str = "log",
     real_weight: Tensor | None = None,
     fake_weight: Tensor | None = None,
+    real_target: float = 1.0,
 ) -> Tensor:
     """Loss that D minimises.
 
     ``log``: BCE-with-logits(real, 1) + BCE-with-logits(fake, 0), i.e. -[log D(real) +
     log(1 - D(fake))]. ``lsgan``: mean((real - 1)^2) + mean(fake^2). Optional per-sample weights
-    (B,) mask out padded samples (weighted means).
+    (B,) mask out padded samples (weighted means). ``real_target`` < 1 is one-sided label
+    smoothing (the real clips' target; Salimans et al. 2016), which keeps D from growing
+    arbitrarily confident.
     """
     _check_kind(kind)
     if kind == "log":
         real = F.binary_cross_entropy_with_logits(
-            real_logits, torch.ones_like(real_logits), reduction="none"
+            real_logits, torch.full_like(real_logits, real_target), reduction="none"
         )
         fake = F.binary_cross_entropy_with_logits(
             fake_logits, torch.zeros_like(fake_logits), reduction="none"
         )
     else:
-        real = (real_logits - 1.0).square()
+        real = (real_logits - real_target).square()
         fake = fake_logits.square()
     return _weighted_mean(real, real_weight) + _weighted_mean(fake, fake_weight)
 

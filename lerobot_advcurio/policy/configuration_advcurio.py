@@ -55,6 +55,11 @@ class AdvCurioConfig(PreTrainedConfig):
         adv_weight: weight of M's adversarial loss (SAVP: 0.1); 0 trains M with L1 only.
         discriminator_weight: weight of D's GAN loss; 0 stops training D.
         gan_loss: ``log`` (the paper's GAN objective, with logits) or ``lsgan``.
+        d_label_smoothing: one-sided label smoothing of D's loss: real clips' target is
+            1 - this (0: none).
+        d_instance_noise: std of Gaussian noise added to every frame D sees in training (real and
+            predicted, pixel units in [0, 1]; 0: none), so real and predicted clips overlap and D's
+            gradients stay informative.
         scheduled_sampling_k: inverse-sigmoid decay constant of the probability of feeding
             ground-truth frames during training (RoboNet: 900 steps); 0 disables scheduled sampling.
         predictor_lr / predictor_betas: Adam settings of M's parameter group.
@@ -142,6 +147,8 @@ class AdvCurioConfig(PreTrainedConfig):
     adv_weight: float = 0.1
     discriminator_weight: float = 1.0
     gan_loss: str = "log"
+    d_label_smoothing: float = 0.0
+    d_instance_noise: float = 0.0
     scheduled_sampling_k: float = 900.0
 
     # Optimisation (two parameter groups)
@@ -211,7 +218,9 @@ class AdvCurioConfig(PreTrainedConfig):
                     raise ValueError(f"{name} needs {k} values (one per motion_per_action entry), got {value}")
         if self.autograsp_z is not None and (self.motion_per_action is None or len(self.motion_per_action) < 3):
             raise ValueError("autograsp_z needs motion_per_action for x, y, z (the rule follows the target height)")
-        for name in ("l1_weight", "adv_weight", "discriminator_weight"):
+        if not 0.0 <= self.d_label_smoothing < 0.5:
+            raise ValueError(f"d_label_smoothing must be in [0, 0.5), got {self.d_label_smoothing}")
+        for name in ("l1_weight", "adv_weight", "discriminator_weight", "d_instance_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 

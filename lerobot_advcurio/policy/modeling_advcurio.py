@@ -235,6 +235,14 @@ class AdvCurioPolicy(PreTrainedPolicy):
         finally:
             self.discriminator.train(was_training)
 
+    def _d_noise(self, frames: Tensor, generator: torch.Generator | None) -> Tensor:
+        """Instance noise on D's training inputs (``d_instance_noise``; none in eval mode)."""
+        sigma = self.config.d_instance_noise
+        if sigma <= 0 or not self.training:
+            return frames
+        noise = torch.randn(frames.shape, generator=generator, device=frames.device, dtype=frames.dtype)
+        return frames + sigma * noise
+
     def compute_losses(self, batch: dict[str, Tensor], generator: torch.Generator | None = None) -> dict:
         """All loss terms as tensors (``d_loss`` and ``predictor_loss`` carry the gradients)."""
         c = self.config
@@ -266,11 +274,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
             fake_frames = torch.cat([x["context"], pred], dim=1)
             if c.discriminator_weight > 0:
                 logits = self.discriminator(
-                    torch.cat([real_frames, fake_frames.detach()]), torch.cat([x["actions"], x["actions"]])
+                    self._d_noise(torch.cat([real_frames, fake_frames.detach()]), generator),
+                    torch.cat([x["actions"], x["actions"]]),
                 )
                 real_logits, fake_logits = logits.chunk(2)
                 d_loss = discriminator_loss(
-                    real_logits, fake_logits, kind=c.gan_loss, real_weight=traj_weight, fake_weight=traj_weight
+                    real_logits, fake_logits, kind=c.gan_loss, real_weight=traj_weight, fake_weight=traj_weight,
+                    real_target=1.0 - c.d_label_smoothing,
                 )
                 with torch.no_grad():
                     d_real = float(realism(real_logits, c.gan_loss).mean())
@@ -279,7 +289,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 k = len(preds)
                 all_fake = torch.cat([torch.cat([x["context"], p], dim=1) for p in preds])
                 g_adv = generator_adversarial_loss(
-                    self._d_detached(all_fake, x["actions"].repeat(k, 1, 1)), kind=c.gan_loss,
+                    self._d_detached(self._d_noise(all_fake, generator), x["actions"].repeat(k, 1, 1)), kind=c.gan_loss,
                     weight=traj_weight.repeat(k),
                 )
         # summed over members, so each member gets the gradient it would get alone

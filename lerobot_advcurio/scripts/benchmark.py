@@ -161,7 +161,19 @@ def _policy(preset: str, device, **overrides):
         "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
     }
     cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    return AdvCurioPolicy(cfg).to(device)
+    return AdvCurioPolicy(cfg, dataset_stats=_sim_stats()).to(device)
+
+
+def _sim_stats() -> dict:
+    """Stats like a sim dataset's (the workspace as the state range, actions in [-1, 1]), so that
+    planning runs with its workspace projection and autograsp rule, as on real data."""
+    import numpy as np
+
+    from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+
+    low, high = np.array([*WORKSPACE_LOW, -1.57, 0.0]), np.array([*WORKSPACE_HIGH, 1.57, 0.09])
+    return {"observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
+            "action": {"min": -np.ones(5), "max": np.ones(5)}}
 
 
 def _synthetic_batch(policy, batch_size: int, device) -> dict:

@@ -2,7 +2,8 @@
 # The curiosity checks on the `small` setting of the transfer experiment (its domain-A data,
 # pretraining and planner budget), with the planner that plans only what the robot does.
 # Writes everything under $OUT (default outputs/curiosity_small) and the summary metrics.json
-# next to this script. Rerunning skips finished steps. ~40 min on 2 CPU cores.
+# next to this script, and the README block from it. Rerunning skips finished steps. ~90 min on
+# 2 CPU cores.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../../.."
 OUT=${OUT:-outputs/curiosity_small}
@@ -37,32 +38,69 @@ CEM="--cem_samples=64 --cem_iterations=2"
 [ -f $OUT/b_random/meta/info.json ] || $BIN/advcurio-collect --domain=B --policy=random --episodes=4 --seed=5000 \
   --repo_id=local/b_random --root=$OUT/b_random --progress=false
 
-$BIN/python - "$OUT" docs/results/curiosity_small/metrics.json <<'PY'
-import json, platform, subprocess, sys
+
+# 5. D's regularisation, chosen on domain A only: 200 more pretraining steps per variant, then D's
+#    AUC on held-out domain-A episodes and the oracle check in domain A (seeds 950000+). Rule, fixed
+#    before the runs: the variant with the highest mean oracle rho becomes the default if its rho
+#    exceeds the unregularised variant's by more than 2 SE of the paired difference; otherwise none.
+[ -f $OUT/a_val/meta/info.json ] || $BIN/advcurio-collect --domain=A --policy=random --episodes=20 --seed=950000 \
+  --repo_id=local/advcurio_a_val --root=$OUT/a_val --progress=false
+for variant in none:0:0 smooth:0.1:0 noise:0:0.05 both:0.1:0.05; do
+  IFS=: read name smooth noise <<< "$variant"
+  V=$OUT/dreg_$name; VK=$V/checkpoints/last/pretrained_model
+  [ -f $VK/model.safetensors ] || $BIN/lerobot-train --policy.path=$CK --policy.device=cpu --policy.push_to_hub=false \
+    --policy.d_label_smoothing=$smooth --policy.d_instance_noise=$noise \
+    --dataset.repo_id=local/advcurio_a_random --dataset.root=$OUT/a_random --dataset.video_backend=pyav \
+    --steps=200 --batch_size=8 --save_freq=200 --log_freq=50 --num_workers=0 --wandb.enable=false --seed=2000 \
+    --output_dir=$V
+  [ -f $V/eval_a_val.json ] || $BIN/advcurio-evaluate --policy_path=$VK --dataset.repo_id=local/advcurio_a_val \
+    --dataset.root=$OUT/a_val --output=$V/eval_a_val.json --progress=false
+  [ -f $V/oracle_a_val.json ] || $BIN/advcurio-evaluate --mode=oracle --domain=A --seed=950000 --policy_path=$VK \
+    --replans=24 --candidates=16 $CEM --output=$V/oracle_a_val.json --progress=false
+done
+
+# the choice of step 5, by its rule (written to $OUT/dreg_choice.json)
+[ -f $OUT/dreg_choice.json ] || $BIN/python - "$OUT" <<'PY'
+import json, math, sys
 from pathlib import Path
-
-from lerobot_advcurio.evaluation.exploration import dataset_columns, wall_stats
-
-out, dest = Path(sys.argv[1]), Path(sys.argv[2])
-ev = json.loads((out / "eval_b_control.json").read_text())
-oracle = json.loads((out / "oracle.json").read_text())
-walls = {}
-for arm in ("curious", "random"):
-    cols = dataset_columns(f"local/b_{arm}", out / f"b_{arm}")
-    walls[arm] = wall_stats(cols["state"], cols["action"], cols["applied_action"])
-cpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-model = next((l.split(":", 1)[1].strip() for l in cpu.splitlines() if l.startswith("Model name")), platform.processor())
-summary = {
-    "setting": "small: 200 random domain-A episodes, 1000 pretraining steps (batch 8), CEM 64 x 2",
-    "machine": {"cpu": model, "threads": __import__("os").cpu_count()},
-    "d_health_b_control": {k: ev[k] for k in ("d_auc", "d_real_logit", "d_fake_logit", "windows", "l2",
-                                              "copy_last_frame_l2")},
-    "oracle": {k: v for k, v in oracle.items() if k != "records"},
-    "oracle_per_replan": [{k: r[k] for k in ("seed", "rho", "plan_l2", "random_l2", "tie_rate", "sigmoid_tie_rate")}
-                          for r in oracle["records"]],
-    "walls": walls,
-}
-dest.write_text(json.dumps(summary, indent=2))
-print(json.dumps({k: summary[k] for k in ("d_health_b_control", "walls")}, indent=1))
-print("rho", oracle["rho"], "tie", oracle["tie_rate"]["mean"], "sigmoid tie", oracle["sigmoid_tie_rate"]["mean"])
+out = Path(sys.argv[1])
+rows = {}
+for name in ("none", "smooth", "noise", "both"):
+    o = json.loads((out / f"dreg_{name}" / "oracle_a_val.json").read_text())
+    e = json.loads((out / f"dreg_{name}" / "eval_a_val.json").read_text())
+    rows[name] = {"rho": o["rho"], "d_auc": e["d_auc"], "l2": e["l2"], "tie_rate": o["tie_rate"]["mean"],
+                  "per_replan": [r["rho"] for r in o["records"]]}
+base = rows["none"]["per_replan"]
+choice, reason = "none", "no variant beat the unregularised D by more than 2 SE"
+best = max(rows, key=lambda k: rows[k]["rho"]["mean"])
+if best != "none":
+    d = [a - b for a, b in zip(rows[best]["per_replan"], base) if math.isfinite(a) and math.isfinite(b)]
+    mean = sum(d) / len(d); se = (sum((x - mean) ** 2 for x in d) / (len(d) - 1) / len(d)) ** 0.5
+    rows[best]["paired_gain_vs_none"] = {"mean": mean, "se": se}
+    if mean > 2 * se:
+        choice, reason = best, f"rho gain {mean:.3f} > 2 SE ({se:.3f}) over the unregularised D"
+(out / "dreg_choice.json").write_text(json.dumps({"choice": choice, "reason": reason, "variants": rows}, indent=2))
+print("D regularisation:", choice, "-", reason)
 PY
+SEL=$($BIN/python -c "import json,sys; print(json.load(open('$OUT/dreg_choice.json'))['choice'])")
+CKSEL=$OUT/dreg_$SEL/checkpoints/last/pretrained_model
+
+# 6. online refit: curious collection in domain B refitting M and D every 2 episodes (50 steps of
+#    batch 8), from the chosen model; then the oracle check, on the same held-out contexts, for the
+#    model before and after the refits (a paired comparison)
+[ -f $OUT/oracle_b_start.json ] || $BIN/advcurio-evaluate --mode=oracle --policy_path=$CKSEL --replans=32 \
+  --candidates=16 $CEM --output=$OUT/oracle_b_start.json --progress=false
+[ -f $OUT/b_curious_online/meta/info.json ] || $BIN/advcurio-collect --domain=B --policy=curious \
+  --policy_path=$CKSEL --episodes=8 --seed=6000 $CEM --online_update_every=2 --online_update_steps=50 \
+  --repo_id=local/b_curious_online --root=$OUT/b_curious_online --progress=false
+[ -f $OUT/oracle_b_refit.json ] || $BIN/advcurio-evaluate --mode=oracle \
+  --policy_path=$OUT/b_curious_online.refits/refit_000008 --replans=32 --candidates=16 $CEM \
+  --output=$OUT/oracle_b_refit.json --progress=false
+[ -f $OUT/eval_b_control_refit.json ] || $BIN/advcurio-evaluate \
+  --policy_path=$OUT/b_curious_online.refits/refit_000008 --dataset.repo_id=local/advcurio_b_control \
+  --dataset.root=$OUT/b_control --output=$OUT/eval_b_control_refit.json --progress=false
+
+M=docs/results/curiosity_small/metrics.json
+$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks summarise $OUT $M
+$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks readme README.md $M
+echo "wrote $M and the README block"
