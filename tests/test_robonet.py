@@ -88,9 +88,10 @@ def write_robonet(path: Path, *, T: int, encoding: str, image_format: str, adim:
         env.attrs["cam_encoding"] = encoding
         for i, palette in enumerate(cams):
             rgb = np.stack([frame_rgb(t, palette) for t in range(T)])
-            # `image_format` is the channel order of what the decoder returns (PyAV for mp4, cv2.imdecode
-            # for jpg), so the encoder gets the frames in that order. A BGR jpg is thus a normal JPEG
-            # (cv2 is BGR-native), an RGB jpg or a BGR mp4 has its red and blue swapped on disk.
+            # RoboNet's loader (hdf5_loader.load_camera_imgs) decodes either encoding to an RGB array
+            # (imageio for mp4, cv2.imdecode(...)[:, :, ::-1] for jpg) and then reverses the channels
+            # once more when image_format is 'BGR'. So a file that should load as `rgb` holds frames
+            # whose standard RGB decode is `rgb` ('RGB') or `rgb` reversed ('BGR'), for mp4 and jpg alike.
             stored = rgb if image_format == "RGB" else rgb[..., ::-1]
             cam = env.create_group(f"cam{i}_video")
             if encoding == "mp4":
@@ -100,7 +101,8 @@ def write_robonet(path: Path, *, T: int, encoding: str, image_format: str, adim:
                 data.attrs["image_format"] = image_format
             else:
                 for t in range(T):
-                    jpg = cv2.imencode(".jpg", stored[t], [cv2.IMWRITE_JPEG_QUALITY, 98])[1]
+                    # cv2 encodes BGR arrays: the reversal makes the file's standard RGB decode `stored`
+                    jpg = cv2.imencode(".jpg", stored[t][..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 98])[1]
                     data = cam.create_dataset(f"frame{t}", data=jpg)
                     data.attrs["shape"] = rgb.shape[1:]
                     data.attrs["image_format"] = image_format

@@ -19,11 +19,10 @@ after the last action). LeRobot pairs each frame with an action, so frame t is (
 action_t) for t < T-1 and the last observation is dropped, as ``collect`` does for the sim. When the
 counts disagree, the shortest of images, states and actions + 1 sets T (RoboNet's rule).
 
-Colour: RoboNet records in ``image_format`` the channel order of what the standard decoder returns:
-PyAV/imageio for mp4 (RGB arrays), ``cv2.imdecode`` for jpg (BGR arrays). Frames are decoded that way
-and reversed when ``image_format`` is ``BGR``, which is exactly RoboNet's loader. Without the
-attribute the decoder's own order is taken as meant (mp4: RGB, jpg: BGR), i.e. a normal file shows
-its true colours.
+Colour: exactly RoboNet's loader (``hdf5_loader.load_camera_imgs``): a frame is decoded to an RGB
+array (PyAV for mp4, as imageio does; ``cv2.imdecode(...)[:, :, ::-1]`` for jpg), and the channels
+are then reversed once more when ``image_format`` is ``BGR``, for either encoding. Without the
+attribute the standard decode is taken as meant (``RGB``), i.e. a normal file shows its true colours.
 
 ``robot_type`` is the robot of the ``metadata`` attrs when every converted file has the same one,
 ``"mixed"`` otherwise (the per-episode robot is in the task string and in ``robonet_sources.json``).
@@ -188,10 +187,10 @@ def _encoding(env, cam) -> str:
     return encoding
 
 
-def _image_format(dataset, encoding: str) -> str:
+def _image_format(dataset) -> str:
     fmt = _attr(dataset, "image_format")
-    if fmt is None:  # the decoder's own order is what the file means
-        return "RGB" if encoding == "mp4" else "BGR"
+    if fmt is None:  # the standard (RGB) decode is what the file means
+        return "RGB"
     fmt = _text(fmt).upper()
     if fmt not in ("RGB", "BGR"):
         raise RoboNetFileError(f"unsupported image_format {fmt!r} (expected 'RGB' or 'BGR')")
@@ -227,7 +226,7 @@ def _decode_jpg(cam, t: int) -> np.ndarray:
     img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
     if img is None:
         raise RoboNetFileError(f"jpg frame {cam.name}/{key} cannot be decoded")
-    return img
+    return img[:, :, ::-1]  # cv2 decodes to BGR; RoboNet's loader reverses it to RGB first
 
 
 def _resize(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -248,7 +247,7 @@ def _read_images(env, spec: ConvertSpec, n_states: int) -> tuple[np.ndarray, dic
         if "frames" not in cam:
             raise RoboNetFileError(f"missing dataset {cam.name}/frames (cam_encoding is mp4)")
         frames_ds = cam["frames"]
-        fmt = _image_format(frames_ds, encoding)
+        fmt = _image_format(frames_ds)
         declared = _attr(frames_ds, "T")
         want = n_states if declared is None else min(n_states, int(declared))
         raw = _decode_mp4(np.asarray(frames_ds[()], dtype=np.uint8).tobytes(), want)
@@ -258,7 +257,7 @@ def _read_images(env, spec: ConvertSpec, n_states: int) -> tuple[np.ndarray, dic
         count = sum(1 for k in cam.keys() if re.fullmatch(r"frame\d+", k))
         if count == 0:
             raise RoboNetFileError(f"no jpg frames in {cam.name} (cam_encoding is jpg)")
-        fmt = _image_format(cam["frame0"] if "frame0" in cam else cam, encoding)
+        fmt = _image_format(cam["frame0"] if "frame0" in cam else cam)
         raw = [_decode_jpg(cam, t) for t in range(min(n_states, count))]
     if not raw:
         raise RoboNetFileError(f"no frames to convert in {cam.name} ({n_states} states)")
