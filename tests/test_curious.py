@@ -54,6 +54,12 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
     assert ds.meta.robot_type == "advcurio_baxter_sim"
     assert {"observation.images.top", "observation.state", "action", "gripper_force", "grasped"} <= set(ds.meta.features)
     assert np.all(np.abs(first) <= 1.0 + 1e-6)
+    # nothing a hub push uploads (the dataset folder) holds a local path, the checkpoint's included
+    local = str(tmp_path.parent).encode()
+    for f in (tmp_path / "one").rglob("*"):
+        assert not f.is_file() or local not in f.read_bytes(), f
+    spec = json.loads((tmp_path / "one" / "meta" / "advcurio_collection.json").read_text())["spec"]
+    assert spec["policy"].startswith("curious:sha256:")
     run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'two'}")
     _, second = actions_of(tmp_path / "two")
     assert np.array_equal(first, second)  # same seed + checkpoint -> same actions
@@ -271,3 +277,17 @@ def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
               check=False)
     assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_online_refit_mixes_in_the_pretraining_data(checkpoint, tmp_path):
+    """--online_pretrain_share draws that share of each refit batch from the checkpoint's training data."""
+    args = [a for a in ONLINE if not a.startswith("--episodes")] + ["--episodes=2", "--online_pretrain_share=0.5",
+                                                                      f"--policy_path={checkpoint}"]
+    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'mixed'}")
+    refit = json.loads((tmp_path / "mixed.refits" / "refit_000002" / "refit.json").read_text())
+    assert refit["pretrain_windows_per_batch"] == 1 and refit["batch_size"] == 2
+    spec = json.loads((tmp_path / "mixed" / "meta" / "advcurio_collection.json").read_text())["spec"]
+    assert spec["online_pretrain_share"] == 0.5
+    bad = run("lerobot_advcurio.scripts.collect", *args[:-2], "--online_pretrain_share=1.5",
+              f"--policy_path={checkpoint}", f"--root={tmp_path / 'bad'}", check=False)
+    assert bad.returncode == 2 and "--online_pretrain_share must be in [0, 1)" in bad.stderr

@@ -451,7 +451,7 @@ def test_instance_noise_reaches_d_in_training_only(data_a):
         policy.load_state_dict(state)
         policy.config.d_instance_noise = noise
         policy.train(train)
-        return float(policy.compute_losses(batch, generator=torch.Generator().manual_seed(0))["d_loss"])
+        return float(policy.compute_losses(batch, generator=torch.Generator().manual_seed(0))["d_loss"].detach())
 
     assert d_loss(0.1, True) != d_loss(0.0, True)
     assert d_loss(0.1, False) == d_loss(0.0, False)

@@ -47,6 +47,22 @@ def video_width_problem(width: int) -> str | None:
             "--image_size or --video=false (PNG frames)")
 
 
+def checkpoint_id(path: str | Path) -> str:
+    """A saved policy by its content (``sha256:`` of its weights and config), never by a local path:
+    collection settings are recorded in the dataset, and a hub push publishes them."""
+    import hashlib
+
+    path = Path(path)
+    digest = hashlib.sha256()
+    for name in ("config.json", "model.safetensors"):
+        f = path / name
+        if f.is_file():
+            with open(f, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    digest.update(block)
+    return f"sha256:{digest.hexdigest()[:16]}"
+
+
 class CollectionError(ValueError):
     """Bad collection input or an inconsistent resume; the message says what to fix."""
 
@@ -65,6 +81,7 @@ class CollectionSpec:
     repo_id: str
     online_update_every: int = 0  # online refit of the collecting policy every so many episodes (0: none)
     online_update_steps: int = 0
+    online_pretrain_share: float = 0.0
 
     def validate(self) -> None:
         try:

@@ -59,7 +59,7 @@ def summarise(out: Path) -> dict:
     ev = json.loads((out / "eval_b_control.json").read_text())
     keys = ("d_auc", "d_real_logit", "d_fake_logit", "windows", "l2", "copy_last_frame_l2")
     m = {
-        "setting": "small: 200 random domain-A episodes, 1000 pretraining steps (batch 8), CEM 64 x 2",
+        "setting": "200 random domain-A episodes, 1000 pretraining steps of batch 8; CEM 64 samples x 2 iterations",
         "machine": {"cpu": _cpu(), "cores": os.cpu_count()},
         "d_health_b_control": {k: ev[k] for k in keys},
         "oracle": _oracle(out / "oracle.json"),
@@ -73,11 +73,13 @@ def summarise(out: Path) -> dict:
     if (out / "oracle_b_refit.json").is_file():
         start, refit = _oracle(out / "oracle_b_start.json"), _oracle(out / "oracle_b_refit.json")
         after = json.loads((out / "eval_b_control_refit.json").read_text())
+        before = json.loads((out / "eval_b_control_start.json").read_text())
         m["online_refit"] = {
             "schedule": "8 curious domain-B episodes, M and D refitted every 2 episodes for 50 steps of batch 8",
             "start_model": m.get("d_regularisation", {}).get("choice", "none"),
             "oracle_start": start, "oracle_refit": refit,
             "rho_refit_minus_start": _paired(start["per_replan"], refit["per_replan"]),
+            "d_health_b_control_start": {k: before[k] for k in keys},
             "d_health_b_control_refit": {k: after[k] for k in keys},
         }
     return m
@@ -127,7 +129,11 @@ def readme_block(m: dict) -> str:
             f"| online refit ({r['schedule']}), from the `{r['start_model']}` model: oracle ρ before → after | "
             f"{_ci(r['oracle_start']['rho'])} → {_ci(r['oracle_refit']['rho'])}; paired difference "
             f"{diff['mean']:+.3f} ± {diff['se']:.3f} SE ({_sign(diff)}) |",
-            f"| after the refit: D's ROC-AUC on the control set | {r['d_health_b_control_refit']['d_auc']:.3f} |",
+            f"| D's ROC-AUC on the control set, before → after the refit | "
+            f"{r['d_health_b_control_start']['d_auc']:.3f} → {r['d_health_b_control_refit']['d_auc']:.3f} |",
+            f"| M's L2 on the control set, before → after the refit (copy-last-frame) | "
+            f"{r['d_health_b_control_start']['l2']:.5f} → {r['d_health_b_control_refit']['l2']:.5f} "
+            f"({d['copy_last_frame_l2']:.5f}) |",
         ]
         if wr:
             lines.append(f"| curious episodes with online refit: motion lost to the walls / frames near a wall | "

@@ -245,7 +245,7 @@ class Experiment:
 
     # -- stage bodies -------------------------------------------------------------------------
     def collect(self, name: str, domain: str, policy: str, episodes: int, seed: int, data_seed: int | None = None) -> dict:
-        from ..data.collect import CollectionSpec, collect
+        from ..data.collect import CollectionSpec, checkpoint_id, collect
         from ..sim.domains import get_domain
         from ..sim.env import BinArmEnv
 
@@ -260,7 +260,7 @@ class Experiment:
 
             actor = EnvPolicy.from_checkpoint(self.pretrained(), device=self.cfg.device, task=get_domain(domain).task,
                                               **self._cem_overrides())
-            policy_id = f"curious:{self.pretrained().resolve()}"
+            policy_id = f"curious:{checkpoint_id(self.pretrained())}"
         spec = CollectionSpec(domain=domain, policy=policy_id, seed=seed, image_size=(48, 64), video=True,
                               episode_length=self.p.episode_length, autograsp=True, repo_id=repo_id)
         env = BinArmEnv(domain=domain, image_size=(48, 64), episode_length=self.p.episode_length)

@@ -5,7 +5,9 @@ data just collected, so what was novel stops looking fake.
 episodes it trains the policy's M and D jointly for ``steps`` steps, in this process, with the
 policy's own loss (``forward``), optimizer groups and gradient clipping (lerobot-train's pieces:
 ``get_optimizer_preset().build(get_optim_params())``), on random context + horizon windows of
-all episodes collected so far, normalised by the policy's pinned preprocessor. The optimizer
+all episodes collected so far, normalised by the policy's pinned preprocessor; with
+``pretrain_share`` that share of every batch comes from the pretraining dataset instead (so M
+and D do not forget domain A). The optimizer
 starts fresh at each refit. Each refit's checkpoint is saved under ``<root>.refits/`` (policy
 files, loadable with ``--policy.path``); a resumed collection loads the last one it reached, so a
 killed run continues with the model it had, and ends with the same episodes and checkpoints.
@@ -28,9 +30,15 @@ class OnlineRefit:
     """Refit schedule and state for one collection (see the module docstring)."""
 
     def __init__(self, env_policy, every: int, steps: int, batch_size: int = 8, seed: int = 0,
-                 source: str | Path | None = None, progress: bool = True):
+                 source: str | Path | None = None, progress: bool = True, pretrain_share: float = 0.0,
+                 pretrain_dataset: tuple[str, Path] | None = None):
         if every < 1 or steps < 1 or batch_size < 1:
             raise ValueError(f"online refit needs every, steps and batch_size >= 1, got {every}, {steps}, {batch_size}")
+        if not 0.0 <= pretrain_share < 1.0 or (pretrain_share > 0 and pretrain_dataset is None):
+            raise ValueError(f"pretrain_share must be in [0, 1) and needs pretrain_dataset, got {pretrain_share}")
+        # windows of each refit batch drawn from the pretraining data instead of the new episodes
+        self.pretrain_share, self.pretrain_dataset = pretrain_share, pretrain_dataset
+        self._pretrain = None
         self.env_policy = env_policy
         self.policy = env_policy.policy
         self.pre = env_policy.pre
@@ -46,9 +54,23 @@ class OnlineRefit:
         self.folder = root.with_name(root.name + ".refits")
         self.folder.mkdir(parents=True, exist_ok=True)
 
-    def schedule(self) -> dict:
-        return {"online_update_every": self.every, "online_update_steps": self.steps,
-                "online_batch_size": self.batch_size}
+    def _pretrain_windows(self):
+        """The pretraining LeRobotDataset (with the policy's delta timestamps) and its complete windows."""
+        if self._pretrain is None:
+            from lerobot.datasets.factory import resolve_delta_timestamps
+            from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+            cfg = self.policy.config
+            repo_id, root = self.pretrain_dataset
+            meta = LeRobotDataset(repo_id, root=root, video_backend="pyav").meta
+            ds = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
+                                video_backend="pyav")
+            table = ds.hf_dataset.with_format("numpy")
+            frame, episode = np.asarray(table["frame_index"]), np.asarray(table["episode_index"])
+            lengths = np.bincount(episode)
+            ok = (frame >= cfg.context_frames - 1) & (frame + cfg.horizon < lengths[episode])
+            self._pretrain = (ds, np.flatnonzero(ok))
+        return self._pretrain
 
     def checkpoint(self, count: int) -> Path:
         return self.folder / f"refit_{count:06d}"
@@ -83,10 +105,17 @@ class OnlineRefit:
             raise ValueError(f"episodes are too short for a {c}+{h}-frame training window")
         return out
 
-    def _batch(self, windows, picks) -> dict[str, torch.Tensor]:
+    def _batch(self, windows, picks, pretrain_picks=()) -> dict[str, torch.Tensor]:
         cfg = self.policy.config
         c, h = cfg.context_frames, cfg.horizon
         frames, states, actions = [], [], []
+        if pretrain_picks:
+            ds, complete = self._pretrain_windows()
+            for k in pretrain_picks:
+                item = ds[int(complete[k])]
+                frames.append(item[cfg.image_key].float())
+                states.append(item["observation.state"].float())
+                actions.append(item["action"].float())
         for k in picks:
             arrays, t = windows[k]
             sl = slice(t - (c - 1), t + h + 1)
@@ -106,10 +135,13 @@ class OnlineRefit:
         start = time.perf_counter()
         policy.train()
         losses = []
+        n_pre = round(self.pretrain_share * self.batch_size)
+        n_pool = len(self._pretrain_windows()[1]) if n_pre else 0
         for _ in tqdm(range(self.steps), desc=f"refit after {count} ep", unit="step", disable=not self.progress,
                       leave=False):
-            picks = torch.randint(len(windows), (self.batch_size,), generator=generator).tolist()
-            loss, info = policy.forward(self._batch(windows, picks))
+            picks = torch.randint(len(windows), (self.batch_size - n_pre,), generator=generator).tolist()
+            pre_picks = torch.randint(n_pool, (n_pre,), generator=generator).tolist() if n_pre else []
+            loss, info = policy.forward(self._batch(windows, picks, pre_picks))
             optimizer.zero_grad()
             loss.backward()
             if cfg.grad_clip_norm > 0:
@@ -119,6 +151,7 @@ class OnlineRefit:
         policy.eval()
         seconds = time.perf_counter() - start
         entry = {"episodes": count, "steps": self.steps, "batch_size": self.batch_size, "windows": len(windows),
+                 "pretrain_windows_per_batch": n_pre,
                  "seconds": seconds, "last_l1": losses[-1]["l1"], "last_d_loss": losses[-1]["d_loss"]}
         self._save(count, entry)
         self.current = count

@@ -46,6 +46,8 @@ class CollectConfig:
             refit's checkpoint goes to ``<root>.refits/refit_<episodes>``; resumable.
         online_update_steps: training steps per refit.
         online_batch_size: windows per refit step.
+        online_pretrain_share: share of each refit batch drawn from the pretraining dataset (the
+            one the checkpoint's ``train_config.json`` names), so M and D keep domain A (0: none).
     """
 
     domain: str = "A"
@@ -68,6 +70,7 @@ class CollectConfig:
     online_update_every: int | None = None
     online_update_steps: int = 50
     online_batch_size: int = 8
+    online_pretrain_share: float = 0.0
 
     def resolved(self) -> tuple[str, Path]:
         repo_id = self.repo_id or f"local/advcurio_{self.domain.lower()}_{self.policy}"
@@ -78,11 +81,14 @@ class CollectConfig:
 
 
 def policy_id(cfg: CollectConfig) -> str:
-    """What the resume check compares: the policy and, for ``curious``, its checkpoint and CEM budget."""
+    """What the resume check compares: the policy and, for ``curious``, its checkpoint (by content,
+    not by path: the dataset records this and a push publishes it) and CEM budget."""
+    from ..data.collect import checkpoint_id
+
     if cfg.policy != "curious":
         return cfg.policy
-    path = Path(cfg.policy_path).resolve() if cfg.policy_path else None
-    return f"curious:{path}:samples={cfg.cem_samples}:iterations={cfg.cem_iterations}"
+    ckpt = checkpoint_id(cfg.policy_path) if cfg.policy_path else None
+    return f"curious:{ckpt}:samples={cfg.cem_samples}:iterations={cfg.cem_iterations}"
 
 
 def check_online(cfg: CollectConfig) -> None:
@@ -96,6 +102,25 @@ def check_online(cfg: CollectConfig) -> None:
     for name in ("online_update_every", "online_update_steps", "online_batch_size"):
         if getattr(cfg, name) < 1:
             raise CollectionError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+    if not 0.0 <= cfg.online_pretrain_share < 1.0:
+        raise CollectionError(f"--online_pretrain_share must be in [0, 1), got {cfg.online_pretrain_share}")
+
+
+def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
+    """The dataset the checkpoint was trained on, from its ``train_config.json``."""
+    from ..data.collect import CollectionError, is_dataset
+
+    path = Path(cfg.policy_path) / "train_config.json"
+    try:
+        dataset = json.loads(path.read_text())["dataset"]
+        repo_id, root = dataset["repo_id"], Path(dataset["root"])
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        raise CollectionError(f"--online_pretrain_share needs the pretraining dataset, but {path} does not name "
+                              "one (dataset.repo_id and dataset.root)") from None
+    if not is_dataset(root):
+        raise CollectionError(f"--online_pretrain_share: the pretraining dataset {root} (from {path}) is not "
+                              "there; run from the folder it was trained in or copy it back")
+    return repo_id, root
 
 
 def build_policy(cfg: CollectConfig):
@@ -148,6 +173,7 @@ def run(cfg: CollectConfig) -> dict:
         repo_id=repo_id,
         online_update_every=cfg.online_update_every or 0,
         online_update_steps=cfg.online_update_steps if cfg.online_update_every else 0,
+        online_pretrain_share=cfg.online_pretrain_share if cfg.online_update_every else 0.0,
     )
     check_online(cfg)
     prepare(root, spec, cfg.episodes, cfg.resume)  # fail fast, before the sim starts
@@ -158,7 +184,8 @@ def run(cfg: CollectConfig) -> dict:
 
         refit = OnlineRefit(policy, every=cfg.online_update_every, steps=cfg.online_update_steps,
                             batch_size=cfg.online_batch_size, seed=cfg.seed, source=cfg.policy_path,
-                            progress=cfg.progress)
+                            progress=cfg.progress, pretrain_share=cfg.online_pretrain_share,
+                            pretrain_dataset=pretrain_dataset(cfg) if cfg.online_pretrain_share > 0 else None)
 
     from ..sim.env import BinArmEnv
 

@@ -96,6 +96,9 @@ CKSEL=$OUT/dreg_$SEL/checkpoints/last/pretrained_model
 [ -f $OUT/oracle_b_refit.json ] || $BIN/advcurio-evaluate --mode=oracle \
   --policy_path=$OUT/b_curious_online.refits/refit_000008 --replans=32 --candidates=16 $CEM \
   --output=$OUT/oracle_b_refit.json --progress=false
+[ -f $OUT/eval_b_control_start.json ] || $BIN/advcurio-evaluate --policy_path=$CKSEL \
+  --dataset.repo_id=local/advcurio_b_control --dataset.root=$OUT/b_control --output=$OUT/eval_b_control_start.json \
+  --progress=false
 [ -f $OUT/eval_b_control_refit.json ] || $BIN/advcurio-evaluate \
   --policy_path=$OUT/b_curious_online.refits/refit_000008 --dataset.repo_id=local/advcurio_b_control \
   --dataset.root=$OUT/b_control --output=$OUT/eval_b_control_refit.json --progress=false
