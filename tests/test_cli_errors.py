@@ -2,11 +2,15 @@
 
 Covers advcurio-collect (finished dataset without --resume, --resume with other settings, nothing
 to do, --root that is a file), advcurio-evaluate (missing dataset, episodes too short for one
-window) and advcurio-experiment (--seeds, --pretrain_steps). One tiny dataset (one 6-step episode)
+window) and advcurio-experiment (--seeds, --pretrain_steps); in-process, every command's bad seeds,
+image sizes, missing --config_path, truncated checkpoint and evaluation flags (exit 2) and a full disk
+or read-only folder, by fault injection (exit 1). One tiny dataset (one 6-step episode)
 and one untrained tiny checkpoint are shared by the module; every test checks that the files next
 to and inside them are untouched.
 """
 
+import errno
+import os
 import shutil
 import subprocess
 import sys
@@ -223,18 +227,19 @@ def test_experiment_cli_bad_seeds_is_one_line_and_writes_nothing(tmp_path):
 
 def test_collect_spec_and_staging_edge_cases(tmp_path, monkeypatch):
     from lerobot_advcurio.data.collect import CollectionError, prepare
+    from lerobot_advcurio.data.folders import make_owned
 
     spec = CollectionSpec("A", "random", 1, (48, 64), False, EPISODE_LENGTH, True, REPO_ID)
     # AV1 encoding of narrow frames dies in the encoder: refused up front
     with pytest.raises(CollectionError, match="video encoding needs frames at least 32 pixels wide, got width 24"):
         CollectionSpec("A", "random", 1, (48, 24), True, EPISODE_LENGTH, True, REPO_ID).validate()
     CollectionSpec("A", "random", 1, (48, 24), False, EPISODE_LENGTH, True, REPO_ID).validate()  # PNG frames: fine
-    # a staging folder left without its manifest (killed right after creating it) is dropped on resume
+    # a staging folder of ours left without its manifest (killed right after creating it) is dropped on resume
     root = tmp_path / "ds"
-    (tmp_path / "ds.partial").mkdir()
+    make_owned(tmp_path / "ds.partial", "staging")
     assert prepare(root, spec, 1, resume=True) == 0 and not (tmp_path / "ds.partial").exists()
     # ... unless it holds episodes, whose settings nobody knows then
-    (tmp_path / "ds.partial").mkdir()
+    make_owned(tmp_path / "ds.partial", "staging")
     (tmp_path / "ds.partial" / "ep_000000.npz").write_bytes(b"")
     (tmp_path / "ds.partial" / "manifest.json").write_text('{"spec": ')  # torn write
     with pytest.raises(CollectionError, match="holds episodes but no readable manifest.json; delete that folder"):
@@ -260,3 +265,186 @@ def test_a_flag_value_of_the_wrong_type_is_one_line(module, flag, capsys):
     err = capsys.readouterr().err.strip()
     prog = "advcurio-" + module.replace("_", "-")
     assert err.startswith(f"{prog}: error: bad flag value:") and "\n" not in err, err
+
+
+# ----------------------------------------------------------------------------------------------
+# Bad input and a failing environment, in-process (no torch import per case): one line, exit 2 for
+# bad input and 1 when the environment failed the run (disk full, read-only folder), nothing
+# half-written.
+
+PROGS = {"collect": "advcurio-collect", "evaluate": "advcurio-evaluate", "convert_robonet": "advcurio-convert-robonet",
+         "experiment": "advcurio-experiment"}
+
+
+def run_main(capsys, module: str, *args: str) -> tuple[int, str, str]:
+    """``main(args)`` of ``lerobot_advcurio.scripts.<module>``: (exit status, stdout, the one stderr line)."""
+    import importlib
+
+    main = importlib.import_module(f"lerobot_advcurio.scripts.{module}").main
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    out = capsys.readouterr()
+    lines = out.err.strip().splitlines()
+    assert len(lines) == 1, out.err[-3000:]  # one line, no traceback
+    assert lines[0].startswith(f"{PROGS[module]}: error: "), lines[0]
+    return exc.value.code, out.out, lines[0]
+
+
+def truncated_checkpoint(checkpoint: Path, folder: Path) -> Path:
+    """A copy of ``checkpoint`` whose model.safetensors holds only its first 100 bytes."""
+    path = folder / "truncated"
+    shutil.copytree(checkpoint, path)
+    weights = path / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    return path
+
+
+@pytest.mark.parametrize(
+    "module,flags,phrases",
+    [
+        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--seed=-1"], ["--seed must be >= 0, got -1"]),
+        ("evaluate", ["--policy_path=CKPT", "--mode=oracle", "--seed=-1"], ["--seed must be >= 0, got -1"]),
+        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=[100000,100000]"],
+         ["image_size must be at most 1024 pixels per side, got 100000x100000", "--image_size=[48,64]"]),
+        ("convert_robonet", ["--src=TMP", "--root=TMP/ds", "--image_size=48,2000"],
+         ["image_size must be at most 1024 pixels per side, got 48x2000", "--image_size=48,64"]),
+        ("collect", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json: No such file"]),
+        ("evaluate", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json: No such file"]),
+        ("convert_robonet", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json"]),
+        ("experiment", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json"]),
+        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--policy=curious", "--policy_path=TRUNC"],
+         ["cannot load --policy_path TRUNC", "TRUNC/model.safetensors is not a readable checkpoint: ",
+          "retrain or re-download"]),
+        ("evaluate", ["--policy_path=TRUNC", f"--dataset.repo_id={REPO_ID}", "--dataset.root=DS",
+                      "--output=TMP/m.json"],
+         ["TRUNC/model.safetensors is not a readable checkpoint: ", "retrain or re-download"]),
+        ("evaluate", ["--policy_path=CKPT", "--stride=0"], ["--stride must be >= 1, got 0"]),
+        ("evaluate", ["--policy_path=CKPT", "--batch_size=0"], ["--batch_size must be >= 1, got 0"]),
+        ("evaluate", ["--dataset.root=DS", "--output=TMP/m.json"], ["--policy_path is required", "pretrained_model"]),
+    ],
+    ids=["collect-negative-seed", "evaluate-negative-seed", "collect-huge-image", "convert-huge-image",
+         "collect-no-config", "evaluate-no-config", "convert-no-config", "experiment-no-config",
+         "collect-truncated-checkpoint", "evaluate-truncated-checkpoint", "evaluate-stride-0", "evaluate-batch-0",
+         "evaluate-no-policy-path"],
+)
+def test_bad_input_is_one_line_exit_2_in_process(module, flags, phrases, dataset, checkpoint, tmp_path, capsys):
+    trunc = truncated_checkpoint(checkpoint, tmp_path) if any("TRUNC" in f for f in flags) else None
+    names = {"TMP": tmp_path, "DS": dataset, "CKPT": checkpoint, "TRUNC": trunc}
+
+    def fill(text: str) -> str:
+        for key in ("TRUNC", "TMP", "CKPT", "DS"):
+            text = text.replace(key, str(names[key]))
+        return text
+
+    before, data_before = snapshot(tmp_path), snapshot(dataset.parent)
+    code, stdout, line = run_main(capsys, module, "--progress=false", *map(fill, flags))
+    assert code == 2, line
+    for phrase in phrases:
+        assert fill(phrase) in line, (phrase, line)
+    assert "{" not in stdout  # no summary (LeRobot itself may print "Loading weights ...")
+    assert snapshot(tmp_path) == before
+    assert snapshot(dataset.parent) == data_before
+
+
+def _robonet_file(folder: Path) -> Path:
+    from test_robonet import write_robonet  # RoboNet's HDF5 layout, as the converter's tests write it
+
+    folder.mkdir()
+    write_robonet(folder / "one.hdf5", T=4, encoding="jpg", image_format="RGB", adim=5)
+    return folder / "one.hdf5"
+
+
+def _no_space(*_args, **_kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("case", ["collect-full-staging", "collect-full-frames", "convert-full-frames",
+                                  "collect-read-only", "convert-read-only", "evaluate-full-output"])
+def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, checkpoint, tmp_path, monkeypatch,
+                                                                        capsys):
+    """Fault injection: ENOSPC from numpy.savez (staging), PNG frames left empty by a full disk (LeRobot
+    logs the failed write and fails reading the frame back), a read-only parent folder (chmod, or EROFS
+    from mkdir when running as root, which ignores permissions), a half-written --output."""
+    import numpy as np
+    from PIL import Image
+
+    module = case.split("-")[0]
+    src = _robonet_file(tmp_path / "src") if module == "convert" else None
+    parent = tmp_path / "out"
+    parent.mkdir()
+    root = parent / "ds"
+    if module == "collect":
+        args = [*DATASET_FLAGS, "--episodes=2", "--episode_length=3", f"--root={root}"]
+    elif module == "convert":
+        module, args = "convert_robonet", [f"--src={src}", "--repo_id=local/ro", f"--root={root}", "--video=false"]
+    else:
+        args = ["--mode=oracle", f"--policy_path={checkpoint}", "--replans=1", "--candidates=2",
+                "--episode_length=12", "--cem_samples=2", "--cem_iterations=1",
+                f"--output={parent / 'eval' / 'oracle.json'}"]
+    if case == "collect-full-staging":  # the second episode's file: the first stays staged
+        real_savez, calls = np.savez, []
+
+        def savez(f, **arrays):
+            calls.append(1)
+            if len(calls) == 2:
+                f.write(b"half an episode")
+                _no_space()
+            real_savez(f, **arrays)
+
+        monkeypatch.setattr(np, "savez", savez)
+        phrases = [f"no space left on device writing {parent}/ds.partial/ep_000001.npz; free space and rerun "
+                   "with --resume=true: the staged episodes are kept"]
+    elif case.endswith("full-frames"):
+        def save(self, fp, *args, **kwargs):
+            Path(fp).write_bytes(b"")  # what a full disk leaves
+            _no_space()
+
+        monkeypatch.setattr(Image.Image, "save", save)
+        phrases = [f"could not write frames under {parent}/ds.building", "(disk full?): cannot identify image file",
+                   "free space and rerun"]
+    elif case.endswith("read-only"):
+        if os.geteuid() == 0:
+            real_mkdir = Path.mkdir
+
+            def mkdir(self, *args, **kwargs):
+                if self.is_relative_to(parent):
+                    raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+                return real_mkdir(self, *args, **kwargs)
+
+            monkeypatch.setattr(Path, "mkdir", mkdir)
+        else:
+            parent.chmod(0o555)
+        reason = os.strerror(errno.EROFS if os.geteuid() == 0 else errno.EACCES).lower()
+        phrases = [f"cannot write {parent}/ds.", f": {reason}; choose a writable --root"]
+    else:  # the metrics file: half of it, then the disk is full
+        real_write_text = Path.write_text
+
+        def write_text(self, text, *args, **kwargs):
+            if self.is_relative_to(parent):
+                real_write_text(self, text[: len(text) // 2], *args, **kwargs)
+                _no_space()
+            return real_write_text(self, text, *args, **kwargs)
+
+        monkeypatch.setattr(Path, "write_text", write_text)
+        phrases = [f"no space left on device writing {parent}/eval/oracle.json; free space and rerun"]
+    before = snapshot(tmp_path)
+    try:
+        code, stdout, line = run_main(capsys, module, "--progress=false", *args)
+    finally:
+        parent.chmod(0o755)
+    assert code == 1, line
+    for phrase in phrases:
+        assert phrase in line, (phrase, line)
+    assert '"new_episodes"' not in stdout and '"converted"' not in stdout
+
+    def entries(snap: dict) -> dict:  # a folder's mtime changes when a sibling came and went
+        return {k: (d, size, None if d else mtime) for k, (d, size, mtime) in snap.items()}
+
+    before, after = entries(before), entries(snapshot(tmp_path))
+    if case == "collect-full-staging" or case == "collect-full-frames":  # the staged episodes stay, nothing else
+        staged = {k for k in after if k.startswith("out/ds.partial")}
+        assert "out/ds.partial/ep_000000.npz" in staged and "out/ds.partial/manifest.json" in staged
+        assert ("out/ds.partial/ep_000001.npz" in staged) == (case == "collect-full-frames")
+        assert not any(k.endswith(".tmp") for k in staged)
+        after = {k: v for k, v in after.items() if k not in staged}
+    assert after == before

@@ -229,7 +229,7 @@ def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_resu
     args = [*ONLINE, f"--policy_path={checkpoint}"]
     run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'whole'}")
     refits = tmp_path / "whole.refits"
-    assert sorted(p.name for p in refits.iterdir()) == ["refit_000002", "refit_000004"]
+    assert sorted(p.name for p in refits.glob("refit_*")) == ["refit_000002", "refit_000004"]
     pretrained = load_file(checkpoint / "model.safetensors")
     refit = load_file(refits / "refit_000004" / "model.safetensors")
     for prefix in ("predictor.", "discriminator."):  # both M and D were trained

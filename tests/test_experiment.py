@@ -161,3 +161,200 @@ def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "curiosity_small" / "metrics.json").read_text())
     assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+
+# ----------------------------------------------------------------------------------------------
+# one experiment per output folder; no training outlives its experiment (no real training here)
+
+# stands in for lerobot-train: writes its pid, then trains "forever"
+_FAKE_TRAIN = "import os, sys, time\nopen(sys.argv[1] + '.tmp', 'w').write(str(os.getpid()))\n" \
+              "os.replace(sys.argv[1] + '.tmp', sys.argv[1])\ntime.sleep(60)\n"
+# an experiment-like parent: runs the fake training through run_lerobot_train (torch and LeRobot
+# blocked: not needed, and the parent starts in a second)
+_PARENT = """
+import sys
+sys.modules["torch"] = sys.modules["lerobot"] = None
+from lerobot_advcurio.evaluation import experiment as ex
+fake, pid_file, out = sys.argv[1:4]
+ex.lerobot_train_command = lambda: [sys.executable, fake, pid_file]
+if out == "-":
+    ex.run_lerobot_train(["--steps=1"])
+else:  # a whole experiment whose first stage is that training
+    ex.Experiment.stage = lambda self, name, fn, summary: ex.run_lerobot_train(["--steps=1"])
+    ex.Experiment(ex.ExperimentConfig(preset="tiny", output_dir=out, progress=False)).run()
+"""
+
+
+def _gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return state in ("Z", "X")  # dead; a zombie only waits for init to reap it
+
+
+def _start_parent(tmp_path: Path, out: str) -> tuple[subprocess.Popen, int]:
+    fake = tmp_path / "fake_train.py"
+    fake.write_text(_FAKE_TRAIN)
+    pid_file = tmp_path / "child.pid"
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    parent = subprocess.Popen([sys.executable, "-c", _PARENT, str(fake), str(pid_file), out], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 30
+    while not pid_file.exists() and parent.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    if not pid_file.exists():
+        parent.kill()
+        pytest.fail(f"the fake training never started: {parent.communicate()[0][-2000:]}")
+    return parent, int(pid_file.read_text())
+
+
+def _wait_gone(pid: int, seconds: float) -> bool:
+    deadline = time.time() + seconds
+    while not _gone(pid) and time.time() < deadline:
+        time.sleep(0.05)
+    return _gone(pid)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_training_child_dies_with_the_experiment(tmp_path, sig):
+    parent, child = _start_parent(tmp_path, "-")
+    try:
+        assert not _gone(child)
+        os.kill(parent.pid, sig)  # the experiment's pid only, not its process group
+        parent.wait(timeout=10)
+        assert _wait_gone(child, 5.0), f"lerobot-train (pid {child}) outlived its experiment killed by {sig.name}"
+        if sig == signal.SIGTERM:  # passed on, waited for, then the experiment ends by it too
+            assert parent.returncode == -signal.SIGTERM
+    finally:
+        if not _gone(child):
+            os.kill(child, signal.SIGKILL)
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypatch, capsys):
+    import fcntl
+
+    from lerobot_advcurio.evaluation.experiment import Experiment
+    from lerobot_advcurio.scripts.experiment import main
+
+    out = tmp_path / "exp"
+    out.mkdir()
+    monkeypatch.setattr(Experiment, "stage",
+                        lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment"))
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT)  # what a running experiment holds
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        with pytest.raises(SystemExit) as exited:
+            main(["--preset=tiny", "--progress=false", f"--output_dir={out}"])
+    finally:
+        os.close(fd)
+    err = capsys.readouterr().err
+    assert exited.value.code == 2
+    assert err.count("\n") == 1 and err.startswith("advcurio-experiment: error: "), err
+    assert f"another advcurio-experiment is running in {out} (pid {os.getpid()})" in err
+    assert [p.name for p in out.iterdir()] == [".lock"]  # nothing written
+
+
+def test_a_killed_experiment_frees_its_output_dir_and_its_training_holds_it_meanwhile(tmp_path, monkeypatch, capsys):
+    import fcntl
+
+    from lerobot_advcurio.evaluation.experiment import Experiment
+    from lerobot_advcurio.scripts.experiment import main
+
+    out = tmp_path / "exp"
+    parent, child = _start_parent(tmp_path, str(out))
+    try:
+        monkeypatch.setattr(Experiment, "stage",
+                            lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment"))
+        with pytest.raises(SystemExit) as exited:
+            main(["--preset=tiny", "--progress=false", f"--output_dir={out}"])
+        assert exited.value.code == 2
+        assert f"is running in {out} (pid {parent.pid})" in capsys.readouterr().err
+        # the training inherited the lock: it stays taken as long as any of them lives
+        assert any(os.path.realpath(f"/proc/{child}/fd/{fd}") == str((out / ".lock").resolve())
+                   for fd in os.listdir(f"/proc/{child}/fd"))
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(timeout=10)
+        assert _wait_gone(child, 5.0)
+        fd = os.open(out / ".lock", os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again: the kernel released it
+        finally:
+            os.close(fd)
+    finally:
+        if not _gone(child):
+            os.kill(child, signal.SIGKILL)
+        if parent.poll() is None:
+            parent.kill()
+
+
+# ----------------------------------------------------------------------------------------------
+# errors inside the experiment are one line
+
+
+def _fake_dataset(root: Path, features: dict) -> Path:
+    (root / "meta").mkdir(parents=True)
+    (root / "meta" / "info.json").write_text(json.dumps({"codebase_version": "v3.0", "features": features}))
+    return root
+
+
+def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, monkeypatch, capsys):
+    from lerobot_advcurio.data.collect import dataset_features
+    from lerobot_advcurio.evaluation.experiment import Experiment
+    from lerobot_advcurio.scripts.experiment import main
+
+    good = json.loads(json.dumps(dataset_features((48, 64), video=True)))
+    no_images = _fake_dataset(tmp_path / "no_images", {k: v for k, v in good.items() if "images" not in k})
+    cfg = dict(preset="tiny", domain_a_repo_id="local/a")
+    with pytest.raises(ExperimentError, match=r"has no 'observation.images.top' \(video or image of shape \[48, 64, 3\]\)"):
+        ExperimentConfig(**cfg, domain_a_root=str(no_images)).resolve()
+    small = _fake_dataset(tmp_path / "small", {**good, "observation.images.top": {**good["observation.images.top"],
+                                                                                  "shape": [32, 32, 3]}})
+    with pytest.raises(ExperimentError, match=r"'observation.images.top' is video of shape \[32, 32, 3\]"):
+        ExperimentConfig(**cfg, domain_a_root=str(small)).resolve()
+    no_action = _fake_dataset(tmp_path / "no_action", {k: v for k, v in good.items() if k != "action"})
+    with pytest.raises(ExperimentError, match="has no 'action'"):
+        ExperimentConfig(**cfg, domain_a_root=str(no_action)).resolve()
+    ExperimentConfig(**cfg, domain_a_root=str(_fake_dataset(tmp_path / "good", good))).resolve()
+
+    monkeypatch.setattr(Experiment, "stage", lambda self, name, *a: pytest.fail(f"stage {name} ran"))
+    out = tmp_path / "exp"
+    with pytest.raises(SystemExit) as exited:
+        main(["--preset=tiny", "--progress=false", f"--output_dir={out}", "--domain_a_repo_id=local/a",
+              f"--domain_a_root={no_images}"])
+    err = capsys.readouterr().err
+    assert exited.value.code == 2 and err.count("\n") == 1 and "observation.images.top" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("error, code, words", [
+    ("collection", 2, "refuses to touch"),
+    ("enospc", 1, "no space left on device writing"),
+    ("erofs", 1, "cannot write"),
+], ids=["CollectionError", "ENOSPC", "EROFS"])
+def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, words):
+    import errno
+
+    from lerobot_advcurio.data.collect import CollectionError
+    from lerobot_advcurio.evaluation.experiment import Experiment
+    from lerobot_advcurio.scripts.experiment import main
+
+    out = tmp_path / "exp"
+    where = out / "datasets" / "a_random.staging"
+
+    def collect(self, *args, **kwargs):
+        if error == "collection":
+            raise CollectionError(f"{where} holds files the collector did not write; it refuses to touch "
+                                  "them: move them away")
+        no = errno.ENOSPC if error == "enospc" else errno.EROFS
+        raise OSError(no, os.strerror(no), str(where / "episode_000000.npz"))
+
+    monkeypatch.setattr(Experiment, "collect", collect)
+    with pytest.raises(SystemExit) as exited:
+        main(["--preset=tiny", "--progress=false", f"--output_dir={out}"])
+    err = capsys.readouterr().err
+    assert exited.value.code == code
+    assert err.count("\n") == 1 and err.startswith("advcurio-experiment: error: ") and words in err, err
+    assert str(where) in err  # names the path

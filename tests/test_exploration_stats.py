@@ -333,3 +333,30 @@ def test_wall_stats_count_clipped_motion_and_frames_near_the_side_walls():
     assert stats["lost_motion"] == pytest.approx(0.75 / 3.0)
     assert stats["near_wall"] == pytest.approx(0.5)  # x = 0.12 and y = -0.115 are within 2 cm
     assert wall_stats(state, np.zeros((4, 3)), np.zeros((4, 3)))["lost_motion"] == 0.0
+
+
+def test_visit_entropy_measures_how_evenly_visits_spread_and_does_not_saturate():
+    from lerobot_advcurio.evaluation.exploration import ENTROPY_CELLS, visit_entropy
+
+    assert visit_entropy(np.ones((4, 4))) == pytest.approx(1.0)
+    assert visit_entropy(np.eye(1, 16).reshape(4, 4) * 7) == 0.0
+    assert visit_entropy(np.array([[5, 5], [0, 0]])) == pytest.approx(np.log(2) / np.log(4))
+    assert visit_entropy(np.zeros((3, 3))) == 0.0
+    # every coarse cell visited in both, so the cell count cannot tell them apart; the entropy can
+    rng = np.random.default_rng(0)
+    edges = np.linspace(-0.13, 0.13, CELLS + 1)
+    centres = (edges[:-1] + edges[1:]) / 2
+    grid = np.array([(x, y) for x in centres for y in centres])
+    lumped = np.concatenate([grid, np.tile([[0.005, 0.005]], (900, 1))])
+    even = np.concatenate([grid, rng.uniform(-0.129, 0.129, size=(900, 2))])
+    for xy in (lumped, even):
+        assert (visit_counts(xy) > 0).sum() == CELLS * CELLS
+    fine = [visit_entropy(visit_counts(xy, ENTROPY_CELLS)) for xy in (lumped, even)]
+    assert fine[1] > 0.95 and fine[0] < 0.6, fine
+    cols = {"state": np.column_stack([even, np.zeros((len(even), 3))]), "gripper_force": np.zeros(len(even)),
+            "grasped": np.zeros(len(even), dtype=bool), "episode_index": np.zeros(len(even), dtype=np.int64)}
+    assert exploration_stats(cols)["visit_entropy"] == pytest.approx(fine[1])
+    cols["action"] = np.ones((len(even), 5))
+    cols["applied_action"] = np.ones((len(even), 5))
+    with_walls = exploration_stats(cols)
+    assert with_walls["lost_motion"] == 0.0 and 0 < with_walls["near_wall"] < 1

@@ -443,3 +443,151 @@ def test_a_file_without_states_is_skipped_and_video_needs_a_wide_enough_frame(ro
     assert e.value.code == 2
     assert "video encoding needs frames at least 32 pixels wide, got width 24" in capsys.readouterr().err
     assert not (tmp_path / "narrow").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# Input checks: a file that cannot become a sound dataset is skipped with the reason, the rest converts
+
+
+def convert_with_crafted(robonet, tmp_path, crafted, good="sawyer_jpg_bgr_5d.hdf5"):
+    """convert() on a folder of one good file plus crafted copies: ``crafted`` = {name: (source, edit(f))}.
+
+    Returns the summary, the ``skipped`` report lines and the observation states that were written.
+    """
+    src, _ = robonet
+    folder = tmp_path / "src"
+    folder.mkdir()
+    (folder / good).write_bytes((src / good).read_bytes())
+    for name, (source, edit) in crafted.items():
+        (folder / name).write_bytes((src / source).read_bytes())
+        with h5py.File(folder / name, "a") as f:
+            edit(f)
+    lines = []
+    root = tmp_path / "ds"
+    summary = convert(folder, root, "local/crafted", ConvertSpec(video=False), progress=False, report=lines.append)
+    states = np.asarray(load(root, "local/crafted").hf_dataset.with_format("numpy")["observation.state"])
+    return summary, lines, root, states
+
+
+def replace(f, key, **kwargs):
+    del f[key]
+    group, _, name = key.rpartition("/")
+    return f[group].create_dataset(name, **kwargs)
+
+
+def four_d_with_huge_low_bound(f):  # the imputed gripper would be low_bound[-1] = 1e300 (inf in float32)
+    actions = f["policy/actions"][()][:, :4]
+    replace(f, "policy/actions", data=actions)
+    f["metadata"].attrs["low_bound"] = np.array([-0.5, -0.5, 0.0, -np.pi, 1e300])
+    f["metadata"].attrs["high_bound"] = np.array([0.5, 0.5, 0.3, np.pi, 1e300])
+
+
+JPG = "sawyer_jpg_bgr_5d.hdf5"
+BAD_VALUES = {  # name: (source, edit, reason)
+    "actions_1e300.hdf5": (JPG, lambda f: replace(f, "policy/actions", data=np.full((5, 5), 1e300)),
+                           "policy/actions holds values beyond ±1e6 (max 1e300): not physical units"),
+    "complex_states.hdf5": (JPG, lambda f: replace(f, "env/state", data=f["env/state"][()] + 0.5j),
+                            "env/state is complex-valued"),
+    "states_1e7.hdf5": (JPG, lambda f: f["env/state"].__setitem__((2, 1), 1e7),
+                        "env/state holds values beyond ±1e6 (max 1e7)"),
+    "gripper_bound_1e300.hdf5": (JPG, four_d_with_huge_low_bound,
+                                 "metadata attr low_bound holds values beyond ±1e6 (max 1e300)"),
+}
+
+
+def test_values_that_are_not_physical_float32_numbers_skip_the_file_and_stats_stay_finite(robonet, tmp_path):
+    summary, lines, root, states = convert_with_crafted(
+        robonet, tmp_path, {name: case[:2] for name, case in BAD_VALUES.items()})
+    reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
+    assert set(reasons) == set(BAD_VALUES) and summary["converted"] == 1, reasons
+    for name, (_, _, reason) in BAD_VALUES.items():
+        assert reason in reasons[name], (name, reasons[name])
+        assert f"skipped {name}: {reasons[name]}" in lines
+    stats = json.loads((root / "meta" / "stats.json").read_text())
+    numbers = [np.asarray(v, dtype=np.float64) for feat in stats.values() for v in feat.values()]
+    assert all(np.isfinite(v).all() for v in numbers)
+    source = robonet[1][JPG]
+    np.testing.assert_array_equal(states, source["state"][: source["T"] - 1])  # only the good file's states
+
+
+SECRET = (np.arange(30, dtype=np.float32).reshape(6, 5) + 0.123).astype(np.float32)  # a "private" local file
+
+
+def outside_data_cases(private: Path) -> dict:
+    secret_bin, secret_h5 = private / "secret.bin", private / "secret.h5"
+    secret_bin.write_bytes(SECRET.tobytes())
+    with h5py.File(secret_h5, "w") as f:
+        f.create_dataset("secret", data=SECRET)
+
+    def external_storage(f):
+        replace(f, "env/state", shape=SECRET.shape, dtype="f4", external=[(str(secret_bin), 0, SECRET.nbytes)])
+
+    def external_link(f):
+        del f["env/state"]
+        f["env/state"] = h5py.ExternalLink(str(secret_h5), "/secret")
+
+    def virtual(f):
+        layout = h5py.VirtualLayout(shape=SECRET.shape, dtype="f4")
+        layout[:] = h5py.VirtualSource(str(secret_h5), "secret", shape=SECRET.shape)
+        del f["env/state"]
+        f["env"].create_virtual_dataset("state", layout)
+
+    def soft_link_to_external(f):
+        f["misc/hidden"] = h5py.ExternalLink(str(secret_h5), "/secret")
+        del f["env/state"]
+        f["env/state"] = h5py.SoftLink("/misc/hidden")
+
+    return {
+        "external_storage.hdf5": (external_storage, "env/state keeps its data in external file(s)"),
+        "external_link.hdf5": (external_link, "env/state is an external link"),
+        "virtual.hdf5": (virtual, "env/state is a virtual dataset"),
+        "soft_link_to_external.hdf5": (soft_link_to_external, "misc/hidden is an external link"),
+    }
+
+
+def test_data_stored_outside_the_file_is_refused_and_never_lands_in_the_dataset(robonet, tmp_path):
+    private = tmp_path / "private"
+    private.mkdir()
+    cases = outside_data_cases(private)
+    summary, lines, _, states = convert_with_crafted(
+        robonet, tmp_path, {name: (JPG, edit) for name, (edit, _) in cases.items()})
+    reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
+    assert set(reasons) == set(cases) and summary["converted"] == 1, reasons
+    for name, (_, reason) in cases.items():
+        assert reason in reasons[name], (name, reasons[name])
+        assert f"skipped {name}: {reasons[name]}" in lines
+    assert not np.isin(states, SECRET).any()  # no secret value was read into the dataset
+
+
+def declare(key, shape, dtype):
+    return lambda f: replace(f, key, shape=shape, dtype=dtype)  # declared only: the file stays small
+
+
+HUGE = {  # name: (source, edit, reason)
+    "state_2e9_frames.hdf5": (JPG, declare("env/state", (2_000_000_000, 5), "f4"),
+                              "env/state declares shape (2000000000, 5)"),
+    "jpg_frame_1tib.hdf5": (JPG, declare("env/cam0_video/frame0", (2**40,), "u1"),
+                            "env/cam0_video/frame0 declares shape (1099511627776,)"),
+    "mp4_1tib.hdf5": ("sawyer_mp4_bgr_5d.hdf5", declare("env/cam0_video/frames", (2**40,), "u1"),
+                      "env/cam0_video/frames declares shape (1099511627776,)"),
+}
+
+
+def test_a_small_file_declaring_huge_datasets_is_skipped_and_the_rest_converts(robonet, tmp_path, monkeypatch):
+    summary, lines, _, states = convert_with_crafted(
+        robonet, tmp_path, {name: case[:2] for name, case in HUGE.items()})
+    assert all((tmp_path / "src" / name).stat().st_size < 200_000 for name in HUGE)
+    reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
+    assert set(reasons) == set(HUGE) and summary["converted"] == 1, reasons
+    for name, (_, _, reason) in HUGE.items():
+        assert reason in reasons[name], (name, reasons[name])
+        assert f"skipped {name}: {reasons[name]}" in lines
+    assert len(states) == robonet[1][JPG]["T"] - 1
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError("Unable to allocate 37.3 GiB")
+
+    from lerobot_advcurio.data import robonet as module  # any allocation failure is that file's problem only
+    monkeypatch.setattr(module, "_read_images", out_of_memory)
+    with pytest.raises(module.RoboNetFileError, match="MemoryError: Unable to allocate"):
+        module.load_trajectory(tmp_path / "src" / JPG, ConvertSpec())

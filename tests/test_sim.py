@@ -269,3 +269,58 @@ def test_sim_robot_refuses_a_second_connect():
     finally:
         robot.disconnect()
     assert not robot.is_connected
+
+
+_SYNC_THEN_ASYNC = r"""
+import sys
+import gymnasium as gym
+import numpy as np
+
+sys.modules["torch"] = sys.modules["lerobot"] = None  # the gym id alone: no torch or LeRobot here
+import lerobot_advcurio  # noqa: F401,E402
+
+kw = dict(image_size=(16, 16), episode_length=4)
+zero = np.zeros((2, 5), np.float32)
+live = gym.make("lerobot_advcurio/BinArm-v0", **kw)  # a camera still open while the workers fork
+live_first, _ = live.reset(seed=3)
+sync = gym.make_vec("lerobot_advcurio/BinArm-v0", num_envs=2, vectorization_mode="sync", **kw)
+sync_first, _ = sync.reset(seed=0)
+sync_obs, *_ = sync.step(zero)
+sync.close()
+vec = gym.make_vec("lerobot_advcurio/BinArm-v0", num_envs=2, vectorization_mode="async",
+                   vector_kwargs={"context": "fork"}, **kw)
+first, _ = vec.reset(seed=0)
+obs, *_ = vec.step(zero)
+vec.close()
+assert first["pixels"]["top"].shape == (2, 16, 16, 3) and obs["agent_pos"].shape == (2, 5)
+assert np.isfinite(obs["agent_pos"]).all()
+assert first["pixels"]["top"].std() > 5.0  # a rendered scene, not a blank frame
+# a forked worker renders exactly what this process rendered for the same seeds and actions
+assert np.array_equal(first["pixels"]["top"], sync_first["pixels"]["top"])
+assert np.array_equal(obs["pixels"]["top"], sync_obs["pixels"]["top"])
+assert np.array_equal(live.render(), live_first["pixels"]["top"])  # the parent's camera still works
+live.close()
+print("ok")
+"""
+
+
+def test_async_vector_env_works_after_a_sync_one_in_the_same_process():
+    # forked workers must not inherit this process's EGL state: before the fix, the async reset
+    # waited forever on a futex (the driver's render threads do not survive fork)
+    import os
+    import subprocess
+    import sys
+
+    import signal
+
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
+    proc = subprocess.Popen([sys.executable, "-c", _SYNC_THEN_ASYNC], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # the hung workers with it
+        proc.communicate()
+        pytest.fail("the async vector env hung after a sync one in the same process (inherited EGL state)")
+    assert proc.returncode == 0, err[-3000:]
+    assert out.strip().endswith("ok")

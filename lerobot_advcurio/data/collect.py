@@ -8,8 +8,12 @@ Collection is crash-safe and resumable in two phases:
 1. **Stage**: each finished episode is written atomically to ``<root>.partial/ep_XXXXXX.npz``
    (episode ``i`` uses seed ``seed + i``, so a resumed run reproduces the same episodes).
 2. **Build**: when every requested episode is staged, the LeRobotDataset is written into a
-   sibling build folder (starting from a copy of ``root`` when extending one), finalised, and
-   swapped into place; then the staging folder is removed.
+   build folder (starting from a copy of ``root`` when extending one), finalised, and swapped into
+   place; then the staging folder is removed.
+
+The staging, build and parking folders are marked as the tool's own (``folders``): a folder at
+one of those paths that the tool did not make is refused, never deleted. ``root`` may be a mount
+point; then those folders live inside it and the swap moves its entries.
 
 A killed run therefore leaves either the previous complete dataset or none at ``root``, never a
 truncated one; ``resume=True`` continues from the staged episodes.
@@ -28,6 +32,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..sim.domains import get_domain
+from .folders import FolderError, Layout, check_owned, layout, make_owned, own_entries, recover, remove_owned
 
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "yaw", "gripper_aperture"]
 ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "grip"]
@@ -35,6 +40,8 @@ IMAGE_KEY = "observation.images.top"
 # LeRobot's AV1 encoding of narrower frames dies in the encoder (SIGFPE, no message): widths of 8-24
 # pixels crashed here, 25 and up worked; 32 leaves a margin.
 MIN_VIDEO_WIDTH = 32
+# Frames are rendered offscreen (or resized) and held per episode: 30 of 1024 x 1024 are 94 MB.
+MAX_IMAGE_SIDE = 1024
 # The CollectionSpec of a finished dataset, next to LeRobot's own metadata.
 SPEC_FILE = "meta/advcurio_collection.json"
 
@@ -88,9 +95,15 @@ class CollectionSpec:
             get_domain(self.domain)
         except ValueError as e:
             raise CollectionError(str(e)) from None
+        if self.seed < 0:  # numpy and gymnasium seed with non-negative integers only
+            raise CollectionError(f"--seed must be >= 0, got {self.seed}")
         h, w = self.image_size
         if h < 8 or w < 8:
             raise CollectionError(f"image_size must be at least 8x8, got {h}x{w}")
+        max_side = MAX_IMAGE_SIDE
+        if h > max_side or w > max_side:
+            raise CollectionError(f"image_size must be at most {max_side} pixels per side, got {h}x{w}; "
+                                  "e.g. --image_size=[48,64] (RoboNet's size)")
         if self.video and (problem := video_width_problem(w)):
             raise CollectionError(problem)
         if self.episode_length < 2:
@@ -168,21 +181,27 @@ def is_dataset(path: Path) -> bool:
     return (path / "meta" / "info.json").is_file()
 
 
-def _siblings(root: Path) -> tuple[Path, Path, Path]:
-    return (
-        root.with_name(root.name + ".partial"),
-        root.with_name(root.name + ".building"),
-        root.with_name(root.name + ".old"),
-    )
+MANIFEST = "manifest.json"
 
 
 def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` to ``path`` whole or not at all: a failed write (disk full, interrupt) leaves
+    no ``.tmp`` behind, and an ``OSError`` without a file name gets ``path``'s."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as e:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        if isinstance(e, OSError) and e.errno is not None and e.filename is None:
+            raise OSError(e.errno, e.strerror, str(path)) from e  # the same subclass, naming the file
+        raise
 
 
 def _read_manifest(staging: Path) -> dict | None:
@@ -237,16 +256,21 @@ def _jsonable(spec: CollectionSpec) -> dict:
 
 def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> int:
     """Check inputs and on-disk state before anything is written; return episodes already done."""
-    root = Path(root).resolve()  # "." or "x/.." have no name to put the staging siblings next to
     spec.validate()
     if episodes < 1:
         raise CollectionError(f"--episodes must be >= 1, got {episodes}")
-    staging, building, old = _siblings(root)
-    if old.exists():  # a previous run died while swapping the new dataset in
-        if is_dataset(root):
-            shutil.rmtree(old)
-        else:
-            os.replace(old, root)
+    try:
+        return _prepare(layout(root), spec, resume)
+    except FolderError as e:
+        raise CollectionError(str(e)) from None
+
+
+def _prepare(lay: Layout, spec: CollectionSpec, resume: bool) -> int:
+    root, staging = lay.root, lay.staging
+    check_owned(staging, "staged episodes")
+    check_owned(lay.building, "a dataset being built")
+    check_owned(lay.old, "the previous dataset during a swap")
+    recover(lay)  # a previous run died while swapping the new dataset in
     if root.exists() and not root.is_dir():
         raise CollectionError(f"--root {root} is a file, not a folder; choose a folder path")
     blocking = next((p for p in root.parents if p.exists()), None)
@@ -254,12 +278,13 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
         raise CollectionError(f"--root {root} is inside {blocking}, which is a file; choose a folder path")
     done = 0
     if root.exists() and is_dataset(root):
+        _drop_stale_staging(lay, int(json.loads((root / "meta" / "info.json").read_text())["total_episodes"]))
         if not resume:
             raise CollectionError(
                 f"a dataset already exists at {root}; pass --resume=true to continue it or choose another --root"
             )
         done = _check_existing(root, spec)
-    elif root.exists() and any(root.iterdir()):
+    elif own_entries(root):
         raise CollectionError(
             f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); "
             "choose an empty or new folder"
@@ -277,9 +302,7 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
                     f"the staging folder {staging} holds episodes but no readable manifest.json; delete that "
                     "folder to collect them again"
                 )
-            shutil.rmtree(staging)
-        elif manifest["start_episode"] < done:  # died after the swap: these episodes are in root already
-            shutil.rmtree(staging)
+            remove_owned(staging, "staged episodes")
         elif _spec_diff(manifest["spec"], spec):
             diff = _spec_diff(manifest["spec"], spec)
             raise CollectionError(
@@ -287,6 +310,22 @@ def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> in
                 f"(staged, requested): {diff}"
             )
     return done
+
+
+def _drop_stale_staging(lay: Layout, total: int) -> None:
+    """Delete our staging folder when the finished dataset (``total`` episodes) already holds its
+    episodes: a run died after the swap, while cleaning up (the manifest goes second to last)."""
+    staging = lay.staging
+    if not staging.exists():
+        return
+    manifest = _read_manifest(staging)
+    staged = [int(p.name[3:9]) for p in staging.glob("ep_*.npz*") if p.name[3:9].isdigit()]
+    if manifest is not None:
+        stale = manifest["start_episode"] < total
+    else:
+        stale = not staged or max(staged) < total
+    if stale:
+        remove_owned(staging, "staged episodes", last=(MANIFEST,))
 
 
 def collect(
@@ -315,13 +354,21 @@ def collect(
             "collect into a new --root"
         )
 
-    staging, building, _ = _siblings(root)
-    staging.mkdir(parents=True, exist_ok=True)
-    manifest = staging / "manifest.json"
+    if refit is not None:
+        refit.bind(root)
+    lay = layout(root)
+    staging = lay.staging
+    if not staging.exists():
+        make_owned(staging, "staging")
+    manifest = staging / MANIFEST
     if not manifest.exists():
         tmp = manifest.with_name(manifest.name + ".tmp")
-        tmp.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
-        os.replace(tmp, manifest)  # atomic: a staging folder's manifest is whole or absent
+        try:
+            tmp.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
+            os.replace(tmp, manifest)  # atomic: a staging folder's manifest is whole or absent
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
     start = json.loads(manifest.read_text())["start_episode"]
     if start != done:
         raise CollectionError(
@@ -332,8 +379,6 @@ def collect(
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
     bar = tqdm(total=episodes - done, initial=episodes - done - len(todo), desc=f"collect {spec.domain}",
                unit="ep", disable=not progress)
-    if refit is not None:
-        refit.bind(root)
     for i in todo:
         if refit is not None:
             refit.prepare(i, staging)
@@ -344,26 +389,38 @@ def collect(
     if refit is not None:
         refit.prepare(episodes, staging)  # the refit after the last episodes, if one is due
 
-    stats = _build(root, staging, building, spec, done, episodes, progress)
-    shutil.rmtree(staging)
+    stats = _build(lay, spec, done, episodes, progress)
+    remove_owned(staging, "staged episodes", last=(MANIFEST,))
     if refit is not None:
         stats.update(refit.summary())
     return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False,
             **stats}
 
 
-def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int,
-           progress: bool) -> dict:
+def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
+    from .folders import discard_build, start_build, swap_into_place
+
+    try:
+        stats = _write_dataset(lay.root, lay.staging, start_build(lay), spec, done, episodes, progress)
+    except BaseException:
+        discard_build(lay)  # nothing half-written stays behind; the staged episodes do
+        raise
+    swap_into_place(lay)
+    return stats
+
+
+def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int,
+                   progress: bool) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import quiet_writers, swap_into_place, video_backend
+    from .folders import INSIDE_PREFIX
+    from .lerobot_io import quiet_writers, video_backend
 
     quiet_writers()
-    if building.exists():
-        shutil.rmtree(building)
     domain = get_domain(spec.domain)
     if done > 0:
-        shutil.copytree(root, building)
+        shutil.copytree(root, building, ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)]
+                        if Path(d) == root else [])
         ds = LeRobotDataset.resume(spec.repo_id, root=building, video_backend=video_backend())
     else:
         ds = LeRobotDataset.create(
@@ -399,7 +456,6 @@ def _build(root: Path, staging: Path, building: Path, spec: CollectionSpec, done
     ds.finalize()
     # how the dataset was made, so that a later --resume can refuse other settings
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
-    swap_into_place(building, root)
     return {
         "frames": frames,
         "grasp_fraction": grasped / max(frames, 1),

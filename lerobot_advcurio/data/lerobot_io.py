@@ -7,9 +7,7 @@ import functools
 import io
 import logging
 import os
-import shutil
 import warnings
-from pathlib import Path
 
 
 @functools.cache
@@ -55,17 +53,3 @@ def push_dataset(repo_id: str, root, retry_hint: str) -> None:
             f"push to the hub failed ({type(e).__name__}: {reason}); nothing was uploaded. The local "
             f"dataset at {root} is complete: {retry_hint}"
         ) from None
-
-
-def swap_into_place(building: Path, root: Path) -> None:
-    """Move a finished dataset from ``building`` to ``root``, replacing what was there.
-
-    The previous dataset waits at ``<root>.old`` during the swap, so a crash leaves one complete
-    dataset (callers restore ``.old`` when ``root`` is missing on their next run).
-    """
-    old = root.with_name(root.name + ".old")
-    if root.exists():
-        os.replace(root, old)
-    os.replace(building, root)
-    if old.exists():
-        shutil.rmtree(old)

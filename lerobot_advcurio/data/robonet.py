@@ -28,12 +28,13 @@ attribute the standard decode is taken as meant (``RGB``), i.e. a normal file sh
 ``"mixed"`` otherwise (the per-episode robot is in the task string and in ``robonet_sources.json``).
 Files that cannot be read are reported by name with the reason and skipped; files whose robot does
 not match ``robots`` are filtered out (the robot is checked first, so a broken file of another robot
-counts as filtered). With ``strict``, any skipped file fails the run; the remaining files are still
+counts as filtered; only a file with data outside itself, checked before anything is read, counts
+as skipped whatever its robot). With ``strict``, any skipped file fails the run; the remaining files are still
 checked so that every problem is reported, and nothing is written.
 
-The dataset is built in ``<root>.building`` and moved into place only when complete, so a failed or
-killed run never leaves a half-written dataset at ``root`` (a stale build folder is removed on the
-next run).
+The dataset is built in ``<root>.building`` (a folder the converter marks as its own, see
+``folders``) and moved into place only when complete, so a failed or killed run never leaves a
+half-written dataset at ``root`` (a stale build folder of ours is removed on the next run).
 """
 
 from __future__ import annotations
@@ -52,10 +53,28 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import IMAGE_KEY, dataset_features, is_dataset, video_width_problem
+from .collect import IMAGE_KEY, MAX_IMAGE_SIDE, dataset_features, is_dataset, video_width_problem
+from .folders import (FolderError, check_owned, discard_build, layout, own_entries, recover, start_build,
+                      swap_into_place)
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
+
+# Input checks. A file that fails one is skipped with the reason; it is never written and never stops the run.
+# - The data must be in the file itself: external links, external raw storage and virtual datasets (which
+#   make h5py read other files, any local file for external storage) are refused wherever they are in the
+#   file, before any data is read.
+# - Declared sizes are checked before a dataset is read. RoboNet trajectories are ~30 frames of 5 values
+#   with a few hundred KB of video, so these bounds leave real files a wide margin while a small file
+#   cannot declare gigabytes.
+# - States, actions and the bounds of an imputed gripper must be real numbers within +-MAX_ABS_VALUE
+#   (RoboNet's units are metres, radians and gripper positions), which also makes them finite in float32,
+#   the dtype they are stored in.
+MAX_FRAMES = 10_000  # states or actions in one file
+MAX_VECTOR_DIM = 256  # values in one state or action
+MAX_ABS_VALUE = 1e6
+MAX_IMAGE_BYTES = 1 << 30  # encoded image data read from one camera: the mp4 dataset, or all jpg frames
+MAX_LINKS = 100_000  # HDF5 links in one file (a jpg trajectory has one per frame and camera)
 
 
 class ConversionError(ValueError):
@@ -94,6 +113,10 @@ class ConvertSpec:
         h, w = self.image_size
         if h < 8 or w < 8:
             raise ConversionError(f"image_size must be at least 8x8, got {h}x{w}; e.g. --image_size=48,64")
+        max_side = MAX_IMAGE_SIDE  # every frame of a file is resized and held in memory at this size
+        if h > max_side or w > max_side:
+            raise ConversionError(f"image_size must be at most {max_side} pixels per side, got {h}x{w}; "
+                                  "e.g. --image_size=48,64 (RoboNet's loader)")
         if self.video and (problem := video_width_problem(w)):
             raise ConversionError(problem)
         if self.camera < 0:
@@ -141,6 +164,113 @@ def _attr(obj, key: str, default=None):
     return obj.attrs[key] if key in obj.attrs else default
 
 
+def _show(x: float) -> str:
+    """A number for a reason: 1e6, 1e300, 12.5."""
+    mantissa, e, exponent = f"{x:.4g}".partition("e")
+    return f"{mantissa}e{int(exponent)}" if e else mantissa
+
+
+def _gib(nbytes: int) -> str:
+    return f"{nbytes / 2**30:,.1f}".rstrip("0").rstrip(".") + " GiB"
+
+
+def _refuse_outside_data(f) -> None:
+    """Refuse a file any of whose objects would be read from elsewhere; looks at links only, reads no data.
+
+    Every link is visited without following soft or external links. External links and links of
+    user-defined types are refused, and so are datasets with external raw storage and virtual datasets.
+    Soft links are kept: they can only name a path in this file, and every object there is checked.
+    The low-level calls are used on purpose: h5py's ``in`` and ``get`` would open an external link's file.
+    """
+    import h5py
+    from h5py import h5l
+
+    seen = 0
+
+    def problem(raw: bytes) -> str | None:
+        nonlocal seen
+        seen += 1
+        if seen > MAX_LINKS:
+            return f"more than {MAX_LINKS} HDF5 links: not a RoboNet trajectory"
+        name = raw.decode("utf-8", "replace")
+        kind = f.id.links.get_info(raw).type
+        if kind == h5l.TYPE_SOFT:
+            return None
+        if kind == h5l.TYPE_EXTERNAL:
+            target_file, target = (_text(v) for v in f.id.links.get_val(raw))
+            return f"{name} is an external link (to {target} in {target_file}): the data must be in the file itself"
+        if kind != h5l.TYPE_HARD:
+            return f"{name} is a user-defined HDF5 link: the data must be in the file itself"
+        obj = f[raw]
+        if isinstance(obj, h5py.Dataset):
+            if obj.is_virtual:
+                return (f"{name} is a virtual dataset (its data is read from other files): "
+                        "the data must be in the file itself")
+            if obj.external:
+                files = ", ".join(_text(entry[0]) for entry in obj.external)
+                return f"{name} keeps its data in external file(s) ({files}): the data must be in the file itself"
+        return None
+
+    def visit(raw: bytes):  # an exception raised inside h5py's visit callback is not passed on cleanly
+        try:
+            return problem(raw)
+        except Exception as e:  # noqa: BLE001 - reported after the walk, as for any damaged file
+            return e
+
+    found = f.id.links.visit(visit)  # stops at the first non-None answer
+    if isinstance(found, Exception):
+        raise found
+    if found is not None:
+        raise RoboNetFileError(found)
+
+
+def _real_dtype(name: str, dtype) -> None:
+    """Refuse a complex or non-numeric dtype (checked on a dataset's dtype before its data is read)."""
+    dtype = np.dtype(dtype)
+    if dtype.kind == "c":
+        raise RoboNetFileError(f"{name} is complex-valued ({dtype}): states, actions and bounds must be real numbers")
+    if dtype.kind not in "biuf":
+        raise RoboNetFileError(f"{name} is not numeric (dtype {dtype})")
+
+
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` as float64 after checking it is real, finite and within +-MAX_ABS_VALUE (so finite in float32)."""
+    value = np.asarray(value)
+    _real_dtype(name, value.dtype)
+    value = value.astype(np.float64)  # exact for float32 and float64 sources
+    if not np.isfinite(value).all():
+        raise RoboNetFileError(f"{name} contains NaN or infinite values")
+    peak = float(np.abs(value).max()) if value.size else 0.0
+    if peak > MAX_ABS_VALUE:
+        raise RoboNetFileError(
+            f"{name} holds values beyond ±{_show(MAX_ABS_VALUE)} (max {_show(peak)}): not physical units"
+        )
+    return value
+
+
+def _dataset(f, path: str):
+    """The dataset at ``path`` (an h5py Dataset, not a group)."""
+    import h5py
+
+    obj = f[path]
+    if not isinstance(obj, h5py.Dataset):
+        raise RoboNetFileError(f"{path} is a {type(obj).__name__.lower()}, expected a dataset")
+    return obj
+
+
+def _declared_bytes(ds, path: str, limit: int, what: str) -> int:
+    """``ds``'s declared size in bytes, refused above ``limit`` before anything is read."""
+    if ds.shape is None:
+        raise RoboNetFileError(f"{path} holds no data (empty dataspace)")
+    nbytes = int(np.prod(ds.shape, dtype=object)) * ds.dtype.itemsize
+    if nbytes > limit:
+        raise RoboNetFileError(
+            f"{path} declares shape {tuple(ds.shape)} of {ds.dtype} ({_gib(nbytes)}), over the {_gib(limit)} "
+            f"limit for {what}"
+        )
+    return nbytes
+
+
 def impute_autograsp(actions: np.ndarray, states: np.ndarray, low_bound, high_bound) -> np.ndarray:
     """RoboNet's gripper for 4-D autograsp actions: append a 5th value to each action.
 
@@ -157,11 +287,15 @@ def impute_autograsp(actions: np.ndarray, states: np.ndarray, low_bound, high_bo
 def _bounds(f, key: str):
     """``metadata`` attr ``low_bound``/``high_bound``, else the first row of ``env/<key>`` (RoboNet's fallback)."""
     value = _attr(f["metadata"], key)
-    if value is None and key in f["env"]:
-        value = f["env"][key][0]
-    if value is None:
-        raise RoboNetFileError(f"autograsp actions need metadata attr {key!r}, which is missing")
-    return np.asarray(value, dtype=np.float64)
+    if value is not None:
+        return _numbers(f"metadata attr {key}", value)
+    if key in f["env"]:
+        path = f"env/{key}"
+        ds = _dataset(f, path)
+        _declared_bytes(ds, path, MAX_FRAMES * MAX_VECTOR_DIM * 8, "a bounds array")
+        _real_dtype(path, ds.dtype)
+        return _numbers(path, ds[0] if ds.ndim else ds[()])
+    raise RoboNetFileError(f"autograsp actions need metadata attr {key!r}, which is missing")
 
 
 def _camera_group(env, camera: int):
@@ -197,23 +331,29 @@ def _image_format(dataset) -> str:
     return fmt
 
 
-def _decode_mp4(data: bytes, n: int) -> list[np.ndarray]:
+def _decode_mp4(data: bytes, n: int, size: tuple[int, int]) -> tuple[list[np.ndarray], list[int]]:
+    """The first ``n`` frames, each resized to ``size`` as it is decoded, and the source frame shape."""
     import av
 
     frames = []
+    source_shape: list[int] = []
+    if n <= 0:
+        return frames, source_shape
     level = av.logging.get_level()
     av.logging.set_level(av.logging.ERROR)  # FFmpeg's complaint goes into the exception, not onto stderr
     try:
         with av.logging.Capture(), av.open(io.BytesIO(data), mode="r") as container:
             for frame in container.decode(video=0):
-                frames.append(frame.to_ndarray(format="rgb24"))
+                img = frame.to_ndarray(format="rgb24")
+                source_shape = source_shape or [int(v) for v in img.shape]
+                frames.append(_resize(img, size))  # only small frames are kept, however large the source
                 if len(frames) == n:
                     break
     except Exception as e:  # PyAV raises several FFmpeg error types for damaged streams
         raise RoboNetFileError(f"mp4 video cannot be decoded ({type(e).__name__}: {e})") from None
     finally:
         av.logging.set_level(level)
-    return frames
+    return frames, source_shape
 
 
 def _decode_jpg(cam, t: int) -> np.ndarray:
@@ -222,7 +362,7 @@ def _decode_jpg(cam, t: int) -> np.ndarray:
     key = f"frame{t}"
     if key not in cam:
         raise RoboNetFileError(f"missing jpg frame {cam.name}/{key}")
-    buf = np.asarray(cam[key][()], dtype=np.uint8).reshape(-1)
+    buf = np.asarray(_dataset(cam, key)[()], dtype=np.uint8).reshape(-1)
     img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
     if img is None:
         raise RoboNetFileError(f"jpg frame {cam.name}/{key} cannot be decoded")
@@ -246,23 +386,37 @@ def _read_images(env, spec: ConvertSpec, n_states: int) -> tuple[np.ndarray, dic
     if encoding == "mp4":
         if "frames" not in cam:
             raise RoboNetFileError(f"missing dataset {cam.name}/frames (cam_encoding is mp4)")
-        frames_ds = cam["frames"]
+        frames_ds = _dataset(cam, "frames")
+        _declared_bytes(frames_ds, frames_ds.name.lstrip("/"), MAX_IMAGE_BYTES, "the encoded video of one camera")
         fmt = _image_format(frames_ds)
         declared = _attr(frames_ds, "T")
         want = n_states if declared is None else min(n_states, int(declared))
-        raw = _decode_mp4(np.asarray(frames_ds[()], dtype=np.uint8).tobytes(), want)
-        if len(raw) < want:
-            raise RoboNetFileError(f"mp4 video has {len(raw)} frames, expected {want} (truncated?)")
+        frames, source_shape = _decode_mp4(np.asarray(frames_ds[()], dtype=np.uint8).tobytes(), want,
+                                           spec.image_size)
+        if len(frames) < want:
+            raise RoboNetFileError(f"mp4 video has {len(frames)} frames, expected {want} (truncated?)")
     else:
         count = sum(1 for k in cam.keys() if re.fullmatch(r"frame\d+", k))
         if count == 0:
             raise RoboNetFileError(f"no jpg frames in {cam.name} (cam_encoding is jpg)")
         fmt = _image_format(cam["frame0"] if "frame0" in cam else cam)
-        raw = [_decode_jpg(cam, t) for t in range(min(n_states, count))]
-    if not raw:
+        total = 0
+        frames, source_shape = [], []
+        for t in range(min(n_states, count)):
+            key = f"frame{t}"
+            if key in cam:  # a missing frame is reported by _decode_jpg
+                path = f"{cam.name.lstrip('/')}/{key}"
+                total += _declared_bytes(_dataset(cam, key), path, MAX_IMAGE_BYTES, "one jpg frame")
+                if total > MAX_IMAGE_BYTES:
+                    raise RoboNetFileError(
+                        f"the jpg frames of {cam.name.lstrip('/')} exceed {_gib(MAX_IMAGE_BYTES)} in all"
+                    )
+            img = _decode_jpg(cam, t)
+            source_shape = source_shape or [int(v) for v in img.shape]
+            frames.append(_resize(img, spec.image_size))
+    if not frames:
         raise RoboNetFileError(f"no frames to convert in {cam.name} ({n_states} states)")
-    source_shape = [int(v) for v in raw[0].shape]
-    images = np.stack([_resize(img, spec.image_size) for img in raw])  # decoders give (H, W, 3) uint8
+    images = np.stack(frames)  # decoders give (H, W, 3) uint8, already resized
     if fmt == "BGR":
         images = images[..., ::-1]
     info = {"encoding": encoding, "image_format": fmt, "source_image_shape": source_shape}
@@ -290,12 +444,21 @@ def _array(f, path: str) -> np.ndarray:
         raise RoboNetFileError(f"missing group {group}")
     if name not in f[group]:
         raise RoboNetFileError(f"missing dataset {path}")
-    value = np.asarray(f[path][()], dtype=np.float64)  # exact for float32 and float64 sources
-    if value.ndim != 2:
-        raise RoboNetFileError(f"{path} has shape {value.shape}, expected (T, dim)")
-    if not np.isfinite(value).all():
-        raise RoboNetFileError(f"{path} contains NaN or infinite values")
-    return value
+    ds = _dataset(f, path)
+    shape = ds.shape
+    if shape is None or len(shape) != 2:
+        raise RoboNetFileError(f"{path} has shape {shape}, expected (T, dim)")
+    if shape[0] > MAX_FRAMES:  # checked before anything is read
+        raise RoboNetFileError(
+            f"{path} declares shape {tuple(shape)}: more than {MAX_FRAMES} frames, not a RoboNet trajectory"
+        )
+    if shape[1] > MAX_VECTOR_DIM:
+        raise RoboNetFileError(
+            f"{path} declares shape {tuple(shape)}: more than {MAX_VECTOR_DIM} values per frame, "
+            "not a RoboNet trajectory"
+        )
+    _real_dtype(path, ds.dtype)  # refused before anything is read
+    return _numbers(path, ds[()])
 
 
 def file_robot(f) -> str:
@@ -323,6 +486,7 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
         raise RoboNetFileError(f"not a readable HDF5 file ({reason})") from None
     try:
         with f:
+            _refuse_outside_data(f)  # before anything, metadata included, is read
             robot = file_robot(f)
             if spec.robots and robot.lower() not in {r.lower() for r in spec.robots}:
                 raise FilteredOut(robot)
@@ -340,7 +504,7 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
             actions, imputed = _actions(f, states[:n], actions[: n - 1], spec.target_adim)
     except (RoboNetFileError, FilteredOut):
         raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:  # damaged data inside the file
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError, MemoryError) as e:  # damaged data inside
         raise RoboNetFileError(f"cannot read the file ({type(e).__name__}: {e})") from None
     info.update(
         camera=spec.camera,
@@ -348,8 +512,11 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
         source_action_dim=int(actions.shape[1] - imputed),
         imputed_gripper=bool(imputed),
     )
-    return Trajectory(path.name, robot, images[: n - 1], states[: n - 1].astype(np.float32),
-                      actions.astype(np.float32), info)
+    states, actions = states[: n - 1].astype(np.float32), actions.astype(np.float32)
+    for key, value in (("env/state", states), ("policy/actions", actions)):  # as stored: float32
+        if not np.isfinite(value).all():
+            raise RoboNetFileError(f"{key} is not finite in float32")
+    return Trajectory(path.name, robot, images[: n - 1], states, actions, info)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -371,23 +538,20 @@ def find_files(src: str | Path) -> list[Path]:
     return files
 
 
-def _siblings(root: Path) -> tuple[Path, Path]:
-    return root.with_name(root.name + ".building"), root.with_name(root.name + ".old")
-
-
 def prepare(src: str | Path, root: str | Path, repo_id: str, spec: ConvertSpec, overwrite: bool = False) -> list[Path]:
     """Check every input and the on-disk state before anything is written; return the files to read."""
     spec.validate()
     if "/" not in repo_id:
         raise ConversionError(f"repo_id must look like 'user/name', got {repo_id!r}")
-    root = Path(root)
     files = find_files(src)
-    _, old = _siblings(root)
-    if old.exists():  # a previous run died while swapping the new dataset in
-        if is_dataset(root):
-            shutil.rmtree(old)
-        elif not root.exists():
-            os.replace(old, root)
+    lay = layout(root)
+    root = lay.root
+    try:
+        check_owned(lay.building, "a dataset being built")
+        check_owned(lay.old, "the previous dataset during a swap")
+        recover(lay)  # a previous run died while swapping the new dataset in
+    except FolderError as e:
+        raise ConversionError(str(e)) from None
     if root.exists() and not root.is_dir():
         raise ConversionError(f"--root {root} is a file, not a folder; choose a folder path")
     if is_dataset(root):
@@ -395,7 +559,7 @@ def prepare(src: str | Path, root: str | Path, repo_id: str, spec: ConvertSpec, 
             raise ConversionError(
                 f"a dataset already exists at {root}; pass --overwrite=true to replace it or choose another --root"
             )
-    elif root.exists() and any(root.iterdir()):
+    elif own_entries(root):
         raise ConversionError(
             f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); choose an empty or new folder"
         )
@@ -422,17 +586,16 @@ def convert(
     :class:`ConversionError` for bad input and :class:`NothingConverted` when no file was converted
     (or, with ``strict``, when any file had to be skipped); in both cases nothing is written.
     """
-    root = Path(root)
     files = prepare(src, root, repo_id, spec, overwrite)
+    lay = layout(root)
+    root = lay.root
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import quiet_writers, swap_into_place, video_backend
+    from .lerobot_io import quiet_writers, video_backend
 
     quiet_writers()
-    building, _ = _siblings(root)
-    if building.exists():  # left by a killed run
-        shutil.rmtree(building)
+    building = start_build(lay)  # a build folder of ours left by a killed run goes first
     ds = None
     sources: list[dict] = []
     skipped: list[dict] = []
@@ -496,8 +659,7 @@ def convert(
         if ds is not None:
             with contextlib.suppress(Exception):
                 ds.finalize()  # close the writers before the folder goes
-        if building.exists():
-            shutil.rmtree(building)
+        discard_build(lay)
         raise
     finally:
         bar.close()
@@ -505,13 +667,17 @@ def convert(
     robots = sorted({s["robot"] for s in sources})
     robot_type = robots[0] if len(robots) == 1 else MIXED_ROBOTS
     info_path = building / "meta" / "info.json"
-    info = json.loads(info_path.read_text())
-    if info.get("robot_type") != robot_type:
-        info["robot_type"] = robot_type
-        info_path.write_text(json.dumps(info, indent=4))
-    (building / SOURCES_FILE).write_text(json.dumps(sources, indent=1))
+    try:
+        info = json.loads(info_path.read_text())
+        if info.get("robot_type") != robot_type:
+            info["robot_type"] = robot_type
+            info_path.write_text(json.dumps(info, indent=4))
+        (building / SOURCES_FILE).write_text(json.dumps(sources, indent=1))
+    except BaseException:
+        discard_build(lay)
+        raise
 
-    swap_into_place(building, root)
+    swap_into_place(lay)
     return {
         "root": str(root),
         "repo_id": repo_id,

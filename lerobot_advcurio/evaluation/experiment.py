@@ -23,8 +23,10 @@ import dataclasses
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +40,15 @@ CONTROL_SEED = 900_000  # the control set: disjoint from every collection seed
 CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes
 CEM_INIT_STD = 1.0
 CEM_EXECUTE = "best"
+# What domain-A data must hold to pretrain the model that is then fine-tuned on the domain-B sim data
+# (collected at 48 x 64 with the sim's 5-D state and action: see Experiment.collect)
+DOMAIN_A_FEATURES = {
+    "observation.images.top": (("video", "image"), (48, 64, 3)),
+    "observation.state": (("float32",), (5,)),
+    "action": (("float32",), (5,)),
+}
+LOCK_NAME = ".lock"  # <output_dir>/.lock: held (flock) by the one experiment running there
+LOCK_GRACE_S = 10.0  # how long a new run waits for a lock still held by the children of a dead run
 
 
 class ExperimentError(ValueError):
@@ -155,7 +166,36 @@ class ExperimentConfig:
             raise ExperimentError(
                 f"--domain_a_root {self.domain_a_root} is not a LeRobotDataset (no meta/info.json)"
             )
+        if self.domain_a_root is not None:
+            check_domain_a_features(Path(self.domain_a_root))
         return p
+
+
+def check_domain_a_features(root: Path) -> None:
+    """Raise :class:`ExperimentError` unless the dataset at ``root`` has ``DOMAIN_A_FEATURES``."""
+    info = root / "meta" / "info.json"
+    try:
+        features = json.loads(info.read_text())["features"]
+        if not isinstance(features, dict):
+            raise TypeError("features is not a mapping")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ExperimentError(f"--domain_a_root {root}: cannot read the features of {info} ({e}); "
+                              "point it at a LeRobotDataset") from None
+    for key, (dtypes, shape) in DOMAIN_A_FEATURES.items():
+        want = f"{' or '.join(dtypes)} of shape {list(shape)}"
+        ft = features.get(key)
+        if not isinstance(ft, dict):
+            raise ExperimentError(
+                f"--domain_a_root {root} has no {key!r} ({want}); it has {', '.join(sorted(features))}. "
+                "Pretraining needs camera images, state and action: convert RoboNet with advcurio-convert-robonet "
+                "or collect with advcurio-collect --image_size=[48,64]"
+            )
+        got_shape = [int(v) for v in ft.get("shape", ())] if isinstance(ft.get("shape"), (list, tuple)) else None
+        if ft.get("dtype") not in dtypes or got_shape != list(shape):
+            raise ExperimentError(
+                f"--domain_a_root {root}: {key!r} is {ft.get('dtype')} of shape {got_shape}, the experiment needs "
+                f"{want} (the domain-B data it is fine-tuned on)"
+            )
 
 
 def arm_budgets(p: ExperimentPreset) -> dict[str, dict]:
@@ -355,6 +395,14 @@ class Experiment:
 
     # -- the procedure ------------------------------------------------------------------------
     def run(self) -> dict:
+        """All stages, holding ``<output_dir>/.lock`` throughout: one experiment per folder."""
+        lock = lock_output_dir(self.out)
+        try:
+            return self._run()
+        finally:
+            unlock_output_dir(lock)
+
+    def _run(self) -> dict:
         p = self.p
         self._check_settings()
         budgets = arm_budgets(p)
@@ -419,11 +467,132 @@ def lerobot_train_command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "lerobot.scripts.lerobot_train"]
 
 
+# The training child runs this first (Linux): the kernel SIGKILLs it when the experiment dies, however
+# it dies (a SIGKILL of its pid included); then it becomes the training command (same pid). If the
+# experiment died before prctl took effect, the child is already an orphan: it quits.
+_DIE_WITH_PARENT = (
+    "import ctypes, os, signal, sys\n"
+    "if ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0) != 0:\n"  # PR_SET_PDEATHSIG
+    "    sys.exit(f'cannot set the parent-death signal: {os.strerror(ctypes.get_errno())}')\n"
+    "if os.getppid() != int(sys.argv[1]):\n"
+    "    os._exit(1)\n"
+    "os.execvp(sys.argv[2], sys.argv[2:])\n"
+)
+_FORWARDED = (signal.SIGINT, signal.SIGTERM)
+_HELD_LOCKS: set[int] = set()  # fds of the output-dir locks this process holds; training children inherit them
+
+
 def run_lerobot_train(args: list[str]) -> None:
+    """``lerobot-train ARGS`` as a child that never outlives this process: on Linux the kernel kills it
+    when this process dies; SIGINT / SIGTERM sent to this process are passed on to it and, once it has
+    exited, take their usual effect here. It inherits the output-dir lock, so that lock stays taken
+    while it lives."""
     env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
-    proc = subprocess.run(lerobot_train_command() + args, env=env)
-    if proc.returncode != 0:
-        raise RuntimeError(f"lerobot-train failed (exit {proc.returncode}): {' '.join(args)}")
+    cmd = lerobot_train_command() + list(args)
+    if sys.platform.startswith("linux"):
+        cmd = [sys.executable, "-I", "-S", "-c", _DIE_WITH_PARENT, str(os.getpid()), *cmd]
+    returncode = _run_child(cmd, env)
+    if returncode != 0:
+        raise RuntimeError(f"lerobot-train failed (exit {returncode}): {' '.join(args)}")
+
+
+def _run_child(cmd: list[str], env: dict) -> int:
+    """Run ``cmd`` in its own process group (so a terminal's Ctrl-C reaches it once, through us), pass
+    SIGINT / SIGTERM on to it, wait for it; its exit status."""
+    proc: subprocess.Popen | None = None
+    received: list[int] = []
+
+    def forward(signum, frame):
+        received.append(signum)
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signum)
+
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
+        handlers = {sig: signal.signal(sig, forward) for sig in _FORWARDED}
+    try:
+        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, process_group=0,
+                                pass_fds=tuple(sorted(_HELD_LOCKS)))
+        for sig in received:  # arrived while the child was being started
+            proc.send_signal(sig)
+        returncode = proc.wait()
+    except BaseException:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        raise
+    finally:
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
+    for sig in dict.fromkeys(received):  # now the signals do here what they would have done
+        signal.raise_signal(sig)
+    return returncode
+
+
+def _lock_holder(path: Path) -> int | None:
+    try:
+        return int(path.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _alive(pid: int | None) -> bool:
+    if pid is None:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def lock_output_dir(out: Path) -> int | None:
+    """Take ``out/.lock`` (flock, released by the kernel when the holder dies) or raise
+    :class:`ExperimentError` naming the experiment that holds it. Returns the lock's fd."""
+    try:
+        import fcntl
+    except ImportError:  # no flock on this platform: no lock
+        return None
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    deadline = time.monotonic() + LOCK_GRACE_S
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except BlockingIOError:
+            holder = _lock_holder(path)
+            # the experiment that wrote its pid is gone but the lock is still held: its training child
+            # is being killed with it; wait for that a moment
+            if _alive(holder) or time.monotonic() > deadline:
+                os.close(fd)
+                if _alive(holder):
+                    who = f"pid {holder}"
+                elif holder is None:
+                    who = "pid unknown"
+                else:
+                    who = f"pid {holder}, exited, but processes it started still hold {path}"
+                raise ExperimentError(
+                    f"another advcurio-experiment is running in {out} ({who}); wait for it to finish or stop "
+                    f"it, or use another --output_dir"
+                ) from None
+            time.sleep(0.1)
+        except BaseException:
+            os.close(fd)
+            raise
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    _HELD_LOCKS.add(fd)
+    return fd
+
+
+def unlock_output_dir(fd: int | None) -> None:
+    if fd is not None:
+        _HELD_LOCKS.discard(fd)
+        os.close(fd)  # releases the flock (the file stays: deleting it would race a new run)
 
 
 

@@ -7,7 +7,9 @@ Read straight from a LeRobotDataset's tabular columns (no video decoding):
 - interaction: the fraction of frames with a grasp and the non-zero gripper contact forces (its
   Fig. 7: curious data touch and hold objects more often);
 - walls: the share of commanded motion the workspace clipped away (``action`` vs
-  ``applied_action``) and the share of frames near the workspace's side walls.
+  ``applied_action``) and the share of frames near the workspace's side walls;
+- spread: the normalised entropy of the visits on a finer grid, which, unlike the count of
+  visited cells, does not saturate once every cell has been visited.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
 
 CELLS = 10  # per axis over the workspace: 2.6 cm cells
+ENTROPY_CELLS = 20  # the visit entropy's finer grid (1.3 cm cells)
 NONZERO_FORCE_N = 1e-3
 
 
@@ -68,15 +71,33 @@ def visit_counts(xy: np.ndarray, cells: int = CELLS) -> np.ndarray:
     return counts.astype(np.int64)
 
 
+def visit_entropy(visits: np.ndarray) -> float:
+    """Normalised entropy of a visit-count grid: 1 when every cell is visited equally often, 0 when
+    one cell holds every visit. Unlike the count of visited cells it keeps growing as visits spread
+    out evenly, long after every cell has been visited once."""
+    counts = np.asarray(visits, dtype=np.float64).ravel()
+    total = counts.sum()
+    if total == 0 or counts.size < 2:
+        return 0.0
+    p = counts[counts > 0] / total
+    return float(-(p * np.log(p)).sum() / np.log(counts.size))
+
+
 def exploration_stats(columns: dict[str, np.ndarray], cells: int = CELLS) -> dict:
     """Coverage and interaction numbers of one dataset (see the module docstring)."""
     visits = visit_counts(columns["state"][:, :2], cells)
     force = columns["gripper_force"]
     nonzero = force[force > NONZERO_FORCE_N]
+    walls = {}
+    if columns.get("applied_action") is not None and columns.get("action") is not None:
+        walls = wall_stats(columns["state"], columns["action"], columns["applied_action"])
+        walls.pop("frames")
     return {
         "frames": int(len(force)),
         "cells_visited": int((visits > 0).sum()),
         "cells_total": cells * cells,
+        "visit_entropy": visit_entropy(visit_counts(columns["state"][:, :2], ENTROPY_CELLS)),
+        **walls,
         "grasp_fraction": float(columns["grasped"].mean()) if len(force) else 0.0,
         "contact_fraction": float(len(nonzero) / max(len(force), 1)),
         "mean_nonzero_force": float(nonzero.mean()) if len(nonzero) else 0.0,
@@ -84,4 +105,5 @@ def exploration_stats(columns: dict[str, np.ndarray], cells: int = CELLS) -> dic
     }
 
 
-__all__ = ["CELLS", "dataset_columns", "exploration_stats", "visit_counts"]
+__all__ = ["CELLS", "ENTROPY_CELLS", "dataset_columns", "exploration_stats", "visit_counts", "visit_entropy",
+           "wall_stats"]

@@ -50,9 +50,18 @@ class OnlineRefit:
         self.log: list[dict] = []
 
     def bind(self, root: Path) -> None:
-        """Use ``<root>.refits/`` for the checkpoints (made if missing)."""
+        """Use ``<root>.refits/`` for the checkpoints (made and marked ours if missing; one that is
+        not ours is refused, since a killed refit's half-written checkpoint in it gets deleted)."""
+        from ..data.collect import CollectionError
+        from ..data.folders import FolderError, check_owned, make_owned
+
         self.folder = root.with_name(root.name + ".refits")
-        self.folder.mkdir(parents=True, exist_ok=True)
+        try:
+            check_owned(self.folder, "online refit checkpoints")
+        except FolderError as e:
+            raise CollectionError(str(e)) from None
+        if not self.folder.exists():
+            make_owned(self.folder, "refits")
 
     def _pretrain_windows(self):
         """The pretraining LeRobotDataset (with the policy's delta timestamps) and its complete windows."""

@@ -17,14 +17,23 @@ import torch
 def load_policy(path: str | Path, device: str = "cpu"):
     """``(policy, preprocessor, postprocessor)`` of a saved advcurio checkpoint (``pretrained_model``)."""
     from lerobot.policies.factory import make_pre_post_processors
+    from safetensors import SafetensorError
 
     from .modeling_advcurio import AdvCurioPolicy
 
-    policy = AdvCurioPolicy.from_pretrained(path)
+    try:
+        policy = AdvCurioPolicy.from_pretrained(path)
+    except SafetensorError as e:  # truncated or corrupt weights (an interrupted save or download)
+        raise ValueError(f"{Path(path) / 'model.safetensors'} is not a readable checkpoint: {e}; retrain or "
+                         "re-download it") from None
     policy.to(device)
-    pre, post = make_pre_post_processors(
-        policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
-    )
+    try:
+        pre, post = make_pre_post_processors(
+            policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
+        )
+    except SafetensorError as e:  # the normaliser's statistics, saved next to the weights
+        raise ValueError(f"the processor files in {path} are not a readable checkpoint: {e}; retrain or "
+                         "re-download it") from None
     return policy, pre, post
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.lerobot_io import PushError
-from ._cli import fail, parse
+from ._cli import ENVIRONMENT, fail, os_error, parse
 
 POLICIES = ("random", "curious")
 
@@ -33,9 +33,9 @@ class CollectConfig:
         episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
         repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``.
         root: dataset folder; default ``outputs/datasets/<repo_id>``.
-        seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data.
+        seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data; >= 0.
         video: store the camera as MP4 video (``false``: PNG images).
-        image_size: camera image ``[height, width]`` (RoboNet: 48 x 64).
+        image_size: camera image ``[height, width]`` (RoboNet: 48 x 64), 8 to 1024 pixels per side.
         episode_length: steps (= frames) per episode (RoboNet: 30).
         autograsp: RoboNet's autograsp primitive drives the gripper.
         push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
@@ -221,6 +221,10 @@ def main(argv: list[str] | None = None) -> None:
         summary = run(cfg)
     except (CollectionError, PushError) as e:
         fail("advcurio-collect", str(e), 2 if isinstance(e, CollectionError) else 3)
+    except OSError as e:  # disk full, read-only --root, ...: staged episodes stay, nothing half-written does
+        root = cfg.resolved()[1].resolve()
+        fail("advcurio-collect", os_error(e, root, rerun="rerun with --resume=true: the staged episodes are kept",
+                                          not_writable="choose a writable --root"), ENVIRONMENT)
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
     else:

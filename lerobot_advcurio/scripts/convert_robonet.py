@@ -7,7 +7,8 @@ Examples::
     advcurio-convert-robonet --src=one_trajectory.hdf5 --repo_id=local/one --video=false
 
 Exit status: 0 when at least one file was converted, 1 when none was (or ``--strict`` met a file it
-had to skip), 2 for bad input, 3 when the hub push failed (the local dataset is complete then).
+had to skip) or the environment failed the run (disk full, read-only ``--root``; ``--root`` is left
+as it was), 2 for bad input, 3 when the hub push failed (the local dataset is complete then).
 """
 
 from __future__ import annotations
@@ -18,10 +19,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import draccus
-
 from ..data.lerobot_io import PushError
-from ._cli import fail
+from ._cli import ENVIRONMENT, fail, os_error, parse
 
 PROG = "advcurio-convert-robonet"
 
@@ -40,8 +39,8 @@ class ConvertRoboNetConfig:
         robot: keep only files whose ``metadata`` robot is this one (case-insensitive; ``a,b`` for
             several). Default: every robot (``robot_type`` is ``mixed`` when there are several).
         camera: camera index ``i`` (``env/cam{i}_video``) that becomes ``observation.images.top``.
-        image_size: ``H,W`` of the stored images (RoboNet's loader: 48,64); area interpolation when
-            shrinking.
+        image_size: ``H,W`` of the stored images (RoboNet's loader: 48,64), 8 to 1024 pixels per side;
+            area interpolation when shrinking.
         target_adim: action size of the dataset. RoboNet's 4-D autograsp actions get the imputed
             gripper as 5th value; files whose actions fit neither way are skipped.
         target_sdim: state size of the dataset (RoboNet: 5); files with another size are skipped.
@@ -132,12 +131,7 @@ def _normalise(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     args = _normalise(sys.argv[1:] if argv is None else argv)
-    try:
-        cfg = draccus.parse(ConvertRoboNetConfig, args=args)
-    except draccus.utils.DecodingError as e:
-        hint = " (use --image_size=H,W, e.g. 48,64)" if "image_size" in str(e) else ""
-        print(f"{PROG}: error: bad flag value: {' '.join(str(e).split())}{hint}", file=sys.stderr)
-        sys.exit(2)
+    cfg = parse(ConvertRoboNetConfig, PROG, args, hints={"image_size": " (use --image_size=H,W, e.g. 48,64)"})
 
     from ..data.robonet import ConversionError, NothingConverted
 
@@ -149,6 +143,9 @@ def main(argv: list[str] | None = None) -> None:
         fail(PROG, str(e), 1)
     except PushError as e:
         fail(PROG, str(e), 3)
+    except OSError as e:  # disk full, read-only --root, ...: the partial build is removed
+        fail(PROG, os_error(e, cfg.resolved()[1].resolve(), rerun="rerun (--root is left as it was)",
+                            not_writable="choose a writable --root"), ENVIRONMENT)
     print(
         f"converted {summary['converted']} of {summary['files']} RoboNet file(s) ({len(summary['skipped'])} skipped, "
         f"{summary['filtered']} filtered) -> {summary['root']} ({summary['repo_id']}): {summary['frames']} frames, "

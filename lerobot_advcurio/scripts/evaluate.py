@@ -18,10 +18,12 @@ candidates the curiosity planner ranks (Spearman rho per replan, see ``evaluatio
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ._cli import fail, parse
+from ._cli import ENVIRONMENT, fail, os_error, parse
 
 MODES = ("prediction", "oracle")
 ORACLE_SEED = 800_000  # evaluation.oracle.ORACLE_SEED (not imported: it would load torch for --help)
@@ -36,16 +38,16 @@ class EvalDatasetConfig:
 @dataclass
 class EvaluateConfig:
     """Args:
-    policy_path: saved advcurio policy (``.../checkpoints/last/pretrained_model``).
+    policy_path: saved advcurio policy (``.../checkpoints/last/pretrained_model``); required.
     dataset: held-out LeRobotDataset (``repo_id`` and local ``root``).
-    output: JSON file for the metrics (default: next to nothing, only printed).
-    batch_size: windows per forward pass.
-    stride: score every ``stride``-th window (1 = all).
+    output: JSON file for the metrics (default: next to nothing, only printed); written whole or not at all.
+    batch_size: windows per forward pass (>= 1).
+    stride: score every ``stride``-th window (1 = all; >= 1).
     device: torch device.
     mode: ``prediction`` (held-out dataset metrics) or ``oracle`` (D's realism vs M's true error in
         the sim; needs no dataset).
     domain / replans / candidates / seed / episode_length: the oracle check's sim domain, number of
-        replans, candidates executed per replan (spread over D's ranking), first episode seed and
+        replans, candidates executed per replan (spread over D's ranking), first episode seed (>= 0) and
         the episode length its random prefixes are drawn within.
     cem_samples / cem_iterations: override the checkpoint's CEM budget (oracle mode).
     """
@@ -92,6 +94,14 @@ def run(cfg: EvaluateConfig) -> dict:
 
     if cfg.mode not in MODES:
         raise ValueError(f"unknown --mode {cfg.mode!r}: valid modes are {', '.join(MODES)}")
+    if not cfg.policy_path:
+        raise ValueError("--policy_path is required: the saved policy folder, "
+                         "e.g. outputs/train/<run>/checkpoints/last/pretrained_model")
+    for name in ("batch_size", "stride"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {cfg.seed}")
     path = Path(cfg.policy_path)
     if not (path / "config.json").is_file():
         raise ValueError(f"--policy_path {path or '(empty)'} is not a saved policy (no config.json)")
@@ -108,12 +118,44 @@ def run(cfg: EvaluateConfig) -> dict:
     return metrics
 
 
+def write_output(path: str | Path, metrics: dict) -> None:
+    """Write ``metrics`` as JSON to ``path`` whole or not at all: a failed write (disk full, read-only
+    folder) leaves neither a partial file nor the folders it made."""
+    path = Path(path)
+    made = next((p for p in reversed(path.parents) if not p.exists()), None)  # the top folder to create
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(metrics, indent=2))
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        if made is not None:
+            shutil.rmtree(made, ignore_errors=True)
+        raise
+
+
+def _save(cfg: EvaluateConfig, metrics: dict) -> None:
+    try:
+        write_output(cfg.output, metrics)
+    except OSError as e:
+        fail("advcurio-evaluate", os_error(e, cfg.output, rerun="rerun",
+                                           not_writable="choose a writable --output"), ENVIRONMENT)
+
+
 def main(argv: list[str] | None = None) -> None:
     cfg = parse(EvaluateConfig, "advcurio-evaluate", argv)
     try:
         metrics = run(cfg)
     except ValueError as e:
         fail("advcurio-evaluate", str(e))
+    except OSError as e:  # reading the dataset or writing a cache: disk full, no permission, ...
+        fail("advcurio-evaluate", os_error(e, cfg.dataset.root or cfg.policy_path, rerun="rerun",
+                                           not_writable="check the permissions of --dataset.root and "
+                                                        "--policy_path"), ENVIRONMENT)
     if cfg.mode == "oracle":
         rho, gap = metrics["rho"], metrics["plan_minus_random_l2"]
         print(f"{metrics['replans']} replans x {metrics['candidates']} executed candidates: Spearman rho(D unrealism, "
@@ -121,8 +163,7 @@ def main(argv: list[str] | None = None) -> None:
               f"{metrics['plan_l2']['mean']:.5f} vs a random candidate's {metrics['random_candidate_l2']['mean']:.5f} "
               f"(difference {gap['mean']:+.5f} +- {gap['se']:.5f} SE); tie rate {metrics['tie_rate']['mean']:.3f}")
         if cfg.output:
-            Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
-            Path(cfg.output).write_text(json.dumps(metrics, indent=2))
+            _save(cfg, metrics)
         print(json.dumps({k: v for k, v in metrics.items() if k != "records"}))
         return
     ratio = metrics["l2"] / metrics["copy_last_frame_l2"]
@@ -134,8 +175,7 @@ def main(argv: list[str] | None = None) -> None:
         f"SSIM {metrics['ssim']:.3f}; D AUC real vs predicted {metrics['d_auc']:.3f}"
     )
     if cfg.output:
-        Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.output).write_text(json.dumps(metrics, indent=2))
+        _save(cfg, metrics)
     print(json.dumps({k: v for k, v in metrics.items() if k not in ("per_step", "window_l2")}))
 
 

@@ -8,22 +8,38 @@ Examples::
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
     advcurio-experiment --domain_a_repo_id=local/robonet_sawyer --domain_a_root=outputs/datasets/robonet_sawyer
 
-Rerun the same command after an interruption: finished stages are skipped.
+Rerun the same command after an interruption: finished stages are skipped. One experiment at a time
+per ``--output_dir`` (``<output_dir>/.lock``); its ``lerobot-train`` children die with it.
+
+Errors are one line ``advcurio-experiment: error: ...``: exit 2 for bad input (a flag, a domain-A
+dataset without the camera, state or action the experiment needs, a folder in a stage's way, an
+output folder another experiment is using), 1 when the machine failed the run (disk full, read-only
+folder): fix that and rerun the same command.
 """
 
 from __future__ import annotations
 
 from ..evaluation.experiment import Experiment, ExperimentConfig, ExperimentError
-from ._cli import fail, parse
+from ._cli import ENVIRONMENT, fail, one_line, os_error, parse
+
+PROG = "advcurio-experiment"
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = parse(ExperimentConfig, "advcurio-experiment", argv)
+    from ..data.collect import CollectionError
+    from ..data.folders import FolderError
+
+    cfg = parse(ExperimentConfig, PROG, argv)
     try:
         experiment = Experiment(cfg)
         result = experiment.run()
     except ExperimentError as e:
-        fail("advcurio-experiment", str(e))
+        fail(PROG, one_line(e))
+    except (CollectionError, FolderError) as e:  # a stage's collection refused its folder or its input
+        fail(PROG, one_line(e))
+    except OSError as e:  # disk full, read-only or not our folder: the path and the fix
+        fail(PROG, os_error(e, cfg.output_dir, rerun="rerun the same command (finished stages are kept)",
+                            not_writable="choose a writable --output_dir"), ENVIRONMENT)
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 

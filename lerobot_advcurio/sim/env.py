@@ -18,6 +18,7 @@ exploration environment without a task goal).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import gymnasium as gym
@@ -243,6 +244,14 @@ class BinArmEnv(gym.Env):
     def object_positions(self) -> np.ndarray:
         return self.data.xpos[self._object_bodies].copy()
 
+    def object_mask(self) -> np.ndarray:
+        """bool (H, W): the camera pixels that show an object in the current state (MuJoCo's
+        segmentation rendering of the same camera; the arm in front of an object hides it)."""
+        if self.data is None or self.render_mode is None:
+            raise RuntimeError("object_mask needs reset() and render_mode='rgb_array'")
+        ids = self._require_camera().render_geom_ids(self.data)
+        return np.isin(ids, sorted(self._object_geoms))
+
     def render_with_objects(self, xy: dict[int, tuple[float, float]]) -> np.ndarray:
         """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation).
 
@@ -251,16 +260,13 @@ class BinArmEnv(gym.Env):
         """
         if self.data is None or self.render_mode is None:
             raise RuntimeError("render_with_objects needs reset() and render_mode='rgb_array'")
-        m, d = self.model, self.data
-        qpos = d.qpos.copy()
+        m = self.model
+        d = copy.copy(self.data)  # the episode's own data stays exactly as it was, derived poses included
         for i, (x, y) in xy.items():
             adr = m.jnt_qposadr[m.body_jntadr[self._object_bodies[i]]]  # free joint: x, y, z, quat
             d.qpos[adr : adr + 2] = (x, y)
         mujoco.mj_kinematics(m, d)
-        image = self._require_camera().render(d)
-        d.qpos[:] = qpos
-        mujoco.mj_kinematics(m, d)
-        return image
+        return self._require_camera().render(d)
 
     def _grasp_state(self) -> tuple[float, bool]:
         m, d = self.model, self.data
