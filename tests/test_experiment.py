@@ -31,30 +31,39 @@ def _finite(obj, where="metrics"):
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
-    """Run the tiny experiment, kill it right after pretraining, rerun it to the end."""
+    """Run the tiny experiment, SIGKILL it in the middle of pretraining (which runs in its process),
+    once the first checkpoint is written, and rerun it to the end."""
     out = tmp_path_factory.mktemp("exp") / "tiny"
     marker = out / "stages" / "pretrain.json"
+    last = out / "train" / "pretrain" / "checkpoints" / "last"
     first = subprocess.Popen([*CMD, f"--output_dir={out}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              text=True, start_new_session=True)
     deadline = time.time() + 400
-    while not marker.exists() and first.poll() is None and time.time() < deadline:
-        time.sleep(0.2)
-    assert marker.exists(), f"pretraining did not finish: {first.communicate()[0][-3000:] if first.poll() is not None else ''}"
-    os.killpg(first.pid, signal.SIGKILL)
+    while not last.is_symlink() and first.poll() is None and time.time() < deadline:
+        time.sleep(0.1)
+    os.kill(first.pid, signal.SIGKILL)  # the experiment's pid: it has no training child to take down
     first.wait()
-    checkpoint = out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
-    stamp = checkpoint.stat().st_mtime_ns
+    try:
+        os.killpg(first.pid, signal.SIGKILL)  # anything it had started (nothing, normally)
+    except ProcessLookupError:
+        pass
+    assert last.is_symlink(), f"pretraining wrote no checkpoint: {first.communicate()[0][-3000:]}"
+    killed_at = int(os.readlink(last))  # the step of the checkpoint the rerun resumes from
+    assert not marker.exists() and killed_at < PRESETS["tiny"].pretrain_steps, "killed too late to test a resume"
     second = subprocess.run([*CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
-    return out, second.stdout, stamp, checkpoint
+    return out, second.stdout, killed_at, second.stderr
 
 
-def test_killed_after_pretraining_resumes_without_redoing_it(experiment):
-    out, log, stamp, checkpoint = experiment
-    assert "[pretrain] done earlier" in log
+def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
+    out, log, killed_at, err = experiment
     assert "[collect_a] done earlier" in log
-    assert checkpoint.stat().st_mtime_ns == stamp  # the pretrained weights were not rewritten
+    assert f"[pretrain] resuming from its step-{killed_at} checkpoint" in log
+    step = json.loads((out / "train" / "pretrain" / "checkpoints" / "last" / "training_state" /
+                       "training_step.json").read_text())["step"]
+    assert step == PRESETS["tiny"].pretrain_steps
     assert "[report] report ->" in log
+    assert "step/s" not in err and "s/step" not in err  # --progress=false: no training bars
 
 
 def test_all_outputs_exist_and_metrics_have_every_key(experiment):
@@ -161,6 +170,7 @@ def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "curiosity_small" / "metrics.json").read_text())
     assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+
 
 # ----------------------------------------------------------------------------------------------
 # one experiment per output folder; no training outlives its experiment (no real training here)

@@ -21,6 +21,7 @@ truncated one; ``resume=True`` continues from the staged episodes.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -148,33 +149,110 @@ def dataset_features(
 
 def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, np.ndarray]:
     """One episode: ``steps`` frames, frame t = (observation_t, the action commanded at t and the motion
-    applied, force and grasp at t).
+    applied, force and grasp at t); it ends early where the env terminates.
 
     The observation after the last action is not stored (LeRobot pairs every frame with an action).
     """
-    obs, info = env.reset(seed=seed)
-    if hasattr(policy, "reset"):
-        policy.reset(seed=seed)
-    images, states, actions, applied, forces, grasps = [], [], [], [], [], []
-    for _ in range(steps):
-        action = policy(obs)
-        images.append(obs["pixels"]["top"])
-        states.append(obs["agent_pos"])
-        forces.append(info["gripper_force"])
-        grasps.append(info["grasped"])
-        obs, _, terminated, truncated, info = env.step(action)
-        actions.append(info["action"])
-        applied.append(info["applied_action"])
-        if terminated:
-            break
-    return {
-        "images": np.stack(images).astype(np.uint8),
-        "state": np.stack(states).astype(np.float32),
-        "action": np.stack(actions).astype(np.float32),
-        "applied_action": np.stack(applied).astype(np.float32),
-        "gripper_force": np.asarray(forces, dtype=np.float32)[:, None],
-        "grasped": np.asarray(grasps, dtype=bool)[:, None],
-    }
+    out: dict[str, np.ndarray] = {}
+    rollout_side_by_side([env], policy, [(0, seed)], steps, on_done=lambda _, arrays: out.update(arrays))
+    return out
+
+
+def _slot_policy(policy: Callable, slots: int):
+    """``policy`` acting in ``slots`` envs side by side: ``reset(slot, seed)`` and
+    ``{slot: observation} -> {slot: action}``.
+
+    A policy with ``batched(slots)`` makes its own (e.g. ``policy.runner.EnvPolicy``: one replan
+    for all envs); any other is used as is for one env and copied (``copy.deepcopy``) per env for
+    more, each copy reset with its episode's seed.
+    """
+    if hasattr(policy, "batched"):
+        return policy.batched(slots)
+    return _Copies([policy] if slots == 1 else [copy.deepcopy(policy) for _ in range(slots)])
+
+
+class _Copies:
+    def __init__(self, policies: list[Callable]):
+        self.policies = policies
+
+    def reset(self, slot: int, seed: int) -> None:
+        if hasattr(self.policies[slot], "reset"):
+            self.policies[slot].reset(seed=seed)
+
+    def __call__(self, observations: dict) -> dict:
+        return {k: self.policies[k](obs) for k, obs in observations.items()}
+
+
+class _Episode:
+    """One episode under way in an env: its frames so far (as :func:`rollout_episode` keeps them)."""
+
+    def __init__(self, index: int, obs, info):
+        self.index, self.obs, self.info = index, obs, info
+        self.images, self.states, self.actions, self.applied, self.forces, self.grasps = [], [], [], [], [], []
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "images": np.stack(self.images).astype(np.uint8),
+            "state": np.stack(self.states).astype(np.float32),
+            "action": np.stack(self.actions).astype(np.float32),
+            "applied_action": np.stack(self.applied).astype(np.float32),
+            "gripper_force": np.asarray(self.forces, dtype=np.float32)[:, None],
+            "grasped": np.asarray(self.grasps, dtype=bool)[:, None],
+        }
+
+
+def rollout_side_by_side(
+    envs: list,
+    policy: Callable,
+    episodes: list[tuple[int, int]],
+    steps: int,
+    on_start: Callable[[int], None] | None = None,
+    on_done: Callable[[int, dict[str, np.ndarray]], None] | None = None,
+    on_step: Callable[[int], None] | None = None,
+    may_start: Callable[[int, list[int]], bool] | None = None,
+) -> None:
+    """Roll out ``episodes`` (``(index, seed)`` pairs, started in this order) in ``envs`` side by
+    side: each episode is :func:`rollout_episode`'s, whatever env it runs in and whatever runs
+    next to it (the policy acts per slot, see :func:`_slot_policy`).
+
+    An env takes the next episode as soon as its own ends (``steps`` frames or terminated);
+    ``may_start(index, running indices)`` False holds the episode back until more have ended.
+    ``on_start(index)`` runs before an episode's reset, ``on_done(index, arrays)`` when it ends,
+    ``on_step(n)`` after every step of the n running envs.
+    """
+    actor = _slot_policy(policy, len(envs))
+    pending = list(episodes)
+    slots: list[_Episode | None] = [None] * len(envs)
+    while True:
+        for k, env in enumerate(envs):
+            running = [ep.index for ep in slots if ep is not None]
+            if slots[k] is None and pending and (may_start is None or not running
+                                                 or may_start(pending[0][0], running)):
+                index, seed = pending.pop(0)
+                if on_start is not None:
+                    on_start(index)
+                obs, info = env.reset(seed=seed)
+                actor.reset(k, seed)
+                slots[k] = _Episode(index, obs, info)
+        live = [k for k, ep in enumerate(slots) if ep is not None]
+        if not live:
+            return
+        actions = actor({k: slots[k].obs for k in live})
+        for k in live:
+            ep = slots[k]
+            ep.images.append(ep.obs["pixels"]["top"])
+            ep.states.append(ep.obs["agent_pos"])
+            ep.forces.append(ep.info["gripper_force"])
+            ep.grasps.append(ep.info["grasped"])
+            ep.obs, _, terminated, _, ep.info = envs[k].step(actions[k])
+            ep.actions.append(ep.info["action"])
+            ep.applied.append(ep.info["applied_action"])
+            if terminated or len(ep.actions) >= steps:
+                slots[k] = None
+                if on_done is not None:
+                    on_done(ep.index, ep.arrays())
+        if on_step is not None:
+            on_step(len(live))
 
 
 def is_dataset(path: Path) -> bool:
@@ -340,10 +418,19 @@ def collect(
 ) -> dict:
     """Collect ``episodes`` episodes into the LeRobotDataset at ``root``; returns a summary dict.
 
+    ``env`` is one env or a list of envs that run episodes side by side (see
+    :func:`rollout_side_by_side`; the data are the same whatever their number). Each episode is
+    staged as it finishes.
+
     ``refit`` (e.g. ``policy.online.OnlineRefit``) updates the policy during collection: its
     ``prepare(i, staging)`` runs before episode ``i`` and once after the last, and brings the
-    policy to the state it had when episode ``i`` was (or would have been) collected.
+    policy to the state it had when episode ``i`` was (or would have been) collected. With several
+    envs, episode ``i`` starts only when every episode before its refit window (``refit.every``
+    episodes) is staged, so the refits happen at the same episode counts as with one env.
     """
+    envs = list(env) if isinstance(env, (list, tuple)) else [env]
+    if not envs:
+        raise CollectionError("collect needs at least one env")
     root = Path(root).resolve()
     done = prepare(root, spec, episodes, resume)
     if done >= episodes:
@@ -377,14 +464,32 @@ def collect(
         )
 
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
-    bar = tqdm(total=episodes - done, initial=episodes - done - len(todo), desc=f"collect {spec.domain}",
-               unit="ep", disable=not progress)
-    for i in todo:
+    steps = spec.episode_length
+    bar = tqdm(total=(episodes - done) * steps, initial=(episodes - done - len(todo)) * steps,
+               desc=f"collect {spec.domain}", unit="step", disable=not progress)
+    finished = episodes - done - len(todo)
+    if progress:
+        bar.set_postfix_str(f"{finished}/{episodes - done} episodes")
+
+    def starting(i: int) -> None:
         if refit is not None:
             refit.prepare(i, staging)
-        arrays = rollout_episode(env, policy, seed=spec.seed + i, steps=spec.episode_length)
+
+    def staged(i: int, arrays: dict[str, np.ndarray]) -> None:
+        nonlocal finished
         _write_atomic(staging / f"ep_{i:06d}.npz", arrays)
-        bar.update(1)
+        finished += 1
+        bar.update(steps - len(arrays["action"]))  # the steps an early end skipped
+        if progress:
+            bar.set_postfix_str(f"{finished}/{episodes - done} episodes")
+
+    # with online refit, episode i waits for every episode its refit trains on (refits after k * every
+    # episodes, the same counts as one env; a hook without ``every`` refits before any episode)
+    every = max(int(getattr(refit, "every", 1)), 1) if refit is not None else None
+    rollout_side_by_side(envs, policy, [(i, spec.seed + i) for i in todo], steps, starting, staged,
+                         on_step=bar.update,
+                         may_start=None if every is None else (lambda i, running: all(
+                             j >= i // every * every for j in running)))
     bar.close()
     if refit is not None:
         refit.prepare(episodes, staging)  # the refit after the last episodes, if one is due

@@ -15,6 +15,11 @@ its wall time) when it completes; a rerun skips completed stages, so a killed ex
 where it stopped (collections resume from their staged episodes, training from its last
 checkpoint). The pretrained model and the control set are shared by the seeds; the seeds vary the
 domain-B collection, the fine-tuning and the control tasks.
+
+Training (the pretraining and every fine-tune) runs lerobot-train's pipeline in this process
+(``policy.training``: the weights and checkpoints of a stock ``lerobot-train`` run), and every
+dataset's frames are decoded once for all the runs and evaluations that read it (``data.frames``);
+``--subprocess_training=true`` starts the stock ``lerobot-train`` CLI for each run instead.
 """
 
 from __future__ import annotations
@@ -122,7 +127,11 @@ class ExperimentConfig:
         domain_a_repo_id / domain_a_root: pretrain on this existing LeRobotDataset (e.g. from
             ``advcurio-convert-robonet``) instead of collecting domain-A sim data.
         device: torch device for training, collection and evaluation (``cuda`` on a GPU).
-        progress: tqdm progress bars.
+        progress: tqdm progress bars (per training step, with an ETA; per collected episode).
+        subprocess_training: run each pretraining / fine-tune as its own ``lerobot-train`` process
+            (the stock CLI). By default they run in this process, built from lerobot-train's own
+            pieces (``policy.training``): the same weights and the same stock checkpoints,
+            without a process start, and with each dataset's frames decoded once.
     """
 
     preset: str = "small"
@@ -135,6 +144,7 @@ class ExperimentConfig:
     domain_a_root: str | None = None
     device: str = "cpu"
     progress: bool = True
+    subprocess_training: bool = False
 
     def resolve(self) -> ExperimentPreset:
         """The preset with this config's overrides, validated."""
@@ -320,22 +330,41 @@ class Experiment:
                 "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16,
                 "cem_init_std": CEM_INIT_STD, "cem_execute": CEM_EXECUTE}
 
-    def train(self, output_dir: Path, args: list[str], steps: int) -> dict:
-        """One ``lerobot-train`` run (LeRobot's own training loop), resumed from its last checkpoint."""
+    def train(self, output_dir: Path, args: list[str], steps: int, name: str = "train") -> dict:
+        """One ``lerobot-train ARGS`` run, resumed from its last checkpoint (a run killed before its
+        first checkpoint starts over). In this process by default, else as a child process
+        (``--subprocess_training``); either way LeRobot's training and stock checkpoints."""
         last = output_dir / "checkpoints" / "last" / "pretrained_model"
         step_file = output_dir / "checkpoints" / "last" / "training_state" / "training_step.json"
         done = json.loads(step_file.read_text())["step"] if step_file.is_file() else 0
         if done >= steps and (last / "model.safetensors").is_file():
             pass  # finished before the stage marker was written
         elif (last / "train_config.json").is_file():
-            run_lerobot_train([f"--config_path={last / 'train_config.json'}", "--resume=true"])
+            self._say(f"[{name}] resuming from its step-{done} checkpoint")
+            self._lerobot_train([f"--config_path={last / 'train_config.json'}", "--resume=true"], name)
         else:
             if output_dir.exists():  # died before the first checkpoint: start over
+                self._say(f"[{name}] no checkpoint from the interrupted run: starting over")
                 shutil.rmtree(output_dir)
-            run_lerobot_train(args + [f"--output_dir={output_dir}"])
+            self._lerobot_train(args + [f"--output_dir={output_dir}"], name)
         if not (last / "model.safetensors").is_file():
             raise RuntimeError(f"lerobot-train finished without a checkpoint at {last}")
         return {"checkpoint": str(last)}
+
+    def _lerobot_train(self, args: list[str], name: str) -> None:
+        if self.cfg.subprocess_training:
+            run_lerobot_train(args)
+        else:
+            from ..policy.training import train
+
+            train(args, progress=self.cfg.progress, desc=name)
+
+    def pretrain(self) -> dict:
+        from ..data.frames import forget
+
+        result = self.train(self.out / "train" / "pretrain", self.pretrain_args(), self.p.pretrain_steps, "pretrain")
+        forget(self.dataset("a_random")[1])  # domain A's decoded frames: no later stage reads them
+        return result
 
     def pretrain_args(self) -> list[str]:
         from ..data.lerobot_io import video_backend
@@ -410,7 +439,7 @@ class Experiment:
         if self.cfg.domain_a_root is None:
             self.stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
                        lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
-        self.stage("pretrain", lambda: self.train(self.out / "train" / "pretrain", self.pretrain_args(), p.pretrain_steps),
+        self.stage("pretrain", self.pretrain,
                    lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
         self.stage("collect_b_control",
                    lambda: self.collect("b_control", "B", "random", p.control_episodes, seed=CONTROL_SEED),
@@ -429,9 +458,9 @@ class Experiment:
                 for arm in ARMS:
                     tag = f"seed{seed}_{arm}_n{n}"
                     self.stage(f"{tag}_finetune",
-                               lambda seed=seed, arm=arm, n=n: self.train(
+                               lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
                                    self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
-                                   p.finetune_steps),
+                                   p.finetune_steps, f"{tag}_finetune"),
                                lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
                     self.stage(f"{tag}_evaluate",
                                lambda seed=seed, arm=arm, n=n: self.evaluate(

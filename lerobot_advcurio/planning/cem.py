@@ -11,12 +11,15 @@ smoother but shrinks the actions towards the initial mean when few iterations ar
 ``workers`` > 1 scores the candidates in that many threads, each on its own share with one
 intra-op thread (on a CPU, whole rollouts per core scale better than splitting every small
 operation across the cores); the scores are the same.
+``cem_plan_each`` plans several independent problems (e.g. the contexts of episodes run side by
+side) in one call, each exactly as it would be planned alone, with the chunks of all of them
+scored together in the worker threads.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -72,21 +75,34 @@ def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: 
     its own thread with one intra-op torch thread, under the caller's grad / inference mode.
     ``fn`` must be safe to call concurrently (a model in eval mode is).
     """
+    return map_jobs([(fn, n)], chunk_size, workers)[0]
+
+
+def map_jobs(jobs: Sequence[tuple[Callable[[slice], Tensor], int]], chunk_size: int, workers: int = 1) -> list[list[Tensor]]:
+    """:func:`map_chunks` of several ``(fn, n)`` jobs at once, one list of outputs per job.
+
+    Every job is cut exactly as ``map_chunks(fn, n, chunk_size, workers)`` alone cuts it, and each
+    of its pieces runs in the same kind of thread (a pool thread with one intra-op torch thread,
+    or the caller's thread where that job gets one worker), so each job's outputs do not depend on
+    the other jobs; the shares of all jobs run in one pool of ``workers`` threads.
+    """
     def chunks(start: int, stop: int) -> list[slice]:
         return [slice(i, min(i + chunk_size, stop)) for i in range(start, stop, chunk_size)]
 
-    workers = max(1, min(workers, n))
-    if threading.current_thread().name.startswith(_THREAD_PREFIX):
-        workers = 1  # called from inside a scoring thread: no nested pool (it could deadlock)
-    if workers == 1:
-        return [fn(s) for s in chunks(0, n)]
-    bounds = [round(i * n / workers) for i in range(workers + 1)]
+    nested = threading.current_thread().name.startswith(_THREAD_PREFIX)
+    # per job: its own worker count (as map_chunks would give it) and share bounds
+    plans = []
+    for _, n in jobs:
+        w = 1 if nested else max(1, min(workers, n))  # nested: no pool inside a scoring thread (deadlock)
+        plans.append((w, [round(i * n / w) for i in range(w + 1)]))
     inference, grad = torch.is_inference_mode_enabled(), torch.is_grad_enabled()
     # torch.set_num_threads also sets the process-wide default that new threads start from: every
     # worker restores the caller's value, whatever order they finish in.
     threads = torch.get_num_threads()
 
-    def share(w: int) -> list[Tensor]:
+    def share(task: tuple[int, int]) -> list[Tensor]:
+        j, w = task
+        fn, bounds = jobs[j][0], plans[j][1]
         torch.set_num_threads(1)
         try:
             with torch.inference_mode(inference), torch.set_grad_enabled(grad):
@@ -94,7 +110,19 @@ def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: 
         finally:
             torch.set_num_threads(threads)
 
-    return [out for part in _pool(workers).map(share, range(workers)) for out in part]
+    pooled = [(j, w) for j, (count, _) in enumerate(plans) if count > 1 for w in range(count)]
+    futures = [_pool(workers).submit(share, task) for task in pooled]
+    try:
+        out: list[list[Tensor]] = [[] for _ in jobs]
+        for j, (count, _) in enumerate(plans):  # one-worker jobs in this thread, as map_chunks runs them
+            if count == 1:
+                out[j] = [jobs[j][0](s) for s in chunks(0, jobs[j][1])]
+        for (j, _), future in zip(pooled, futures, strict=True):  # in order: shares are consecutive
+            out[j].extend(future.result())
+        return out
+    finally:
+        for future in futures:
+            future.cancel()
 
 
 def score_chunked(
@@ -132,6 +160,66 @@ def cem_plan(
     ``first_candidates`` (B, n, H, A) and ``first_scores`` (B, n): the first iteration's
     (feasible) candidates, drawn from the initial distribution, and their scores.
     """
+    search = _search(batch_size, horizon, action_dim, config, low, high, device, dtype, generator, feasible)
+    try:
+        request = next(search)
+        while True:
+            request = search.send(score_chunked(objective, *request, config.chunk_size, config.workers))
+    except StopIteration as done:
+        return done.value
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One planning problem of :func:`cem_plan_each`: its objective, feasible map and generator."""
+
+    objective: Objective
+    feasible: Feasible | None = None
+    generator: torch.Generator | None = None
+
+
+def cem_plan_each(
+    problems: Sequence[Problem],
+    horizon: int,
+    action_dim: int,
+    config: CEMConfig,
+    low: float | Tensor = -1.0,
+    high: float | Tensor = 1.0,
+    device: torch.device | str = "cpu",
+    dtype: torch.dtype = torch.float32,
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """Plan several independent problems in one call: the plans (B, H, A) and diagnostics as
+    :func:`cem_plan` gives them, row ``b`` from ``problems[b]``.
+
+    Each problem is planned exactly as ``cem_plan(p.objective, batch_size=1, ...,
+    generator=p.generator, feasible=p.feasible)`` alone plans it: the same samples (from its own
+    generator), the same chunks of its own candidates only, scored in the same kind of thread
+    (:func:`map_jobs`). Only when they run changes: every iteration, the chunks of all problems
+    are scored together in ``config.workers`` threads. So each plan is bit for bit the one it
+    would get alone, whatever else is planned with it (floats of a batched convolution can depend
+    on its batch; a problem's candidates never share a chunk with another's).
+    """
+    searches = [_search(1, horizon, action_dim, config, low, high, device, dtype, p.generator, p.feasible)
+                for p in problems]
+    requests: list = [next(search) for search in searches]
+    results: list = [None] * len(problems)
+    while any(r is None for r in results):
+        live = [k for k, r in enumerate(results) if r is None]
+        jobs = [((lambda sl, f=problems[k].objective, r=requests[k]: f(r[0][sl], r[1][sl])), requests[k][0].shape[0])
+                for k in live]
+        for k, outputs in zip(live, map_jobs(jobs, config.chunk_size, config.workers), strict=True):
+            try:
+                requests[k] = searches[k].send(torch.cat(outputs).float())
+            except StopIteration as done:
+                results[k] = done.value
+    plans = torch.cat([plan for plan, _ in results])
+    info = {key: torch.cat([part[key] for _, part in results]) for key in results[0][1]}
+    return plans, info
+
+
+def _search(batch_size, horizon, action_dim, config, low, high, device, dtype, generator, feasible):
+    """:func:`cem_plan` as a generator: yields ``(candidates, index)`` to score, is sent their
+    scores (N,) and returns ``(plan, info)``."""
     if horizon % config.repeat:
         raise ValueError(f"horizon ({horizon}) must be a multiple of repeat ({config.repeat})")
     blocks = horizon // config.repeat
@@ -163,7 +251,7 @@ def cem_plan(
             samples[:, 0] = mean  # keep the current mean in the race
         samples = torch.maximum(torch.minimum(samples, high_t), low_t)
         flat = executed(samples, index)
-        scores = score_chunked(objective, flat, index, config.chunk_size, config.workers).view(batch_size, n)
+        scores = (yield flat, index).view(batch_size, n)
         if it == 0:
             info["initial_mean_score"] = scores.mean(dim=1)
             info["tie_rate"] = tie_rate(scores)
@@ -181,9 +269,7 @@ def cem_plan(
         std = elites.std(dim=1, unbiased=False).clamp_min(config.min_std) if config.elites > 1 else std
     else:
         plan = executed(mean[:, None], torch.arange(batch_size, device=device))
-        info["plan_score"] = score_chunked(
-            objective, plan, torch.arange(batch_size, device=device), config.chunk_size, config.workers
-        )
+        info["plan_score"] = yield plan, torch.arange(batch_size, device=device)
     info["best_score"] = torch.minimum(best, info["plan_score"])
     return plan, info
 

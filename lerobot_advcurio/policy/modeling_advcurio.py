@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import json
 from collections import deque
+from collections.abc import Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import torch
@@ -41,6 +43,7 @@ from ..models import (
     scheduled_sampling_prob,
 )
 from ..planning import cem_plan, curiosity, disagreement, goal_distance, random_scores
+from ..planning.cem import Problem, cem_plan_each
 from ..planning.feasible import autograsp_grip, project_motion
 from .configuration_advcurio import AdvCurioConfig
 
@@ -51,6 +54,8 @@ STAT_BUFFERS = {"stats_state_mean": (STATE_KEY, "mean"), "stats_state_std": (STA
                 "stats_state_min": (STATE_KEY, "min"), "stats_state_max": (STATE_KEY, "max"),
                 "stats_action_min": (ACTION_KEY, "min"), "stats_action_max": (ACTION_KEY, "max")}
 EPS = 1e-8  # LeRobot's normaliser's
+# what reset clears: one episode's frames, states, past actions and queued actions
+HISTORY = ("_frames", "_states", "_past_actions", "_queue")
 
 
 def _normalise(x: Tensor, mode: NormalizationMode, lo: Tensor, hi: Tensor, inverse: bool = False) -> Tensor:
@@ -430,9 +435,20 @@ class AdvCurioPolicy(PreTrainedPolicy):
         return self.plan(context, states, past)
 
     @torch.no_grad()
-    def plan(self, context: Tensor, states: Tensor, past: Tensor) -> Tensor:
+    def plan(self, context: Tensor, states: Tensor, past: Tensor,
+             generators: Sequence[torch.Generator | None] | None = None) -> Tensor:
         """CEM plan (B, H, A), normalised, from context frames (B, C, 3, H, W), states (B, C, S)
-        and the C - 1 actions between the frames (B, C - 1, A); diagnostics in ``last_plan_info``."""
+        and the C - 1 actions between the frames (B, C - 1, A); diagnostics in ``last_plan_info``.
+
+        With ``generators`` (one per batch element, e.g. episodes run side by side) every element
+        is planned on its own: its context encoded alone and its candidates drawn from its own
+        generator and scored in chunks of their own (``cem_plan_each``), so its plan is bit for
+        bit the one a batch of that element alone gets with the global generator in that
+        generator's state, whatever else is in the batch; the chunks of all elements are scored
+        together in the ``cem_workers`` threads.
+        """
+        if generators is not None:
+            return self._plan_each(context, states, past, generators)
         c = self.config
         b = context.shape[0]
         cem = c.cem_config(context.device)
@@ -448,6 +464,36 @@ class AdvCurioPolicy(PreTrainedPolicy):
         plan, info = cem_plan(
             objective, batch_size=b, horizon=c.horizon, action_dim=sampled_dims, config=cem,
             low=-1.0, high=1.0, device=context.device, dtype=context.dtype, feasible=feasible,
+        )
+        self.last_plan_info = info
+        return plan
+
+    def _plan_each(self, context: Tensor, states: Tensor, past: Tensor,
+                   generators: Sequence[torch.Generator | None]) -> Tensor:
+        """:meth:`plan` of each batch element alone, all in one ``cem_plan_each`` call."""
+        c = self.config
+        if len(generators) != context.shape[0]:
+            raise ValueError(f"got {len(generators)} generators for {context.shape[0]} contexts")
+        if c.planning_objective == "goal_distance" and self._goal is not None and self._goal.shape[0] > 1:
+            raise ValueError("planning each context alone takes one goal image for all of them, got "
+                             f"{self._goal.shape[0]}")
+        problems, sampled_dims = [], c.action_dim
+        for b, generator in enumerate(generators):
+            ctx, st, pa = context[b : b + 1], states[b : b + 1], past[b : b + 1]  # a batch of one, as plan gets
+            encodings = self.encode_context(ctx, pa, st)
+
+            def objective(candidates: Tensor, index: Tensor, encodings=encodings, ctx=ctx, pa=pa,
+                          generator=generator) -> Tensor:
+                if c.planning_objective == "random":  # alone it draws from the global generator
+                    return random_scores(candidates.shape[0], device=candidates.device, generator=generator)
+                return self.score_candidates(encodings, ctx, pa, candidates, index)
+
+            feasible = self.feasible_candidates(st[:, -1], pa[:, -1] if pa.shape[1] else None)
+            sampled_dims = c.action_dim - 1 if feasible is not None and c.autograsp_z is not None else c.action_dim
+            problems.append(Problem(objective, feasible, generator))
+        plan, info = cem_plan_each(
+            problems, horizon=c.horizon, action_dim=sampled_dims, config=c.cem_config(context.device),
+            low=-1.0, high=1.0, device=context.device, dtype=context.dtype,
         )
         self.last_plan_info = info
         return plan
@@ -537,3 +583,66 @@ class AdvCurioPolicy(PreTrainedPolicy):
         action = self._queue.popleft()
         self._past_actions.append(action)
         return action
+
+    # ------------------------------------------------------------------ episodes side by side
+    def new_history(self) -> dict:
+        """An empty episode history (what :meth:`reset` clears) for :meth:`select_actions`."""
+        saved = self._history_attrs()
+        try:
+            self.reset()
+            return self._history_attrs()
+        finally:
+            self._set_history(saved)
+
+    def _history_attrs(self) -> dict:
+        return {name: getattr(self, name) for name in HISTORY}
+
+    def _set_history(self, history: dict) -> None:
+        for name in HISTORY:
+            setattr(self, name, history[name])
+
+    @contextmanager
+    def _history(self, history: dict):
+        """Act on ``history`` (from :meth:`new_history`) as if it were this policy's own."""
+        saved = self._history_attrs()
+        self._set_history(history)
+        try:
+            yield
+        finally:
+            self._set_history(saved)
+
+    @torch.no_grad()
+    def select_actions(self, batches: Sequence[dict[str, Tensor]], histories: Sequence[dict],
+                       generators: Sequence[torch.Generator | None]) -> list[Tensor]:
+        """One step of several episodes side by side: the next action (1, A) of each.
+
+        ``batches[k]`` is episode ``k``'s observation (a batch of one), ``histories[k]`` its
+        history (:meth:`new_history`, updated here) and ``generators[k]`` the generator its CEM
+        draws from. Each episode gets the actions :meth:`select_action` gives it alone (the
+        global generator seeded as its generator): the episodes due to replan are planned in one
+        :meth:`plan` call, each element on its own.
+        """
+        due = []
+        for k, (batch, history) in enumerate(zip(batches, histories, strict=True)):
+            with self._history(history):
+                self._observe(batch)
+                if not self._queue:
+                    due.append(k)
+        if due:
+            parts = []
+            for k in due:  # the inputs predict_action_chunk stacks for one episode
+                with self._history(histories[k]):
+                    parts.append((torch.stack(list(self._frames), dim=1), torch.stack(list(self._states), dim=1),
+                                  torch.stack(list(self._past_actions), dim=1)[:, : self.config.context_frames - 1]))
+            context, states, past = (torch.cat(p) for p in zip(*parts, strict=True))
+            plan = self.plan(context, states, past, generators=[generators[k] for k in due])
+            for j, k in enumerate(due):
+                for t in range(self.config.replan_interval):
+                    histories[k]["_queue"].append(plan[j : j + 1, t])
+        actions = []
+        for history in histories:
+            with self._history(history):
+                action = self._queue.popleft()
+                self._past_actions.append(action)
+            actions.append(action)
+        return actions

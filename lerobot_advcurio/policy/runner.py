@@ -67,11 +67,55 @@ class EnvPolicy:
             torch.manual_seed(seed)
         self.policy.reset()
 
-    @torch.inference_mode()
-    def __call__(self, observation: dict) -> np.ndarray:
+    def _batch(self, observation: dict) -> dict:
         from lerobot.envs.utils import preprocess_observation
 
         batch = preprocess_observation(observation)  # adds the batch dim, images to float CHW in [0, 1]
         batch["task"] = [self.task]
-        action = self.post(self.policy.select_action(self.pre(batch)))
-        return action[0].detach().cpu().numpy().astype(np.float32)
+        return self.pre(batch)
+
+    def _action(self, action) -> np.ndarray:
+        return self.post(action)[0].detach().cpu().numpy().astype(np.float32)
+
+    @torch.inference_mode()
+    def __call__(self, observation: dict) -> np.ndarray:
+        return self._action(self.policy.select_action(self._batch(observation)))
+
+    def batched(self, slots: int) -> BatchedEnvPolicy:
+        """This policy acting in ``slots`` envs side by side (one replan call for all of them)."""
+        return BatchedEnvPolicy(self, slots)
+
+
+class BatchedEnvPolicy:
+    """An :class:`EnvPolicy` acting in several envs side by side (``data.collect``'s batched policy).
+
+    Each slot is an episode of its own: ``reset(slot, seed)`` gives it a fresh history and a torch
+    generator seeded with ``seed``; ``{slot: observation} -> {slot: action}`` steps the listed
+    slots, replanning those due in one CEM call (``AdvCurioPolicy.select_actions``). Every slot
+    gets the actions the single :class:`EnvPolicy` reset with the same seed gives, bit for bit
+    (observations are converted one by one, each context is planned on its own).
+    """
+
+    def __init__(self, env_policy: EnvPolicy, slots: int):
+        if slots < 1:
+            raise ValueError(f"slots must be >= 1, got {slots}")
+        self.env_policy = env_policy
+        self.policy = env_policy.policy
+        self.histories = [self.policy.new_history() for _ in range(slots)]
+        self.generators: list[torch.Generator | None] = [None] * slots
+
+    def reset(self, slot: int, seed: int | None = None) -> None:
+        self.histories[slot] = self.policy.new_history()
+        if seed is None:  # like EnvPolicy.reset(None): the global generator, as it stands
+            self.generators[slot] = None
+        else:  # a fresh generator draws what torch.manual_seed(seed) makes the global one draw
+            device = next(iter(self.policy.parameters())).device
+            self.generators[slot] = torch.Generator(device=device).manual_seed(seed)
+
+    @torch.inference_mode()
+    def __call__(self, observations: dict[int, dict]) -> dict[int, np.ndarray]:
+        slots = list(observations)
+        batches = [self.env_policy._batch(observations[k]) for k in slots]
+        actions = self.policy.select_actions(batches, [self.histories[k] for k in slots],
+                                             [self.generators[k] for k in slots])
+        return {k: self.env_policy._action(a) for k, a in zip(slots, actions, strict=True)}

@@ -22,6 +22,12 @@ Sections (``--only`` takes a comma list):
   pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per torch
   thread on CPU), the bare rollout in the same threads and convolution layout (``conv_layout``:
   fp32 on CPU plans in the ``mixed`` layout). On a GPU the same runs use CUDA.
+- ``collect_curious``: curious collection with an untrained policy of each preset at the default
+  CEM budget, as ``advcurio-collect --policy=curious`` runs it (staging and video dataset included),
+  in episodes per hour with ``--curious_num_envs`` envs side by side vs one env (goal >= 1.5x), the
+  share of the collection's wall time spent planning (goal >= 0.9), and whether both wrote the
+  same dataset (they must: side by side changes when episodes run, not what they hold). The two
+  collections run in turn, ``--curious_repeats`` rounds; the speed-up is the paired ratio.
 
 Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
 turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
@@ -44,7 +50,7 @@ import numpy as np
 
 from ._cli import fail, parse
 
-SECTIONS = ("env", "collect", "train", "planning")
+SECTIONS = ("env", "collect", "train", "planning", "collect_curious")
 
 
 @dataclass
@@ -65,6 +71,10 @@ class BenchmarkConfig:
         (CPU only), or ``auto``: all of them where the device computes bf16 natively (a CUDA GPU
         with bf16, a CPU with AVX512-BF16 / AMX), else fp32 only (emulated bf16 is many times
         slower and never the default there).
+    curious_episodes: episodes per curious collection run (collect_curious).
+    curious_episode_length: steps per episode of those runs.
+    curious_num_envs: envs side by side, compared with one env (collect_curious).
+    curious_repeats: rounds of the collect_curious comparison (each runs both collections).
     """
 
     only: str = ""
@@ -79,6 +89,10 @@ class BenchmarkConfig:
     ensemble_sizes: str = "1,2,4,8"
     disagreement_presets: str = "tiny"
     precisions: str = "auto"
+    curious_episodes: int = 4
+    curious_episode_length: int = 6
+    curious_num_envs: int = 4
+    curious_repeats: int = 2
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
@@ -449,18 +463,111 @@ def _bare_rollout(policy, device, bf16: bool):
     return rollout
 
 
+def _curious_actor(preset: str, device, task: str):
+    """An untrained advcurio policy of ``preset`` with its processors, as ``advcurio-collect`` runs one."""
+    import torch
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from ..policy.runner import EnvPolicy
+
+    torch.manual_seed(0)
+    policy = _policy(preset, device).eval()
+    pre, post = make_pre_post_processors(policy.config, dataset_stats=_sim_stats())
+    return EnvPolicy(policy, pre, post, task=task)
+
+
+def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
+    """Curious collection, ``curious_num_envs`` envs side by side vs one, each run timed whole
+    (reset, planning, sim, staging, dataset writing) and its time inside ``AdvCurioPolicy.plan``."""
+    from ..data.collect import CollectionSpec, collect
+    from ..sim.domains import get_domain
+    from ..sim.env import BinArmEnv
+
+    device = _device(cfg)
+    n_envs = cfg.curious_num_envs
+    out: dict = {"device": str(device), "episodes": cfg.curious_episodes, "episode_length": cfg.curious_episode_length,
+                 "num_envs": n_envs, "goal_speedup": 1.5, "goal_planning_share": 0.9}
+    tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-curious-"))
+    try:
+        for preset in [name.strip() for name in cfg.presets.split(",") if name.strip()]:
+            actor = _curious_actor(preset, device, get_domain(cfg.domain).task)
+            c = actor.policy.config
+            planning = [0.0]
+            plan = actor.policy.plan
+
+            def timed(*args, plan=plan, **kwargs):
+                t0 = time.perf_counter()
+                try:
+                    return plan(*args, **kwargs)
+                finally:
+                    planning[0] += time.perf_counter() - t0
+
+            actor.policy.plan = timed  # select_action and select_actions both plan through it
+            spec = CollectionSpec(domain=cfg.domain, policy=f"curious:{preset}", seed=0, image_size=(48, 64),
+                                  video=True, episode_length=cfg.curious_episode_length, autograsp=True,
+                                  repo_id="local/advcurio_benchmark_curious")
+            row: dict = {"cem": f"{c.cem_samples} samples x {c.cem_iterations} iterations, chunk {c.cem_chunk_size}, "
+                                f"{c.cem_workers_for(device)} workers, replan every {c.replan_interval} steps"}
+            roots: dict = {}
+            shares: dict = {1: [], n_envs: []}
+
+            def run_with(envs_n: int, preset=preset, spec=spec, roots=roots, shares=shares, planning=planning):
+                envs = [BinArmEnv(domain=cfg.domain, image_size=(48, 64), episode_length=cfg.curious_episode_length)
+                        for _ in range(envs_n)]
+                if envs_n in roots:
+                    shutil.rmtree(roots[envs_n])
+                roots[envs_n] = tmp / f"{preset}_{envs_n}"
+                planning[0] = 0.0
+                start = time.perf_counter()
+                try:
+                    collect(envs, actor, spec, roots[envs_n], cfg.curious_episodes, progress=False)
+                finally:
+                    for env in envs:
+                        env.close()
+                shares[envs_n].append(planning[0] / (time.perf_counter() - start))
+
+            # one env and n envs in turn, round by round: the ratio is paired (see _interleaved_times)
+            times = _interleaved_times({1: lambda: run_with(1), n_envs: lambda: run_with(n_envs)}, cfg.curious_repeats)
+            for envs_n in (1, n_envs):
+                best = min(range(len(times[envs_n])), key=times[envs_n].__getitem__)
+                row[f"envs_{envs_n}"] = {"seconds": times[envs_n][best],
+                                         "episodes_per_hour": cfg.curious_episodes * 3600 / times[envs_n][best],
+                                         "planning_share": shares[envs_n][best], "rounds_seconds": times[envs_n]}
+            row["speedup"] = _paired_ratio(times[1], times[n_envs])  # one env's time over n envs'
+            row["same_data"] = _dataset_files(roots[1]) == _dataset_files(roots[n_envs])
+            del actor.policy.plan
+            out[preset] = row
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+def _dataset_files(root: Path) -> dict:
+    """Every file under ``root``: its bytes, or a parquet file's table without its schema metadata
+    (which holds the ``datasets`` library's random fingerprint)."""
+    import pyarrow.parquet as pq
+
+    return {str(p.relative_to(root)): pq.read_table(p).replace_schema_metadata(None) if p.suffix == ".parquet"
+            else p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
 def run(cfg: BenchmarkConfig) -> dict:
     chosen = [s.strip() for s in cfg.only.split(",") if s.strip()] or list(SECTIONS)
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown benchmark section(s) {unknown}: valid are {', '.join(SECTIONS)}")
-    for name in ("env_episodes", "collect_episodes", "train_batch_size", "repeats"):
+    for name in ("env_episodes", "collect_episodes", "train_batch_size", "repeats", "curious_episodes",
+                 "curious_repeats"):
         if getattr(cfg, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
     if "planning" in chosen:
         _precisions(cfg, _device(cfg))  # a bad --precisions fails before any section runs
+    if "collect_curious" in chosen and (cfg.curious_episode_length < 2 or cfg.curious_num_envs < 2):
+        raise ValueError(f"--curious_episode_length and --curious_num_envs (compared with one env) must be >= 2, "
+                         f"got {cfg.curious_episode_length} and {cfg.curious_num_envs}")
     results: dict = {"machine": _machine()}
-    runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning}
+    runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning,
+               "collect_curious": bench_collect_curious}
     for name in chosen:
         results[name] = runners[name](cfg)
         print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)

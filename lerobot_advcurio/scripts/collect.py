@@ -41,6 +41,11 @@ class CollectConfig:
         push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
         resume: continue an interrupted collection, or extend a finished dataset to ``episodes``.
         progress: show tqdm progress bars.
+        num_envs: envs (in this process) that run episodes side by side; the curious policy plans
+            all their contexts in one CEM call per replan. The data do not depend on it (episode
+            ``i`` is the same whatever env runs it and whatever runs next to it), so a resume may
+            use another value. With ``online_update_every``, an episode starts only when the
+            episodes its refit trains on are done (the refits happen at the same episode counts).
         online_update_every: curious only: refit M and D on the episodes collected so far every
             this many episodes (the paper's loop; None: collect with the pretrained model). Each
             refit's checkpoint goes to ``<root>.refits/refit_<episodes>``; resumable.
@@ -67,6 +72,7 @@ class CollectConfig:
     push_to_hub: bool = False
     resume: bool = False
     progress: bool = True
+    num_envs: int = 1
     online_update_every: int | None = None
     online_update_steps: int = 50
     online_batch_size: int = 8
@@ -159,7 +165,7 @@ def build_policy(cfg: CollectConfig):
 
 
 def run(cfg: CollectConfig) -> dict:
-    from ..data.collect import CollectionSpec, collect, prepare
+    from ..data.collect import CollectionError, CollectionSpec, collect, prepare
 
     repo_id, root = cfg.resolved()
     spec = CollectionSpec(
@@ -175,6 +181,8 @@ def run(cfg: CollectConfig) -> dict:
         online_update_steps=cfg.online_update_steps if cfg.online_update_every else 0,
         online_pretrain_share=cfg.online_pretrain_share if cfg.online_update_every else 0.0,
     )
+    if cfg.num_envs < 1:
+        raise CollectionError(f"--num_envs must be >= 1, got {cfg.num_envs}")
     check_online(cfg)
     prepare(root, spec, cfg.episodes, cfg.resume)  # fail fast, before the sim starts
     policy = build_policy(cfg)
@@ -189,17 +197,17 @@ def run(cfg: CollectConfig) -> dict:
 
     from ..sim.env import BinArmEnv
 
-    env = BinArmEnv(
-        domain=cfg.domain,
-        image_size=spec.image_size,
-        autograsp=cfg.autograsp,
-        episode_length=cfg.episode_length,
-    )
+    envs = [  # each makes its renderer at its first reset, in this process
+        BinArmEnv(domain=cfg.domain, image_size=spec.image_size, autograsp=cfg.autograsp,
+                  episode_length=cfg.episode_length)
+        for _ in range(cfg.num_envs)
+    ]
     try:
-        summary = collect(env, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress,
+        summary = collect(envs, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress,
                           refit=refit)
     finally:
-        env.close()
+        for env in envs:
+            env.close()
     summary["repo_id"] = repo_id
     if cfg.push_to_hub:
         push(repo_id, root)

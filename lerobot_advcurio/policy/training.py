@@ -1,0 +1,317 @@
+"""lerobot-train's training run inside this process: the same result, without a process start.
+
+``lerobot-train ARGS`` in a fresh process spends ~25 s before its first step on a tiny run
+(importing torch and LeRobot, building the dataset, decoding its video on every sample, building
+the policy). :func:`train` takes the same ARGS and runs the same training here, built from
+LeRobot's own pieces in lerobot-train's order, so that the random streams are drawn in the same
+sequence and the weights come out equal to float tolerance (a test compares them with a stock
+``lerobot-train`` run):
+
+- the arguments are parsed by LeRobot's parser into a ``TrainPipelineConfig`` (``--policy.path``,
+  ``--config_path=.../train_config.json --resume=true`` and every other flag mean what they mean
+  to lerobot-train) and validated by it;
+- seeding (``set_seed``), the accelerate ``Accelerator`` (built from the policy's device and
+  dtype as lerobot-train builds it), the dataset (``make_train_eval_datasets``), the policy
+  (``make_policy``), the processors (``make_pre_post_processors`` with lerobot-train's
+  overrides), optimizer and scheduler (``make_optimizer_and_scheduler``), the resume state
+  (``load_training_state``, the ``EpisodeAwareSampler`` position), the DataLoader, the update
+  step (lerobot-train's own ``update_policy``) and the checkpoints (``save_checkpoint`` +
+  ``update_last_checkpoint``: ``checkpoints/<step>/{pretrained_model,training_state}`` and the
+  ``last`` link), so a checkpoint written here is a stock one: ``lerobot-train --policy.path``
+  and ``--config_path=... --resume=true`` take it, and this resumes theirs;
+- one difference: the dataset's camera frames come from :mod:`lerobot_advcurio.data.frames`
+  (decoded once per process, the samples equal to LeRobotDataset's).
+
+What one process makes safe to repeat: LeRobot's logging setup is not called (it replaces the
+root logger's handlers); the global random states and the cuDNN / TF32 switches that training sets
+are restored afterwards (so a stage that trains leaves the experiment's own random streams as a
+child process would have); accelerate's process-wide state is reset after each run, and nothing
+of the run (policy, optimizer, data loader) stays referenced once it returns.
+
+Not supported here (refused with the option's name; use lerobot-train): multi-process or remote
+training, reward models, PEFT, streaming datasets, held-out eval splits, env evaluation during
+training, wandb, sample weighting, pushing to the hub.
+"""
+
+import contextlib
+import logging
+import random
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+
+class TrainArgsError(ValueError):
+    """lerobot-train's parser refused the arguments (the message has its error)."""
+
+
+@contextlib.contextmanager
+def _as_command_line(args: list[str]):
+    """LeRobot's config parser reads ``sys.argv`` (and two module-level dicts it fills from a
+    ``--config_path`` file): present ``args`` as lerobot-train's command line meanwhile."""
+    from lerobot.configs import parser
+
+    saved_argv = sys.argv
+    saved = {name: dict(getattr(parser, name)) for name in ("_config_path_args", "_config_yaml_overrides")}
+    sys.argv = ["lerobot-train", *args]
+    for name in saved:
+        getattr(parser, name).clear()
+    try:
+        yield
+    finally:
+        sys.argv = saved_argv
+        for name, value in saved.items():
+            getattr(parser, name).clear()
+            getattr(parser, name).update(value)
+
+
+def parse_train_args(args: list[str]):
+    """The validated ``TrainPipelineConfig`` that ``lerobot-train ARGS`` would train with."""
+    import io
+
+    from lerobot.configs import parser
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from . import configuration_advcurio  # noqa: F401  (registers --policy.type=advcurio)
+
+    def config_of(cfg: TrainPipelineConfig):  # the parser takes the config class from this annotation
+        return cfg
+
+    wrapped = parser.wrap()(config_of)
+    err = io.StringIO()
+    # the dataset config's default video backend is probed at every parse; where torchcodec is installed
+    # but cannot load, the probe logs a page-long traceback each time (the flags name the backend anyway)
+    probe = logging.getLogger("lerobot.utils.import_utils")
+    probe_level = probe.level
+    probe.setLevel(logging.ERROR)
+    with _as_command_line(list(args)):
+        try:
+            with contextlib.redirect_stderr(err):
+                cfg = wrapped()
+            cfg.validate()
+        except SystemExit as e:  # the parser exits on a bad flag: here, an error instead
+            lines = [line for line in err.getvalue().splitlines() if line.strip()]
+            raise TrainArgsError(f"lerobot-train refused its arguments ({lines[-1] if lines else f'exit {e.code}'}): "
+                                 f"{' '.join(args)}") from None
+        finally:
+            probe.setLevel(probe_level)
+    return cfg
+
+
+def _unsupported(cfg) -> list[str]:
+    policy = cfg.policy
+    checks = {
+        "--job.target (remote)": cfg.job.is_remote,
+        "--reward_model": cfg.is_reward_model_training,
+        "--peft": cfg.peft is not None,
+        "--dataset.streaming": cfg.dataset.streaming,
+        "--dataset.eval_split": cfg.dataset.eval_split > 0 or cfg.eval_steps > 0,
+        "--env (evaluation during training)": cfg.env is not None and cfg.env_eval_freq > 0,
+        "--wandb.enable": bool(cfg.wandb.enable and cfg.wandb.project),
+        "--sample_weighting": cfg.sample_weighting is not None,
+        "--policy.push_to_hub": bool(getattr(policy, "push_to_hub", False)),
+        "--save_checkpoint_to_hub": cfg.save_checkpoint_to_hub,
+    }
+    return [name for name, bad in checks.items() if bad]
+
+
+def _make_accelerator(cfg):
+    """The Accelerator lerobot-train makes when given none: CPU when the policy's device is, mixed
+    precision from the policy's ``dtype`` (or its ``use_amp``)."""
+    from accelerate import Accelerator
+    from accelerate.utils import DistributedDataParallelKwargs
+
+    active = cfg.trainable_config
+    if hasattr(active, "dtype"):
+        mixed = {"bfloat16": "bf16", "float16": "fp16", "float32": "no"}.get(active.dtype)
+    elif getattr(active, "use_amp", False):
+        amp = torch.get_autocast_dtype(torch.device(active.device).type)
+        mixed = {torch.bfloat16: "bf16", torch.float16: "fp16"}[amp]
+    else:
+        mixed = None
+    return Accelerator(step_scheduler_with_optimizer=False, mixed_precision=mixed,
+                       kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
+                       cpu=active.device == "cpu")
+
+
+@contextlib.contextmanager
+def _restored_process_state():
+    """Give back the global random states and the backend switches a training run changes."""
+    py, np_state, cpu = random.getstate(), np.random.get_state(), torch.get_rng_state()
+    cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_available() and torch.cuda.is_initialized() else None
+    flags = (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark,
+             torch.backends.cuda.matmul.allow_tf32)
+    try:
+        yield
+    finally:
+        random.setstate(py)
+        np.random.set_state(np_state)
+        torch.set_rng_state(cpu)
+        if cuda is not None:
+            torch.cuda.set_rng_state_all(cuda)
+        (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark,
+         torch.backends.cuda.matmul.allow_tf32) = flags
+        from accelerate.state import AcceleratorState, GradientState
+
+        AcceleratorState._reset_state(reset_partial_state=True)  # the next run builds its own, as a new process would
+        GradientState._reset_state()
+
+
+def train(args: list[str], progress: bool = True, desc: str = "train") -> dict:
+    """Run ``lerobot-train ARGS`` in this process (see the module docstring); a summary dict.
+
+    ``progress``: a tqdm bar over the steps (rate and ETA), else silent.
+    """
+    cfg = parse_train_args(args)
+    bad = _unsupported(cfg)
+    if bad:
+        raise NotImplementedError(f"in-process training does not support {', '.join(bad)}; run lerobot-train")
+    with _restored_process_state():
+        accelerator = _make_accelerator(cfg)
+        if accelerator.num_processes != 1:
+            raise NotImplementedError("in-process training runs one process; use accelerate launch lerobot-train")
+        try:
+            return _run(cfg, accelerator, progress, desc)
+        finally:
+            accelerator.free_memory()
+
+
+def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
+    from lerobot.common.train_utils import (
+        get_step_checkpoint_dir,
+        load_training_batch_size,
+        load_training_num_processes,
+        load_training_state,
+        save_checkpoint,
+        should_save_checkpoint,
+        update_last_checkpoint,
+    )
+    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
+    from lerobot.datasets.factory import make_train_eval_datasets
+    from lerobot.optim.factory import make_optimizer_and_scheduler
+    from lerobot.policies import make_policy, make_pre_post_processors
+    from lerobot.scripts.lerobot_train import update_policy
+    from lerobot.utils.collate import lerobot_collate_fn
+    from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
+    from lerobot.utils.random_utils import set_seed
+    from lerobot.utils.utils import cycle
+
+    from ..data.frames import cached_frames_dataset
+
+    started = time.perf_counter()
+    # -- the order of lerobot-train's train(): each piece draws from the seeded streams in turn --
+    if cfg.seed is not None:
+        set_seed(cfg.seed, accelerator=accelerator)
+    device = accelerator.device
+    torch.backends.cudnn.deterministic = bool(cfg.cudnn_deterministic)
+    torch.backends.cudnn.benchmark = not cfg.cudnn_deterministic
+    torch.backends.cuda.matmul.allow_tf32 = True
+
+    dataset, _ = make_train_eval_datasets(cfg)
+    dataset = cached_frames_dataset(dataset)
+    policy = make_policy(cfg=cfg.policy, ds_meta=dataset.meta, rename_map=cfg.rename_map)
+
+    active = cfg.trainable_config
+    pretrained = active.pretrained_path
+    kwargs: dict = {}
+    if not pretrained or not cfg.resume:
+        kwargs["dataset_stats"] = dataset.meta.stats
+    if pretrained is not None:
+        features = {**policy.config.input_features, **policy.config.output_features}
+        pre_over = {
+            "device_processor": {"device": device.type},
+            "normalizer_processor": {"features": features, "norm_map": policy.config.normalization_mapping},
+            "rename_observations_processor": {"rename_map": cfg.rename_map},
+        }
+        post_over = {"unnormalizer_processor": {"features": policy.config.output_features,
+                                                "norm_map": policy.config.normalization_mapping}}
+        if not cfg.resume:  # a resumed run keeps the checkpoint's statistics
+            pre_over["normalizer_processor"]["stats"] = dataset.meta.stats
+            post_over["unnormalizer_processor"]["stats"] = dataset.meta.stats
+        if getattr(active, "use_relative_actions", False):
+            pre_over["relative_actions_processor"] = {
+                "enabled": True, "exclude_joints": getattr(active, "relative_exclude_joints", []),
+                "action_names": getattr(active, "action_feature_names", None)}
+            post_over["absolute_actions_processor"] = {"enabled": True}
+        kwargs["preprocessor_overrides"], kwargs["postprocessor_overrides"] = pre_over, post_over
+    preprocessor, postprocessor = make_pre_post_processors(
+        policy_cfg=cfg.policy, pretrained_path=pretrained,
+        pretrained_revision=getattr(cfg.policy, "pretrained_revision", None), **kwargs)
+    optimizer, lr_scheduler = make_optimizer_and_scheduler(cfg, policy)
+
+    step = 0
+    if cfg.resume:
+        step, optimizer, lr_scheduler = load_training_state(cfg.checkpoint_path, optimizer, lr_scheduler)
+    start_step = step
+
+    sampler = EpisodeAwareSampler(
+        dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=dataset.episodes, drop_n_last_frames=getattr(active, "drop_n_last_frames", 0),
+        shuffle=True, seed=cfg.seed if cfg.seed is not None else 0,
+        absolute_to_relative_idx=dataset.absolute_to_relative_idx)
+    if cfg.resume and step > 0:
+        saved_batch = load_training_batch_size(cfg.checkpoint_path) or cfg.batch_size
+        saved_procs = load_training_num_processes(cfg.checkpoint_path) or accelerator.num_processes
+        sampler.load_state_dict(compute_sampler_state(step, len(sampler), saved_batch, saved_procs))
+    dataloader = torch.utils.data.DataLoader(
+        dataset, num_workers=cfg.num_workers, batch_size=cfg.batch_size, shuffle=False, sampler=sampler,
+        pin_memory=device.type == "cuda", drop_last=False,
+        collate_fn=lerobot_collate_fn if dataset.meta.has_language_columns else None,
+        # worker-only options only when there are workers (as lerobot-train passes them)
+        prefetch_factor=cfg.prefetch_factor if cfg.num_workers > 0 else None,
+        persistent_workers=cfg.persistent_workers and cfg.num_workers > 0,
+        multiprocessing_context=cfg.dataloader_multiprocessing_context if cfg.num_workers > 0 else None)
+    policy, optimizer, dataloader, lr_scheduler = accelerator.prepare(policy, optimizer, dataloader, lr_scheduler)
+
+    tracker = MetricsTracker(
+        cfg.batch_size, dataset.num_frames, dataset.num_episodes,
+        {"loss": AverageMeter("loss", ":.3f", reduction="mean"), "grad_norm": AverageMeter("grdn", ":.3f"),
+         "lr": AverageMeter("lr", ":0.1e"), "update_s": AverageMeter("updt_s", ":.3f", reduction="max"),
+         "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max")},
+        initial_step=step, accelerator=accelerator)
+    camera_keys = list(dataset.meta.camera_keys)
+    dl_iter = cycle(dataloader)
+    policy.train()
+    bar = tqdm(total=cfg.steps, initial=step, desc=desc, unit="step", disable=not progress, leave=False,
+               dynamic_ncols=True)
+    last: dict = {}
+    checkpoints: list[str] = []
+    try:
+        for _ in range(step, cfg.steps):
+            t0 = time.perf_counter()
+            batch = next(dl_iter)
+            for key in camera_keys:
+                if key in batch and batch[key].dtype == torch.uint8:
+                    batch[key] = batch[key].to(dtype=torch.float32) / 255.0
+            batch = preprocessor(batch)
+            tracker.dataloading_s = time.perf_counter() - t0
+            tracker, output = update_policy(tracker, policy, batch, optimizer, cfg.optimizer.grad_clip_norm,
+                                            accelerator=accelerator, lr_scheduler=lr_scheduler)
+            step += 1
+            tracker.step()
+            bar.update(1)
+            last = {k: float(v) for k, v in (output or {}).items() if isinstance(v, (int, float))}
+            if cfg.log_freq > 0 and step % cfg.log_freq == 0:
+                tracker.reduce_across_ranks()
+                bar.set_postfix({k: f"{v:.4g}" for k, v in list(last.items())[:3]}, refresh=False)
+                tracker.reset_averages()
+            if cfg.save_checkpoint and should_save_checkpoint(step, cfg.save_freq, cfg.steps):
+                where = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
+                save_checkpoint(checkpoint_dir=where, step=step, cfg=cfg, policy=accelerator.unwrap_model(policy),
+                                optimizer=optimizer, scheduler=lr_scheduler, preprocessor=preprocessor,
+                                postprocessor=postprocessor, num_processes=accelerator.num_processes,
+                                batch_size=cfg.batch_size)
+                update_last_checkpoint(where)
+                checkpoints.append(str(where))
+    finally:
+        bar.close()
+        dl_iter.close()
+    return {"output_dir": str(Path(cfg.output_dir)), "start_step": start_step, "steps": step,
+            "checkpoints": checkpoints, "last": last, "seconds": time.perf_counter() - started}
+
+
+__all__ = ["TrainArgsError", "parse_train_args", "train"]
