@@ -1,6 +1,7 @@
 """advcurio-benchmark's measurement helpers: variants a goal compares are timed in turn."""
 
 import json
+import time
 
 import pytest
 import torch
@@ -71,3 +72,28 @@ def test_cli_counts_below_one_exit_2_before_any_section(tmp_path, capsys, flag):
     name, value = flag[2:].split("=")
     assert captured.err.strip() == f"advcurio-benchmark: error: --{name} must be >= 1, got {value}"
     assert captured.out == "" and list(tmp_path.iterdir()) == []
+
+
+def test_compute_meter_counts_the_outermost_call_into_the_running_stage():
+    """The experiment section's overhead = stage wall time - metered compute: a metered call inside
+    another (a predictor forward inside a training step) must not count twice."""
+    from lerobot_advcurio.scripts.benchmark import _ComputeMeter, _stage_kind
+
+    meter = _ComputeMeter()
+    inner = meter.wrap(lambda: time.sleep(0.05), "rollouts")
+    outer = meter.wrap(lambda: (inner(), time.sleep(0.05)), "train_steps")
+    outer()  # no stage running: not counted
+    assert meter.seconds == {}
+    meter.current = "seed0_random_n1_finetune"
+    outer()
+    inner()
+    got = meter.seconds["seed0_random_n1_finetune"]
+    assert set(got) == {"train_steps", "rollouts"}
+    assert 0.1 <= got["train_steps"] < 0.2 and 0.05 <= got["rollouts"] < 0.1
+    kinds = {name: _stage_kind(name) for name in ("collect_a", "seed0_collect_curious", "seed0_collect_random",
+                                                  "pretrain", "seed0_curious_n2_finetune", "evaluate_pretrained",
+                                                  "seed0_random_n1_evaluate", "seed0_control_curious", "report")}
+    assert kinds == {"collect_a": "collect_random", "seed0_collect_curious": "collect_curious",
+                     "seed0_collect_random": "collect_random", "pretrain": "pretrain",
+                     "seed0_curious_n2_finetune": "finetune", "evaluate_pretrained": "evaluate",
+                     "seed0_random_n1_evaluate": "evaluate", "seed0_control_curious": "control", "report": "report"}

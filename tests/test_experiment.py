@@ -10,8 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
-from lerobot_advcurio.evaluation.experiment import PRESETS, ExperimentConfig, ExperimentError
+from lerobot_advcurio.evaluation.experiment import PRESETS, Experiment, ExperimentConfig, ExperimentError
 
 pytestmark = pytest.mark.slow
 
@@ -368,3 +369,31 @@ def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, w
     assert exited.value.code == code
     assert err.count("\n") == 1 and err.startswith("advcurio-experiment: error: ") and words in err, err
     assert str(where) in err  # names the path
+
+
+def test_the_stage_bar_counts_exactly_the_stages_that_run(experiment):
+    """The experiment's overall bar (and its ETA) is sized by planned_stages: the stages run() wrote."""
+    out = experiment[0]
+    planned = Experiment(ExperimentConfig(preset="tiny", output_dir=str(out), progress=False)).planned_stages()
+    assert sorted(planned) == sorted(p.stem for p in (out / "stages").glob("*.json"))
+    assert len(planned) == len(set(planned)) and planned[-1] == "report"
+
+
+def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(experiment):
+    from lerobot_advcurio.data.frames import dataset_windows, forget
+    from lerobot_advcurio.evaluation.prediction import load_policy
+
+    out = experiment[0]
+    policy, _, _ = load_policy(out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model")
+    root = out / "datasets" / "b_control"
+    forget(root)
+    first = dataset_windows(policy.config, "local/advcurio_b_control", root)
+    again = dataset_windows(policy.config, "local/advcurio_b_control", root)
+    assert again[0] is first[0] and again[1] == first[1]
+    info = root / "meta" / "info.json"
+    os.utime(info, ns=(info.stat().st_atime_ns, info.stat().st_mtime_ns + 1_000_000))  # the dataset "changed"
+    rebuilt = dataset_windows(policy.config, "local/advcurio_b_control", root)
+    assert rebuilt[0] is not first[0] and rebuilt[1] == first[1]
+    item, ref = rebuilt[0][rebuilt[1][0]], first[0][first[1][0]]
+    assert all(torch.equal(item[k], ref[k]) for k in ref if isinstance(ref[k], torch.Tensor))
+    forget(root)

@@ -40,10 +40,13 @@ def forget(root: str | Path | None = None) -> None:
     with _LOCK:
         if root is None:
             _CACHE.clear()
+            _WINDOWS.clear()
             return
         key = str(Path(root).resolve())
         for k in [k for k in _CACHE if k[0] == key]:
             del _CACHE[k]
+        for k in [k for k in _WINDOWS if k[0] == key]:
+            del _WINDOWS[k]
 
 
 def _file_identity(path: Path) -> tuple:
@@ -239,4 +242,62 @@ def cached_frames_dataset(dataset) -> CachedFramesDataset:
     return dataset if isinstance(dataset, CachedFramesDataset) else CachedFramesDataset(dataset)
 
 
-__all__ = ["CachedFramesDataset", "cache_bytes", "cached_frames_dataset", "forget"]
+# (root, repo_id, delta indices, stride) -> (the dataset files' identity, (dataset, windows)): an
+# evaluation of a dataset evaluated before in this process skips building it (~1 s on a small
+# set, more than the tiny preset's rollouts); a changed file builds it again.
+_WINDOWS: dict[tuple, tuple[tuple, tuple]] = {}
+_WINDOWS_KEPT = 8
+
+
+def _files_identity(root: Path) -> tuple:
+    return tuple(sorted((str(p.relative_to(root)), st.st_mtime_ns, st.st_size)
+                        for p in root.rglob("*") if p.is_file() for st in (p.stat(),)))
+
+
+def dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
+    """The dataset at ``root`` with the policy's delta timestamps (a :class:`CachedFramesDataset`)
+    and the indices of its complete context + horizon windows, every ``stride``-th.
+
+    The samples are LeRobotDataset's, the frames decoded once per process, and the dataset itself
+    built once per process while its files stay as they are: every evaluation (and every online
+    refit's pretraining batch) of the same dataset reuses them."""
+    root = Path(root).resolve()
+    key = (str(root), repo_id, tuple(cfg.observation_delta_indices or ()), tuple(cfg.action_delta_indices or ()),
+           tuple(getattr(cfg, "reward_delta_indices", None) or ()), cfg.context_frames, cfg.horizon, stride)
+    identity = _files_identity(root) if root.is_dir() else ()
+    cached = _WINDOWS.get(key)
+    if cached is not None and cached[0] == identity:
+        return cached[1]
+    built = _build_windows(cfg, repo_id, root, stride)
+    _WINDOWS.pop(key, None)
+    _WINDOWS[key] = (identity, built)
+    while len(_WINDOWS) > _WINDOWS_KEPT:
+        _WINDOWS.pop(next(iter(_WINDOWS)))
+    return built
+
+
+def _build_windows(cfg, repo_id: str, root: Path, stride: int):
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from .lerobot_io import video_backend
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    ds = cached_frames_dataset(LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
+                                              video_backend=video_backend()))
+    c, h = cfg.context_frames, cfg.horizon
+    frame_idx = ds.hf_dataset.with_format("numpy")["frame_index"]
+    episode_idx = ds.hf_dataset.with_format("numpy")["episode_index"]
+    lengths = {int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)}
+    windows = [i for i in range(0, len(ds), stride)
+               if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
+    if not windows:
+        raise ValueError(
+            f"no complete {c}+{h}-frame window in {root}: episodes are too short (a window needs "
+            f"{c + h} frames; collect with --episode_length >= {c + h})"
+        )
+    return ds, windows
+
+
+__all__ = ["CachedFramesDataset", "cache_bytes", "cached_frames_dataset", "dataset_windows", "forget"]

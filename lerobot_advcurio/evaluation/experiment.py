@@ -266,6 +266,7 @@ class Experiment:
             result = json.loads(marker.read_text())
             self.timings[name] = result["seconds"]
             self._say(f"[{name}] done earlier ({result['seconds']:.0f} s): skipped")
+            self._advance(name)
             return result
         t0 = time.perf_counter()
         result = fn() or {}
@@ -273,11 +274,22 @@ class Experiment:
         write_json(marker, result)
         self.timings[name] = result["seconds"]
         self._say(f"[{name}] {summary(result)} ({result['seconds']:.0f} s)")
+        self._advance(name)
         return result
+
+    def _advance(self, name: str) -> None:
+        bar = getattr(self, "_bar", None)
+        if bar is not None:
+            bar.set_postfix_str(name, refresh=False)
+            bar.update(1)
 
     def _say(self, line: str) -> None:
         self.log_lines.append(line)
-        print(line, flush=True)
+        bar = getattr(self, "_bar", None)
+        if bar is not None and not bar.disable:
+            bar.write(line)  # above the bars, which stay at the bottom
+        else:
+            print(line, flush=True)
 
     # -- paths --------------------------------------------------------------------------------
     def dataset(self, name: str, seed: int | None = None) -> tuple[str, Path]:
@@ -424,58 +436,76 @@ class Experiment:
 
     # -- the procedure ------------------------------------------------------------------------
     def run(self) -> dict:
-        """All stages, holding ``<output_dir>/.lock`` throughout: one experiment per folder."""
+        """All stages, holding ``<output_dir>/.lock`` throughout: one experiment per folder. With
+        ``progress``, a bar over the stages (with an ETA) above each stage's own bars."""
+        from tqdm.auto import tqdm
+
         lock = lock_output_dir(self.out)
         try:
-            return self._run()
+            names = self.planned_stages()
+            self._bar = tqdm(total=len(names), desc="experiment", unit="stage", disable=not self.cfg.progress,
+                             dynamic_ncols=True)
+            try:
+                return self._run()
+            finally:
+                self._bar.close()
+                self._bar = None
         finally:
             unlock_output_dir(lock)
 
-    def _run(self) -> dict:
+    def planned_stages(self) -> list[str]:
+        """The names of the stages :meth:`run` runs, in order (nothing is run)."""
+        names: list[str] = []
+        self._run(stage=lambda name, fn, summary: names.append(name) or {})
+        return names
+
+    def _run(self, stage=None) -> dict:
+        """The stages in order, each through ``stage`` (default :meth:`stage`)."""
+        stage = stage or self.stage
         p = self.p
         self._check_settings()
         budgets = arm_budgets(p)
 
         if self.cfg.domain_a_root is None:
-            self.stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
+            stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
                        lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
-        self.stage("pretrain", self.pretrain,
+        stage("pretrain", self.pretrain,
                    lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
-        self.stage("collect_b_control",
+        stage("collect_b_control",
                    lambda: self.collect("b_control", "B", "random", p.control_episodes, seed=CONTROL_SEED),
                    lambda r: f"domain B control set: {r['episodes']} random episodes (seeds from {CONTROL_SEED})")
-        self.stage("evaluate_pretrained",
+        stage("evaluate_pretrained",
                    lambda: self.evaluate(self.pretrained(), self.out / "eval" / "pretrained_only.json"),
                    lambda r: f"pretrained only: L2 {r['l2']:.5f}, copy-last-frame {r['copy_last_frame_l2']:.5f}")
         for seed in p.seeds:
             data_seed = B_SEED_BASE + 1000 * seed
             for arm in ARMS:  # same episode seeds for both arms: the same initial scenes
-                self.stage(f"seed{seed}_collect_{arm}",
+                stage(f"seed{seed}_collect_{arm}",
                            lambda arm=arm, seed=seed: self.collect(f"b_{arm}", "B", arm, p.n_max, seed=data_seed,
                                                                    data_seed=seed),
                            lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
             for n in p.sample_counts:
                 for arm in ARMS:
                     tag = f"seed{seed}_{arm}_n{n}"
-                    self.stage(f"{tag}_finetune",
+                    stage(f"{tag}_finetune",
                                lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
                                    self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
                                    p.finetune_steps, f"{tag}_finetune"),
                                lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
-                    self.stage(f"{tag}_evaluate",
+                    stage(f"{tag}_evaluate",
                                lambda seed=seed, arm=arm, n=n: self.evaluate(
                                    self.finetuned(seed, arm, n), self.out / f"seed_{seed}" / "eval" / f"{arm}_n{n}.json"),
                                lambda r, arm=arm, n=n: f"{arm} N={n}: control-set L2 {r['l2']:.5f}")
             n = max(p.sample_counts)
             for arm in ARMS:
-                self.stage(f"seed{seed}_control_{arm}",
+                stage(f"seed{seed}_control_{arm}",
                            lambda seed=seed, arm=arm: self.control(
                                self.finetuned(seed, arm, n), seed,
                                self.out / f"seed_{seed}" / "control" / f"{arm}_n{n}.json", desc=f"control {arm}"),
                            lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
                                               f"success {100 * r['success_rate']:.0f}%")
         # wall time = the stages' own times, so a resumed experiment reports its full cost
-        metrics = self.stage("report", lambda: self.report(budgets, sum(self.timings.values())),
+        metrics = stage("report", lambda: self.report(budgets, sum(self.timings.values())),
                              lambda r: f"report -> {r['report']}")
         return metrics
 

@@ -54,32 +54,9 @@ def _metrics(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor
 
 
 def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
-    """The dataset with the policy's delta timestamps and the indices of its complete windows.
+    from ..data.frames import dataset_windows
 
-    The samples are LeRobotDataset's, its frames decoded once per process (``data.frames``): every
-    evaluation of the same dataset reuses them."""
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
-    from lerobot.datasets.factory import resolve_delta_timestamps
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from ..data.frames import cached_frames_dataset
-    from ..data.lerobot_io import video_backend
-
-    meta = LeRobotDatasetMetadata(repo_id, root=root)
-    ds = cached_frames_dataset(LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
-                                              video_backend=video_backend()))
-    c, h = cfg.context_frames, cfg.horizon
-    frame_idx = ds.hf_dataset.with_format("numpy")["frame_index"]
-    episode_idx = ds.hf_dataset.with_format("numpy")["episode_index"]
-    lengths = {int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)}
-    windows = [i for i in range(0, len(ds), stride)
-               if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
-    if not windows:
-        raise ValueError(
-            f"no complete {c}+{h}-frame window in {root}: episodes are too short (a window needs "
-            f"{c + h} frames; collect with --episode_length >= {c + h})"
-        )
-    return ds, windows
+    return dataset_windows(cfg, repo_id, root, stride)
 
 
 @torch.no_grad()

@@ -66,19 +66,11 @@ class OnlineRefit:
     def _pretrain_windows(self):
         """The pretraining LeRobotDataset (with the policy's delta timestamps) and its complete windows."""
         if self._pretrain is None:
-            from lerobot.datasets.factory import resolve_delta_timestamps
-            from lerobot.datasets.lerobot_dataset import LeRobotDataset
+            from ..data.frames import dataset_windows
 
-            cfg = self.policy.config
             repo_id, root = self.pretrain_dataset
-            meta = LeRobotDataset(repo_id, root=root, video_backend="pyav").meta
-            ds = LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
-                                video_backend="pyav")
-            table = ds.hf_dataset.with_format("numpy")
-            frame, episode = np.asarray(table["frame_index"]), np.asarray(table["episode_index"])
-            lengths = np.bincount(episode)
-            ok = (frame >= cfg.context_frames - 1) & (frame + cfg.horizon < lengths[episode])
-            self._pretrain = (ds, np.flatnonzero(ok))
+            ds, windows = dataset_windows(self.policy.config, repo_id, root)  # frames decoded once
+            self._pretrain = (ds, np.asarray(windows, dtype=np.int64))
         return self._pretrain
 
     def checkpoint(self, count: int) -> Path:

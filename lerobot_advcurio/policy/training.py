@@ -69,6 +69,38 @@ def _as_command_line(args: list[str]):
             getattr(parser, name).update(value)
 
 
+_HELP_TEXTS: dict = {}
+
+
+@contextlib.contextmanager
+def _help_texts_looked_up_once():
+    """draccus finds the help text of every config field by scanning its class's source again, at
+    every parse: ~1 s of each parse of a ``TrainPipelineConfig``, more than a tiny fine-tune's
+    own overhead. The lookup is a pure function of (class, field name), so while our parser runs
+    it is answered from a process-wide memo (where draccus has no such function, nothing changes)."""
+    try:
+        from draccus.wrappers import docstring
+    except ImportError:
+        yield
+        return
+    lookup = getattr(docstring, "get_attribute_docstring", None)
+    if lookup is None:
+        yield
+        return
+
+    def memoised(cls, field_name):
+        key = (cls, field_name)
+        if key not in _HELP_TEXTS:
+            _HELP_TEXTS[key] = lookup(cls, field_name)
+        return _HELP_TEXTS[key]
+
+    docstring.get_attribute_docstring = memoised
+    try:
+        yield
+    finally:
+        docstring.get_attribute_docstring = lookup
+
+
 def parse_train_args(args: list[str]):
     """The validated ``TrainPipelineConfig`` that ``lerobot-train ARGS`` would train with."""
     import io
@@ -88,7 +120,7 @@ def parse_train_args(args: list[str]):
     probe = logging.getLogger("lerobot.utils.import_utils")
     probe_level = probe.level
     probe.setLevel(logging.ERROR)
-    with _as_command_line(list(args)):
+    with _as_command_line(list(args)), _help_texts_looked_up_once():
         try:
             with contextlib.redirect_stderr(err):
                 cfg = wrapped()

@@ -27,7 +27,16 @@ Sections (``--only`` takes a comma list):
   in episodes per hour with ``--curious_num_envs`` envs side by side vs one env (goal >= 1.5x), the
   share of the collection's wall time spent planning (goal >= 0.9), and whether both wrote the
   same dataset (they must: side by side changes when episodes run, not what they hold). The two
-  collections run in turn, ``--curious_repeats`` rounds; the speed-up is the paired ratio.
+  collections run in turn, ``--curious_repeats`` rounds; the speed-up is the paired ratio. With
+  it, how the time of one candidate's scoring falls with the batch it is scored in (64 vs 256
+  candidates in one forward pass, one thread): what batching episodes can gain at most.
+- ``experiment``: the ``tiny`` experiment (``advcurio-experiment --preset=tiny``) in this process,
+  each stage's wall time against its pure compute measured in the same run: training steps
+  (lerobot-train's ``update_policy``), replans (``AdvCurioPolicy.plan``), evaluation rollouts
+  (the predictor and discriminator forward passes) and sim steps. Per stage kind: the overhead
+  share (goal <= 0.15) and, for fine-tunes, the seconds a stage adds to its training steps
+  (goal <= 2 s); and the whole run's wall time (``--experiment_subprocess`` adds the same run
+  with a ``lerobot-train`` process per training stage, for comparison).
 
 Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
 turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
@@ -50,7 +59,7 @@ import numpy as np
 
 from ._cli import fail, parse
 
-SECTIONS = ("env", "collect", "train", "planning", "collect_curious")
+SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment")
 
 
 @dataclass
@@ -75,6 +84,7 @@ class BenchmarkConfig:
     curious_episode_length: steps per episode of those runs.
     curious_num_envs: envs side by side, compared with one env (collect_curious).
     curious_repeats: rounds of the collect_curious comparison (each runs both collections).
+    experiment_subprocess: also run the tiny experiment with ``--subprocess_training`` (experiment).
     """
 
     only: str = ""
@@ -93,6 +103,7 @@ class BenchmarkConfig:
     curious_episode_length: int = 6
     curious_num_envs: int = 4
     curious_repeats: int = 2
+    experiment_subprocess: bool = False
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
@@ -476,6 +487,35 @@ def _curious_actor(preset: str, device, task: str):
     return EnvPolicy(policy, pre, post, task=task)
 
 
+def _scoring_scaling(policy, device, sizes=(64, 256), repeats: int = 3) -> dict:
+    """Milliseconds per candidate when ``sizes`` candidates are scored in one forward pass, in one
+    thread (as one CEM worker scores them): what a larger batch saves per candidate."""
+    import torch
+
+    c = policy.config
+    g = torch.Generator().manual_seed(0)
+    state_dim = c.robot_state_feature.shape[0]
+    ctx = torch.rand(1, c.context_frames, 3, 48, 64, generator=g).to(device)
+    states = torch.randn(1, c.context_frames, state_dim, generator=g).to(device)
+    past = (torch.rand(1, c.context_frames - 1, c.action_dim, generator=g) * 2 - 1).to(device)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with torch.inference_mode():
+            enc = policy.encode_context(ctx, past, states)
+            out = {}
+            for n in sizes:
+                cand = (torch.rand(n, c.horizon, c.action_dim, generator=g) * 2 - 1).to(device)
+                index = torch.zeros(n, dtype=torch.long, device=device)
+                policy.score_candidates(enc, ctx, past, cand, index)  # warm-up
+                times = _interleaved_times({"score": lambda: policy.score_candidates(enc, ctx, past, cand, index)},
+                                           repeats)["score"]
+                out[str(n)] = min(times) / n * 1e3
+    finally:
+        torch.set_num_threads(threads)
+    return out
+
+
 def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
     """Curious collection, ``curious_num_envs`` envs side by side vs one, each run timed whole
     (reset, planning, sim, staging, dataset writing) and its time inside ``AdvCurioPolicy.plan``."""
@@ -535,10 +575,138 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
                                          "planning_share": shares[envs_n][best], "rounds_seconds": times[envs_n]}
             row["speedup"] = _paired_ratio(times[1], times[n_envs])  # one env's time over n envs'
             row["same_data"] = _dataset_files(roots[1]) == _dataset_files(roots[n_envs])
+            row["scoring_ms_per_candidate"] = _scoring_scaling(actor.policy, device)
+            row["batching_gain_at_most"] = (row["scoring_ms_per_candidate"]["64"]
+                                            / row["scoring_ms_per_candidate"]["256"])
             del actor.policy.plan
             out[preset] = row
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    return out
+
+
+class _ComputeMeter:
+    """Seconds spent inside metered functions, per experiment stage and kind of compute.
+
+    Only the outermost metered call counts (a predictor forward inside a training step is the
+    step's), and time goes to the stage that is running (:meth:`stage`)."""
+
+    def __init__(self):
+        self.current: str | None = None
+        self.depth = 0
+        self.seconds: dict[str, dict[str, float]] = {}
+
+    def wrap(self, fn, kind: str):
+        import functools
+
+        meter = self
+
+        @functools.wraps(fn)
+        def metered(*args, **kwargs):
+            if meter.depth or meter.current is None:
+                return fn(*args, **kwargs)
+            meter.depth += 1
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                meter.depth -= 1
+                per = meter.seconds.setdefault(meter.current, {})
+                per[kind] = per.get(kind, 0.0) + time.perf_counter() - start
+
+        return metered
+
+
+def _stage_kind(name: str) -> str:
+    """The kind of an experiment stage, from its name (see ``Experiment._run``)."""
+    if name.endswith("_finetune"):
+        return "finetune"
+    if name.endswith("_evaluate") or name.startswith("evaluate"):
+        return "evaluate"
+    if "collect" in name:
+        return "collect_curious" if name.endswith("_curious") else "collect_random"
+    if "control" in name:
+        return "control"
+    return name  # pretrain, report, ...
+
+
+def _run_tiny_experiment(out: Path, subprocess_training: bool, meter: _ComputeMeter | None = None) -> dict:
+    """The tiny experiment into ``out``: its wall time and, with ``meter``, each stage's."""
+    from ..evaluation.experiment import Experiment, ExperimentConfig
+
+    exp = Experiment(ExperimentConfig(preset="tiny", output_dir=str(out), progress=False,
+                                      subprocess_training=subprocess_training))
+    walls: dict[str, float] = {}
+    stage = exp.stage
+
+    def timed_stage(name, fn, summary):
+        if meter is not None:
+            meter.current = name
+        try:
+            result = stage(name, fn, summary)
+        finally:
+            if meter is not None:
+                meter.current = None
+        walls[name] = result["seconds"]
+        return result
+
+    exp.stage = timed_stage
+    start = time.perf_counter()
+    exp.run()
+    return {"seconds": time.perf_counter() - start, "stages": walls}
+
+
+def bench_experiment(cfg: BenchmarkConfig) -> dict:
+    """The tiny experiment, per stage kind: wall time against pure compute (see the module docstring)."""
+    import contextlib
+    import io
+
+    import lerobot.scripts.lerobot_train as lerobot_train
+
+    from ..models.discriminator import TrajectoryDiscriminator
+    from ..models.predictor import FlowPredictor
+    from ..policy.modeling_advcurio import AdvCurioPolicy
+    from ..sim.env import BinArmEnv
+
+    meter = _ComputeMeter()
+    patches = [(lerobot_train, "update_policy", "train_steps"), (AdvCurioPolicy, "plan", "replans"),
+               (FlowPredictor, "__call__", "rollouts"), (TrajectoryDiscriminator, "__call__", "rollouts"),
+               (BinArmEnv, "step", "sim"), (BinArmEnv, "reset", "sim")]
+    saved = [(owner, name, owner.__dict__.get(name)) for owner, name, _ in patches]  # None: inherited
+    tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-experiment-"))
+    out: dict = {"preset": "tiny", "goal_overhead_share": 0.15, "goal_finetune_added_s": 2.0}
+    try:
+        for owner, name, kind in patches:
+            setattr(owner, name, meter.wrap(getattr(owner, name), kind))
+        with contextlib.redirect_stdout(io.StringIO()):
+            run = _run_tiny_experiment(tmp / "in_process", False, meter)
+    finally:
+        for owner, name, fn in saved:
+            if fn is None:
+                delattr(owner, name)
+            else:
+                setattr(owner, name, fn)
+    out["seconds"] = run["seconds"]
+    kinds: dict = {}
+    for name, wall in run["stages"].items():
+        compute = meter.seconds.get(name, {})
+        row = kinds.setdefault(_stage_kind(name), {"stages": 0, "wall_s": 0.0, "compute_s": {}, "added_s": []})
+        row["stages"] += 1
+        row["wall_s"] += wall
+        for kind, seconds in compute.items():
+            row["compute_s"][kind] = row["compute_s"].get(kind, 0.0) + seconds
+        row["added_s"].append(wall - sum(compute.values()))
+    for row in kinds.values():
+        total = sum(row["compute_s"].values())
+        row["overhead_share"] = 1 - total / row["wall_s"] if row["wall_s"] > 0 else 0.0
+        row["added_s_max"] = max(row.pop("added_s"))
+    out["stage_kinds"] = kinds
+    out["outside_stages_s"] = run["seconds"] - sum(run["stages"].values())
+    if cfg.experiment_subprocess:
+        shutil.rmtree(tmp / "in_process", ignore_errors=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            out["subprocess_training_seconds"] = _run_tiny_experiment(tmp / "subprocess", True)["seconds"]
+    shutil.rmtree(tmp, ignore_errors=True)
     return out
 
 
@@ -567,7 +735,7 @@ def run(cfg: BenchmarkConfig) -> dict:
                          f"got {cfg.curious_episode_length} and {cfg.curious_num_envs}")
     results: dict = {"machine": _machine()}
     runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning,
-               "collect_curious": bench_collect_curious}
+               "collect_curious": bench_collect_curious, "experiment": bench_experiment}
     for name in chosen:
         results[name] = runners[name](cfg)
         print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)
