@@ -2,14 +2,16 @@
 
 Examples::
 
-    advcurio-experiment --preset=tiny --output_dir=outputs/experiment_tiny      # minutes
+    advcurio-experiment --preset=tiny --output_dir=outputs/experiment_tiny      # ~1 min
     advcurio-experiment --preset=small --output_dir=outputs/experiment_small    # < 1 h on 2 cores
     advcurio-experiment --preset=small --seeds=[0] --sample_counts=[5,20]
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
     advcurio-experiment --domain_a_repo_id=local/robonet_sawyer --domain_a_root=outputs/datasets/robonet_sawyer
 
 Rerun the same command after an interruption: finished stages are skipped. One experiment at a time
-per ``--output_dir`` (``<output_dir>/.lock``); its ``lerobot-train`` children die with it.
+per ``--output_dir`` (``<output_dir>/.lock``). Training runs lerobot-train's pipeline in this
+process (stock checkpoints); with ``--subprocess_training=true`` each run is a ``lerobot-train``
+child instead, which dies with the experiment.
 
 Errors are one line ``advcurio-experiment: error: ...``: exit 2 for bad input (a flag, a domain-A
 dataset without the camera, state or action the experiment needs, a folder in a stage's way, an
