@@ -17,6 +17,10 @@ point; then those folders live inside it and the swap moves its entries.
 
 A killed run therefore leaves either the previous complete dataset or none at ``root``, never a
 truncated one; ``resume=True`` continues from the staged episodes.
+
+With ``CollectionSpec.heldout_annotations`` each frame is also annotated with its object mask and
+finger contact (``data.annotations``: a side file in ``meta/``, not a LeRobot feature, so no policy
+reads it); they are staged with the episode and written when the dataset is built.
 """
 
 from __future__ import annotations
@@ -90,6 +94,7 @@ class CollectionSpec:
     online_update_every: int = 0  # online refit of the collecting policy every so many episodes (0: none)
     online_update_steps: int = 0
     online_pretrain_share: float = 0.0
+    heldout_annotations: bool = False  # per-frame object masks + finger contact (``data.annotations``)
 
     def validate(self) -> None:
         try:
@@ -147,14 +152,16 @@ def dataset_features(
     return features
 
 
-def rollout_episode(env, policy: Callable, seed: int, steps: int) -> dict[str, np.ndarray]:
+def rollout_episode(env, policy: Callable, seed: int, steps: int, annotations: bool = False) -> dict[str, np.ndarray]:
     """One episode: ``steps`` frames, frame t = (observation_t, the action commanded at t and the motion
-    applied, force and grasp at t); it ends early where the env terminates.
+    applied, force and grasp at t; with ``annotations`` also the object mask and finger contact of
+    the state observation_t shows); it ends early where the env terminates.
 
     The observation after the last action is not stored (LeRobot pairs every frame with an action).
     """
     out: dict[str, np.ndarray] = {}
-    rollout_side_by_side([env], policy, [(0, seed)], steps, on_done=lambda _, arrays: out.update(arrays))
+    rollout_side_by_side([env], policy, [(0, seed)], steps, on_done=lambda _, arrays: out.update(arrays),
+                         annotations=annotations)
     return out
 
 
@@ -189,9 +196,14 @@ class _Episode:
     def __init__(self, index: int, obs, info):
         self.index, self.obs, self.info = index, obs, info
         self.images, self.states, self.actions, self.applied, self.forces, self.grasps = [], [], [], [], [], []
+        self.masks, self.contacts = [], []
 
     def arrays(self) -> dict[str, np.ndarray]:
+        from .annotations import episode_arrays
+
+        extra = episode_arrays(self.masks, self.contacts) if self.masks else {}
         return {
+            **extra,
             "images": np.stack(self.images).astype(np.uint8),
             "state": np.stack(self.states).astype(np.float32),
             "action": np.stack(self.actions).astype(np.float32),
@@ -210,6 +222,7 @@ def rollout_side_by_side(
     on_done: Callable[[int, dict[str, np.ndarray]], None] | None = None,
     on_step: Callable[[int], None] | None = None,
     may_start: Callable[[int, list[int]], bool] | None = None,
+    annotations: bool = False,
 ) -> None:
     """Roll out ``episodes`` (``(index, seed)`` pairs, started in this order) in ``envs`` side by
     side: each episode is :func:`rollout_episode`'s, whatever env it runs in and whatever runs
@@ -218,7 +231,9 @@ def rollout_side_by_side(
     An env takes the next episode as soon as its own ends (``steps`` frames or terminated);
     ``may_start(index, running indices)`` False holds the episode back until more have ended.
     ``on_start(index)`` runs before an episode's reset, ``on_done(index, arrays)`` when it ends,
-    ``on_step(n)`` after every step of the n running envs.
+    ``on_step(n)`` after every step of the n running envs. ``annotations``: each frame also gets
+    ``env.object_mask()`` and ``env.finger_contact()``, taken when its observation is stored, i.e.
+    in the state that observation shows (the policy only reads the env between the two).
     """
     actor = _slot_policy(policy, len(envs))
     pending = list(episodes)
@@ -244,6 +259,9 @@ def rollout_side_by_side(
             ep.states.append(ep.obs["agent_pos"])
             ep.forces.append(ep.info["gripper_force"])
             ep.grasps.append(ep.info["grasped"])
+            if annotations:
+                ep.masks.append(envs[k].object_mask())
+                ep.contacts.append(envs[k].finger_contact())
             ep.obs, _, terminated, _, ep.info = envs[k].step(actions[k])
             ep.actions.append(ep.info["action"])
             ep.applied.append(ep.info["applied_action"])
@@ -318,6 +336,18 @@ def _check_existing(root: Path, spec: CollectionSpec) -> int:
             raise CollectionError(
                 f"dataset at {root} has feature {key}={got} but this collection writes {ft}; "
                 "choose another --root or matching --image_size/--video"
+            )
+    if spec.heldout_annotations:
+        from .annotations import ANNOTATIONS_FILE, AnnotationError, load
+
+        try:
+            ann = load(root)
+        except AnnotationError as e:
+            raise CollectionError(str(e)) from None
+        if ann is None or len(ann) != int(info["total_frames"]):
+            raise CollectionError(
+                f"dataset at {root} has no {ANNOTATIONS_FILE} for all its {info['total_frames']} frames, so it "
+                "cannot be extended with annotations; collect into another --root"
             )
     robot = get_domain(spec.domain).robot_type
     if info.get("robot_type") != robot:
@@ -487,7 +517,7 @@ def collect(
     # episodes, the same counts as one env; a hook without ``every`` refits before any episode)
     every = max(int(getattr(refit, "every", 1)), 1) if refit is not None else None
     rollout_side_by_side(envs, policy, [(i, spec.seed + i) for i in todo], steps, starting, staged,
-                         on_step=bar.update,
+                         on_step=bar.update, annotations=spec.heldout_annotations,
                          may_start=None if every is None else (lambda i, running: all(
                              j >= i // every * every for j in running)))
     bar.close()
@@ -537,8 +567,10 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
             use_videos=spec.video,
             video_backend=video_backend(),
         )
-    frames = grasped = 0
+    frames = grasped = contacts = 0
     force_sum = 0.0
+    first_frame = int(ds.meta.total_frames)  # the global index of the first frame added here
+    ann_parts = []
     for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
         with np.load(staging / f"ep_{i:06d}.npz") as ep:
             arrays = {k: ep[k] for k in ep.files}
@@ -555,17 +587,44 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
                 }
             )
         ds.save_episode()
+        if spec.heldout_annotations:
+            ann_parts.append(_episode_annotations(arrays, i, first_frame + frames, staging))
+            contacts += int(arrays["contact"].sum())
         frames += len(arrays["action"])
         grasped += int(arrays["grasped"].sum())
         force_sum += float(arrays["gripper_force"].sum())
     ds.finalize()
+    if spec.heldout_annotations:
+        from . import annotations
+
+        old = annotations.load(building) if done > 0 else None  # copied with the dataset it extends
+        annotations.write(building / annotations.ANNOTATIONS_FILE,
+                          annotations.concat(([old] if old is not None else []) + ann_parts))
     # how the dataset was made, so that a later --resume can refuse other settings
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
-    return {
+    stats = {
         "frames": frames,
         "grasp_fraction": grasped / max(frames, 1),
         "mean_gripper_force": force_sum / max(frames, 1),
     }
+    if spec.heldout_annotations:
+        stats["contact_fraction"] = contacts / max(frames, 1)
+    return stats
+
+
+def _episode_annotations(arrays: dict[str, np.ndarray], episode: int, first: int, staging: Path):
+    """The :class:`~.annotations.Annotations` rows of staged episode ``episode``, whose first frame
+    has global index ``first``."""
+    from .annotations import Annotations
+
+    t = len(arrays["action"])
+    if "object_mask" not in arrays or len(arrays["object_mask"]) != t or len(arrays["contact"]) != t:
+        raise CollectionError(f"staged episode {staging / f'ep_{episode:06d}.npz'} has no annotations for its {t} "
+                              "frames; delete the staging folder and collect again")
+    return Annotations(index=np.arange(first, first + t, dtype=np.int64),
+                       episode_index=np.full(t, episode, dtype=np.int64), frame_index=np.arange(t, dtype=np.int64),
+                       packed_masks=arrays["object_mask"], mask_shape=tuple(arrays["images"].shape[1:3]),
+                       contact=arrays["contact"].astype(bool))
 
 
 def _env_fps() -> int:

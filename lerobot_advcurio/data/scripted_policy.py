@@ -102,3 +102,22 @@ class InteractionPolicy:
         action = np.zeros(5, dtype=np.float32)
         action[:3] = np.clip(move + self.rng.normal(0.0, NOISE_STD, size=3), -1.0, 1.0)
         return action
+
+
+class InteractionPolicies:
+    """One :class:`InteractionPolicy` per env, for collection side by side (``data.collect``'s slot
+    protocol: slot ``k`` acts in ``envs[k]``); each is reseeded with its episode's seed."""
+
+    def __init__(self, envs: list, seed: int = 0, modes: tuple[str, ...] = MODES):
+        self.policies = [InteractionPolicy(env, seed, modes) for env in envs]
+
+    def batched(self, slots: int) -> InteractionPolicies:
+        if slots != len(self.policies):
+            raise ValueError(f"made for {len(self.policies)} envs, asked to act in {slots}")
+        return self
+
+    def reset(self, slot: int, seed: int) -> None:
+        self.policies[slot].reset(seed)
+
+    def __call__(self, observations: dict) -> dict:
+        return {k: self.policies[k](obs) for k, obs in observations.items()}

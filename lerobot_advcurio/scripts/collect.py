@@ -5,6 +5,7 @@ Examples::
     advcurio-collect --domain=A --policy=random --episodes=100 --repo_id=local/advcurio_a_random
     advcurio-collect --config_path=datasets_cfg/domain_b_control.json --root=/tmp/b_control
     advcurio-collect --config_path=datasets_cfg/domain_a_random.json --resume=true   # after a crash
+    advcurio-collect --config_path=datasets_cfg/domain_b_interaction.json   # scripted, with annotations
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 from ..data.lerobot_io import PushError
 from ._cli import ENVIRONMENT, fail, os_error, parse
 
-POLICIES = ("random", "curious")
+POLICIES = ("random", "curious", "scripted")
 
 
 @dataclass
@@ -25,8 +26,10 @@ class CollectConfig:
 
     Args:
         domain: sim domain, ``A`` (Sawyer-like) or ``B`` (Baxter-like).
-        policy: ``random`` (RoboNet's Gaussian deltas + autograsp) or ``curious`` (the advcurio
-            policy's adversarial-curiosity CEM; needs ``policy_path``).
+        policy: ``random`` (RoboNet's Gaussian deltas + autograsp), ``curious`` (the advcurio
+            policy's adversarial-curiosity CEM; needs ``policy_path``) or ``scripted`` (reach,
+            grasp and lift, or push objects across the bin and along its walls, reading the object
+            poses from the sim: ``data.scripted_policy``; needs ``autograsp``).
         policy_path: pretrained advcurio checkpoint folder (``.../checkpoints/last/pretrained_model``).
         cem_samples / cem_iterations: override the checkpoint's CEM budget (curious only).
         device: torch device of the curious policy.
@@ -53,6 +56,10 @@ class CollectConfig:
         online_batch_size: windows per refit step.
         online_pretrain_share: share of each refit batch drawn from the pretraining dataset (the
             one the checkpoint's ``train_config.json`` names), so M and D keep domain A (0: none).
+        heldout_annotations: also store each frame's object mask (MuJoCo segmentation) and finger
+            contact flag, for the held-out metrics: ``meta/advcurio_annotations.npz`` inside the
+            dataset (``data.annotations``), not a LeRobot feature, so no policy reads it. Costs one
+            segmentation render per frame. On in the held-out recipes.
     """
 
     domain: str = "A"
@@ -77,6 +84,7 @@ class CollectConfig:
     online_update_steps: int = 50
     online_batch_size: int = 8
     online_pretrain_share: float = 0.0
+    heldout_annotations: bool = False
 
     def resolved(self) -> tuple[str, Path]:
         repo_id = self.repo_id or f"local/advcurio_{self.domain.lower()}_{self.policy}"
@@ -138,6 +146,10 @@ def build_policy(cfg: CollectConfig):
         from ..data.random_policy import RandomPolicy
 
         return RandomPolicy(seed=cfg.seed)
+    if cfg.policy == "scripted":
+        if not cfg.autograsp:
+            raise CollectionError("--policy=scripted leaves the gripper to autograsp; it needs --autograsp=true")
+        return None  # made with the envs it reads (run)
     if not cfg.policy_path:
         raise CollectionError("--policy=curious needs --policy_path=<checkpoint>/pretrained_model")
     path = Path(cfg.policy_path)
@@ -180,6 +192,7 @@ def run(cfg: CollectConfig) -> dict:
         online_update_every=cfg.online_update_every or 0,
         online_update_steps=cfg.online_update_steps if cfg.online_update_every else 0,
         online_pretrain_share=cfg.online_pretrain_share if cfg.online_update_every else 0.0,
+        heldout_annotations=cfg.heldout_annotations,
     )
     if cfg.num_envs < 1:
         raise CollectionError(f"--num_envs must be >= 1, got {cfg.num_envs}")
@@ -202,6 +215,10 @@ def run(cfg: CollectConfig) -> dict:
                   episode_length=cfg.episode_length)
         for _ in range(cfg.num_envs)
     ]
+    if cfg.policy == "scripted":  # it reads the object poses of the env it acts in
+        from ..data.scripted_policy import InteractionPolicies
+
+        policy = InteractionPolicies(envs, seed=cfg.seed)
     try:
         summary = collect(envs, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress,
                           refit=refit)
@@ -241,6 +258,8 @@ def main(argv: list[str] | None = None) -> None:
             f"{cfg.domain} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
             f"grasping in {100 * summary['grasp_fraction']:.1f}% of frames, "
             f"mean gripper force {summary['mean_gripper_force']:.2f} N"
+            + (f"; a finger touches an object in {100 * summary['contact_fraction']:.1f}% of frames"
+               if "contact_fraction" in summary else "")
         )
         if "refits" in summary:
             print(f"online refit: {summary['refits']} refits, {summary['refit_steps']} training steps in "

@@ -252,6 +252,20 @@ class BinArmEnv(gym.Env):
         ids = self._require_camera().render_geom_ids(self.data)
         return np.isin(ids, sorted(self._object_geoms))
 
+    def finger_contact(self) -> bool:
+        """Whether a finger pad touches an object in the current state: a pad-object pair in MuJoCo's
+        contact list (``data.contact``, the same one :attr:`info`'s gripper force sums over), whatever
+        the force; the palm and the arm links do not count."""
+        if self.data is None:
+            raise RuntimeError("finger_contact needs reset()")
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 in self._pads and c.geom2 in self._object_geoms) or (
+                    c.geom2 in self._pads and c.geom1 in self._object_geoms):
+                return True
+        return False
+
     def render_with_objects(self, xy: dict[int, tuple[float, float]]) -> np.ndarray:
         """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation).
 
