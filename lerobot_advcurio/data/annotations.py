@@ -7,7 +7,7 @@ key into a policy state input and every ``image``/``video`` feature into a visua
 (``lerobot.utils.feature_utils.dataset_to_policy_features``), and a per-pixel bool feature would
 also go through the parquet files and the dataset statistics. They live in one side file inside
 the dataset folder, next to LeRobot's metadata: :data:`ANNOTATIONS_FILE` =
-``meta/advcurio_annotations.npz``, an uncompressed ``numpy.savez``-style archive (``numpy.load`` reads it) with
+``meta/advcurio_annotations.npz``, an uncompressed ``numpy.savez`` archive with
 
 * ``index`` int64 (N,): the global frame index (LeRobot's ``index`` column) of each row, increasing;
 * ``episode_index``, ``frame_index`` int64 (N,): the same frames by episode and step, for checks;
@@ -26,14 +26,12 @@ atomically, when the dataset is built; extending a dataset appends the new frame
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 ANNOTATIONS_FILE = "meta/advcurio_annotations.npz"
-_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # zip's earliest date: entries carry no wall-clock time
 _KEYS = ("index", "episode_index", "frame_index", "object_mask", "mask_shape", "contact")
 
 
@@ -90,21 +88,15 @@ def episode_arrays(masks: list[np.ndarray], contacts: list[bool]) -> dict[str, n
 
 
 def write(path: str | Path, ann: Annotations) -> None:
-    """Write ``ann`` to ``path`` whole or not at all (a ``.tmp`` file, fsync, rename).
-
-    The archive is what ``numpy.savez`` writes except for its entries' timestamps, fixed here so
-    that the same annotations give the same bytes."""
+    """Write ``ann`` to ``path`` whole or not at all (a ``.tmp`` file, fsync, rename). The same
+    annotations give the same bytes (``numpy.savez`` dates every entry 1980-01-01)."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    arrays = {"index": ann.index, "episode_index": ann.episode_index, "frame_index": ann.frame_index,
-              "object_mask": ann.packed_masks, "mask_shape": np.asarray(ann.mask_shape, dtype=np.int64),
-              "contact": ann.contact}
     try:
         with open(tmp, "wb") as f:
-            with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as z:
-                for name, array in arrays.items():
-                    with z.open(zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_TIME), "w", force_zip64=True) as entry:
-                        np.lib.format.write_array(entry, np.asarray(array), allow_pickle=False)
+            np.savez(f, index=ann.index, episode_index=ann.episode_index, frame_index=ann.frame_index,
+                     object_mask=ann.packed_masks, mask_shape=np.asarray(ann.mask_shape, dtype=np.int64),
+                     contact=ann.contact)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
