@@ -213,8 +213,14 @@ def test_annotation_flags_are_checked_in_one_line(tmp_path):
     assert load_ds(plain).num_episodes == 1
 
 
-def test_interaction_recipe_seeds_are_disjoint_from_every_other_recipe_and_the_experiment():
+def test_interaction_recipe_seeds_are_disjoint_from_every_other_recipe_and_the_experiment(tmp_path):
     from lerobot_advcurio.evaluation.experiment import B_SEED_BASE, CONTROL_SEED
+
+    root = tmp_path / "interaction"
+    out = collect_cli("--config_path=datasets_cfg/domain_b_interaction.json", "--episodes=1", "--episode_length=4",
+                      f"--root={root}", "--video=false")
+    assert json.loads(out.stdout.strip().splitlines()[-1])["repo_id"] == "local/advcurio_b_interaction"
+    assert len(annotations.load(root)) == 4
 
     recipes = {p.stem: json.loads(p.read_text()) for p in (ROOT / "datasets_cfg").glob("*.json")}
     inter = recipes["domain_b_interaction"]
@@ -318,3 +324,26 @@ def test_object_and_contact_l2_equal_a_hand_computation_and_plain_datasets_keep_
         f"{m}_{k}" for m in ("model", "copy") for k in ("l2", "psnr", "ssim")}
     assert {k: got[k] for k in OLD_KEYS if k != "per_step"} == {k: base[k] for k in OLD_KEYS if k != "per_step"}
     assert {k: got["per_step"][k] for k in base["per_step"]} == base["per_step"]
+
+
+def test_advcurio_evaluate_reports_the_annotated_metrics(scripted, tmp_path, capsys):
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+    from lerobot_advcurio.scripts.evaluate import main
+
+    cfg = AdvCurioConfig(preset="tiny", device="cpu")
+    meta = load_ds(scripted).meta
+    torch.manual_seed(0)
+    ckpt = tmp_path / "pretrained_model"
+    make_policy(cfg, ds_meta=meta).save_pretrained(ckpt)
+    for processor in make_pre_post_processors(cfg, dataset_stats=meta.stats):
+        processor.save_pretrained(ckpt)
+    out = tmp_path / "metrics.json"
+    main([f"--policy_path={ckpt}", "--dataset.repo_id=local/test", f"--dataset.root={scripted}", f"--output={out}",
+          "--progress=false"])
+    printed = capsys.readouterr().out
+    assert "object pixels: L2 " in printed and "contact windows: L2 " in printed
+    metrics = json.loads(out.read_text())
+    assert len(metrics["per_step"]["model_object_l2"]) == cfg.horizon and metrics["contact_windows"] > 0
+    assert "window_object_l2" not in json.loads(printed.strip().splitlines()[-1])  # per-window lists: file only

@@ -174,9 +174,18 @@ def main(argv: list[str] | None = None) -> None:
         f"(ratio {metrics['l2_at_h'] / metrics['copy_last_frame_l2_at_h']:.3f}); PSNR {metrics['psnr']:.2f} dB, "
         f"SSIM {metrics['ssim']:.3f}; D AUC real vs predicted {metrics['d_auc']:.3f}"
     )
+    if "object_l2" in metrics:  # the dataset has held-out annotations
+        def f(v):
+            return "n/a" if v is None else f"{v:.5f}"
+
+        print(f"object pixels: L2 {f(metrics['object_l2'])} (copy-last-frame {f(metrics['copy_last_frame_object_l2'])}; "
+              f"windows without an object pixel skipped per step: {metrics['object_windows_skipped']}); "
+              f"{metrics['contact_windows']} contact windows: L2 {f(metrics['contact_l2'])} "
+              f"(copy-last-frame {f(metrics['copy_last_frame_contact_l2'])})")
     if cfg.output:
         _save(cfg, metrics)
-    print(json.dumps({k: v for k, v in metrics.items() if k not in ("per_step", "window_l2")}))
+    per_window = ("per_step", "window_l2", "window_object_l2", "window_contact")
+    print(json.dumps({k: v for k, v in metrics.items() if k not in per_window}))
 
 
 if __name__ == "__main__":
