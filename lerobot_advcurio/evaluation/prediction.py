@@ -31,9 +31,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import annotations as annotations_io
-
 from ..policy.runner import load_policy  # noqa: F401  (re-exported: evaluation's entry point)
-
 
 
 def psnr_from_mse(per_step_mse: list[float]) -> float:
