@@ -1,18 +1,20 @@
 """advcurio-experiment end to end on the tiny preset: outputs, metrics keys, resume, equal budgets."""
 
+import dataclasses
 import json
 import math
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pytest
 import torch
 
-from lerobot_advcurio.evaluation.experiment import PRESETS, Experiment, ExperimentConfig, ExperimentError
+from lerobot_advcurio.evaluation.experiment import ARMS, PRESETS, Experiment, ExperimentConfig, ExperimentError
 
 pytestmark = pytest.mark.slow
 
@@ -97,26 +99,58 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     assert m["command"] in report and "figures/coverage_heatmaps.png" in report
 
 
-def test_both_arms_get_identical_budgets(experiment):
+def test_every_arm_gets_the_same_budget(experiment):
     out = experiment[0]
     p = PRESETS["tiny"]
     # the fine-tuning runs really used the same settings, apart from the dataset
     seed, n = p.seeds[0], p.sample_counts[-1]
     cfgs = {}
-    for arm in ("curious", "random"):
+    for arm in ARMS:
         path = out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
         cfgs[arm] = json.loads((path / "train_config.json").read_text())
-    for key in ("steps", "batch_size", "seed"):
-        assert cfgs["curious"][key] == cfgs["random"][key]
-    assert cfgs["curious"]["dataset"]["episodes"] == cfgs["random"]["dataset"]["episodes"] == list(range(n))
-    assert cfgs["curious"]["dataset"]["root"] != cfgs["random"]["dataset"]["root"]
+    for arm in ARMS:
+        for key in ("steps", "batch_size", "seed"):
+            assert cfgs[arm][key] == cfgs["random"][key], (arm, key)
+        assert cfgs[arm]["dataset"]["episodes"] == list(range(n))
+        assert cfgs[arm]["policy"]["pretrained_path"] == cfgs["random"]["policy"]["pretrained_path"]  # the same M
+    assert len({cfgs[arm]["dataset"]["root"] for arm in ARMS}) == len(ARMS)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     metas = {arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}",
-                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta
-             for arm in ("curious", "random")}
-    assert metas["curious"].total_episodes == metas["random"].total_episodes == p.n_max
-    assert metas["curious"].total_frames == metas["random"].total_frames  # the same env steps
+                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta for arm in ARMS}
+    assert {m.total_episodes for m in metas.values()} == {p.n_max}
+    assert len({m.total_frames for m in metas.values()}) == 1  # the same env steps
+
+
+@pytest.mark.parametrize("preset", ["tiny", "small", "paper"])
+def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(preset):
+    """The rules fixed before a run: every held-out set's seeds (and the validation and task
+    scenes) are disjoint from every arm's, with five seeds too; held-out stages precede the arms."""
+    from lerobot_advcurio.evaluation.experiment import heldout_seed_ranges
+    from lerobot_advcurio.evaluation.oracle import ORACLE_SEED
+
+    cfg = ExperimentConfig(preset=preset, seeds=[0, 1, 2, 3, 4], output_dir="unused")
+    p = cfg.resolve()
+    ranges = heldout_seed_ranges(p)
+    ranges["oracle"] = [ORACLE_SEED, ORACLE_SEED + max(p.oracle_replans, 32) - 1]
+    names = sorted(ranges)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            (lo_a, hi_a), (lo_b, hi_b) = ranges[a], ranges[b]
+            assert hi_a < lo_b or hi_b < lo_a, f"{a} {ranges[a]} overlaps {b} {ranges[b]}"
+    stages = Experiment(dataclasses.replace(cfg, output_dir=str(Path(tempfile.mkdtemp()) / "x"))).planned_stages()
+    first_arm = min(i for i, name in enumerate(stages) if "_collect_" in name)
+    for heldout in ("heldout_random", "heldout_interaction", "heldout_task", "calibrate_control"):
+        assert stages.index(heldout) < first_arm, heldout
+
+
+def test_heldout_sets_were_written_before_the_arms_collected(experiment):
+    out = experiment[0]
+    marks = {p.stem: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
+    arms = [t for name, t in marks.items() if "_collect_" in name]
+    assert arms and all(marks[h] < min(arms) for h in ("heldout_random", "heldout_interaction", "heldout_task"))
+    for heldout in ("random", "interaction"):  # annotated: object masks and finger contact
+        assert (out / "datasets" / f"heldout_{heldout}" / "meta" / "advcurio_annotations.npz").is_file()
 
 
 def test_experiment_config_bad_input():
@@ -385,14 +419,14 @@ def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(ex
 
     out = experiment[0]
     policy, _, _ = load_policy(out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model")
-    root = out / "datasets" / "b_control"
+    root = out / "datasets" / "heldout_random"
     forget(root)
-    first = dataset_windows(policy.config, "local/advcurio_b_control", root)
-    again = dataset_windows(policy.config, "local/advcurio_b_control", root)
+    first = dataset_windows(policy.config, "local/advcurio_heldout_random", root)
+    again = dataset_windows(policy.config, "local/advcurio_heldout_random", root)
     assert again[0] is first[0] and again[1] == first[1]
     info = root / "meta" / "info.json"
     os.utime(info, ns=(info.stat().st_atime_ns, info.stat().st_mtime_ns + 1_000_000))  # the dataset "changed"
-    rebuilt = dataset_windows(policy.config, "local/advcurio_b_control", root)
+    rebuilt = dataset_windows(policy.config, "local/advcurio_heldout_random", root)
     assert rebuilt[0] is not first[0] and rebuilt[1] == first[1]
     item, ref = rebuilt[0][rebuilt[1][0]], first[0][first[1][0]]
     assert all(torch.equal(item[k], ref[k]) for k in ref if isinstance(ref[k], torch.Tensor))

@@ -98,4 +98,25 @@ def evaluate_control(env, policy, tasks: list[PushTask], steps: int, progress: b
     }
 
 
-__all__ = ["SUCCESS_RADIUS", "PushTask", "evaluate_control", "goal_tensor", "make_push_tasks", "run_push_task"]
+class GoalPerEpisode:
+    """An ``EnvPolicy`` planning with ``goal_distance`` towards a fresh push task every episode, for
+    collection (``data.collect``): ``reset(seed)`` makes the task of that seed (``make_push_tasks``
+    with ``distance``; it resets ``env`` with the seed, the state the collector's own reset gave)
+    and sets its goal image. The frames are the push-to-goal rollouts the control evaluates."""
+
+    def __init__(self, policy, env, distance: float):
+        self.policy, self.env, self.distance = policy, env, distance
+
+    def reset(self, seed: int | None = None) -> None:
+        task = make_push_tasks(self.env, 1, seed=int(seed), distance=self.distance)[0]
+        device = next(self.policy.policy.parameters()).device
+        goal = self.env.render_with_objects({task.object_index: task.goal_xy})
+        self.env.reset(seed=task.seed)  # the scene the episode starts from, as the collector reset it
+        self.policy.reset(seed=seed)
+        self.policy.policy.set_goal(goal_tensor(goal, device))
+
+    def __call__(self, observation):
+        return self.policy(observation)
+
+
+__all__ = ["SUCCESS_RADIUS", "GoalPerEpisode", "PushTask", "evaluate_control", "goal_tensor", "make_push_tasks", "run_push_task"]

@@ -1,20 +1,27 @@
-"""The domain-transfer experiment, end to end (the paper's "online training" procedure, steps 1-4).
+"""The domain-transfer experiment, end to end (the paper's "online training" procedure, steps 1-4),
+with the rules of a fair comparison fixed before any arm collects.
 
 1. Domain A: random sim data (or an existing dataset, e.g. converted RoboNet), then joint
-   pretraining of the predictor M and the discriminator D with LeRobot's training entry point.
-2. Domain B, per seed: ``n_max`` episodes with the curiosity policy and ``n_max`` with the random
-   policy, from the same episode seeds (same initial scenes); once: a random control set from
-   disjoint seeds (the held-out evaluation data).
-3. Per seed and per N in ``sample_counts``: fine-tune the pretrained model on the first N episodes
-   of each arm (same steps, batch size and seed for both arms).
-4. Evaluate every fine-tuned model on the control set (per-step L2 / PSNR / SSIM, copy-last-frame
-   baseline) and, for the largest N, push-to-goal control with the ``goal_distance`` CEM.
+   pretraining of the predictor M and the discriminator D with LeRobot's training entry point;
+   a K-member predictor ensemble is pretrained the same way for the ``disagreement`` arm.
+2. Held-out domain-B sets, made once from seeds disjoint from every arm and before any arm
+   collects (``HELDOUT_SEEDS``): ``random`` (random episodes), ``interaction`` (scripted grasps
+   and pushes) and ``task`` (the pretrained model's push-to-goal rollouts), the first two with
+   object masks and finger contact (``data.annotations``). The push task is calibrated on
+   validation scenes (``VALIDATION_TASK_SEED``) so that the pretrained model alone solves some
+   of it; held-out sets never choose a setting.
+3. Domain B, per seed: ``n_max`` episodes per arm (``ARMS``: random, curious, curious_online,
+   disagreement) from the same episode seeds (same initial scenes), then per N in
+   ``sample_counts`` the same fine-tune of the pretrained model on each arm's first N episodes.
+4. Every model on every held-out set (full-frame, object-pixel and contact-window L2, PSNR,
+   SSIM, per step) and, for the largest N, the calibrated push-to-goal control. The oracle check
+   (does D's realism track M's true error?) runs on the pretrained model and on the online arm's
+   last refit.
 
-Every stage writes its outputs under ``output_dir`` and a marker ``stages/<name>.json`` (with
-its wall time) when it completes; a rerun skips completed stages, so a killed experiment resumes
-where it stopped (collections resume from their staged episodes, training from its last
-checkpoint). The pretrained model and the control set are shared by the seeds; the seeds vary the
-domain-B collection, the fine-tuning and the control tasks.
+Every stage writes its outputs under ``output_dir`` (paths in ``evaluation.layout``) and a
+marker ``stages/<name>.json`` (with its wall time) when it completes; a rerun skips completed
+stages, so a killed experiment resumes where it stopped (collections resume from their staged
+episodes, training from its last checkpoint).
 
 Training (the pretraining and every fine-tune) runs lerobot-train's pipeline in this process
 (``policy.training``: the weights and checkpoints of a stock ``lerobot-train`` run), and every
@@ -36,13 +43,18 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from ..results_io import jsonable, mean_se, write_json
+from . import layout
+from .layout import ARMS, HELDOUT_SETS, PLANNING_ARMS
 
-ARMS = ("curious", "random")
-B_SEED_BASE = 100_000  # domain-B collection seeds: B_SEED_BASE + 1000 * seed + episode
-CONTROL_SEED = 900_000  # the control set: disjoint from every collection seed
-CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes
+B_SEED_BASE = 100_000  # domain-B arm collection seeds: B_SEED_BASE + 1000 * seed + episode
+# held-out domain-B sets: disjoint from every arm's seeds and from each other (< 10_000 episodes each)
+HELDOUT_SEEDS = {"random": 900_000, "interaction": 910_000, "task": 920_000}
+CONTROL_SEED = HELDOUT_SEEDS["random"]
+CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes: CONTROL_TASK_SEED + 1000 * seed + task
+VALIDATION_TASK_SEED = 950_000  # the scenes that calibrate the push task (never evaluated on)
+DOMAIN_A_HELDOUT_SEED = 500_000  # held-out domain-A episodes (domain A collects from seed 0)
+CALIBRATION_BAND = (0.2, 0.6)  # pretrained-only success wanted from the calibrated push task
 CEM_INIT_STD = 1.0
 CEM_EXECUTE = "best"
 # What domain-A data must hold to pretrain the model that is then fine-tuned on the domain-B sim data
@@ -82,7 +94,15 @@ class ExperimentPreset:
     replan_interval: int
     cem_bf16: bool
     control_tasks: int
-    control_steps: int
+    control_steps: int  # the longest push-task episode the calibration may pick
+    heldout_episodes: int = 2  # episodes of the interaction and task held-out sets (random: control_episodes)
+    ensemble_size: int = 4  # predictors of the disagreement arm's ensemble (MAX's K)
+    online_every: int = 2  # curious_online: refit M and D every this many episodes
+    online_steps: int = 10  # training steps per refit
+    control_distances: tuple[float, ...] = (0.04, 0.06)  # push distances the calibration tries, easiest first
+    validation_tasks: int = 2  # validation scenes per calibration candidate
+    oracle_replans: int = 2
+    oracle_candidates: int = 4
 
 
 PRESETS: dict[str, ExperimentPreset] = {
@@ -92,7 +112,8 @@ PRESETS: dict[str, ExperimentPreset] = {
         scheduled_sampling_k=20.0, n_max=2, sample_counts=(1, 2), control_episodes=2,
         finetune_steps=10, finetune_batch_size=4, seeds=(0,), episode_length=14,
         cem_samples=16, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=False,
-        control_tasks=2, control_steps=4,
+        control_tasks=2, control_steps=4, heldout_episodes=2, ensemble_size=2, online_every=1, online_steps=2,
+        control_distances=(0.04, 0.06), validation_tasks=2, oracle_replans=2, oracle_candidates=4,
     ),
     # The README's main command: a full report on 2 CPU cores within the hour.
     "small": ExperimentPreset(
@@ -100,7 +121,9 @@ PRESETS: dict[str, ExperimentPreset] = {
         scheduled_sampling_k=150.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=20,
         finetune_steps=100, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
         cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=True,
-        control_tasks=5, control_steps=16,
+        control_tasks=20, control_steps=16, heldout_episodes=20, ensemble_size=4, online_every=5,
+        online_steps=50, control_distances=(0.04, 0.05, 0.06), validation_tasks=10, oracle_replans=16,
+        oracle_candidates=16,
     ),
     # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.
     "paper": ExperimentPreset(
@@ -108,7 +131,9 @@ PRESETS: dict[str, ExperimentPreset] = {
         scheduled_sampling_k=900.0, n_max=650, sample_counts=(50, 100, 200, 400, 650), control_episodes=100,
         finetune_steps=2000, finetune_batch_size=16, seeds=(0, 1, 2), episode_length=30,
         cem_samples=200, cem_iterations=3, cem_elites=10, replan_interval=2, cem_bf16=False,
-        control_tasks=20, control_steps=20,
+        control_tasks=50, control_steps=20, heldout_episodes=100, ensemble_size=4, online_every=50,
+        online_steps=500, control_distances=(0.04, 0.05, 0.06, 0.08), validation_tasks=20, oracle_replans=32,
+        oracle_candidates=16,
     ),
 }
 
@@ -209,7 +234,7 @@ def check_domain_a_features(root: Path) -> None:
 
 
 def arm_budgets(p: ExperimentPreset) -> dict[str, dict]:
-    """What each arm gets; identical for curious and random by construction (asserted)."""
+    """What each arm gets: the same episodes, seeds and fine-tune for every arm (asserted)."""
     budgets = {
         arm: {
             "episodes_per_seed": p.n_max,
@@ -222,8 +247,20 @@ def arm_budgets(p: ExperimentPreset) -> dict[str, dict]:
         }
         for arm in ARMS
     }
-    assert budgets["curious"] == budgets["random"], "curious and random arms must get identical budgets"
+    assert all(budgets[arm] == budgets["random"] for arm in ARMS), "every arm must get the same budget"
     return budgets
+
+
+def heldout_seed_ranges(p: ExperimentPreset) -> dict[str, list[int]]:
+    """First and last episode seed of every held-out set, arm collection and task range (for the
+    report, and for the test that they are disjoint)."""
+    ranges = {f"heldout_{name}": [seed, seed + (p.control_episodes if name == "random" else p.heldout_episodes) - 1]
+              for name, seed in HELDOUT_SEEDS.items()}
+    for s in p.seeds:
+        ranges[f"arms_seed{s}"] = [B_SEED_BASE + 1000 * s, B_SEED_BASE + 1000 * s + p.n_max - 1]
+        ranges[f"control_tasks_seed{s}"] = [CONTROL_TASK_SEED + 1000 * s, CONTROL_TASK_SEED + 1000 * s + p.control_tasks - 1]
+    ranges["validation_tasks"] = [VALIDATION_TASK_SEED, VALIDATION_TASK_SEED + p.validation_tasks - 1]
+    return ranges
 
 
 # ----------------------------------------------------------------------------------------------
@@ -302,36 +339,120 @@ class Experiment:
     def pretrained(self) -> Path:
         return self.out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model"
 
+    def ensemble_pretrained(self) -> Path:
+        """The disagreement arm's K-predictor ensemble, pretrained like M on domain A."""
+        return self.out / "train" / "pretrain_ensemble" / "checkpoints" / "last" / "pretrained_model"
+
+    def refits_folder(self, seed: int) -> Path:
+        """The online arm's refit checkpoints (``<dataset root>.refits``, see ``policy.online``)."""
+        root = self.dataset("b_curious_online", seed)[1]
+        return root.with_name(root.name + ".refits")
+
     def finetuned(self, seed: int, arm: str, n: int) -> Path:
         return self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
 
     # -- stage bodies -------------------------------------------------------------------------
-    def collect(self, name: str, domain: str, policy: str, episodes: int, seed: int, data_seed: int | None = None) -> dict:
+    def collect(self, name: str, domain: str, policy: str, episodes: int, seed: int, data_seed: int | None = None,
+                annotations: bool = False) -> dict:
+        """``episodes`` episodes of ``policy`` (``random``, ``scripted``, ``task``, or an arm) from
+        episode seeds ``seed + i`` into dataset ``name``; planning time and replans are recorded."""
         from ..data.collect import CollectionSpec, checkpoint_id, collect
         from ..sim.domains import get_domain
         from ..sim.env import BinArmEnv
 
         repo_id, root = self.dataset(name, data_seed)
-        if policy == "random":
-            from ..data.random_policy import RandomPolicy
-
-            actor = RandomPolicy(seed=seed)
-            policy_id = "random"
-        else:
-            from ..policy.runner import EnvPolicy
-
-            actor = EnvPolicy.from_checkpoint(self.pretrained(), device=self.cfg.device, task=get_domain(domain).task,
-                                              **self._cem_overrides())
-            policy_id = f"curious:{checkpoint_id(self.pretrained())}"
-        spec = CollectionSpec(domain=domain, policy=policy_id, seed=seed, image_size=(48, 64), video=True,
-                              episode_length=self.p.episode_length, autograsp=True, repo_id=repo_id)
         env = BinArmEnv(domain=domain, image_size=(48, 64), episode_length=self.p.episode_length)
+        refit, planner = None, None
         try:
-            summary = collect(env, actor, spec, root, episodes, resume=True, progress=self.cfg.progress)
+            if policy == "random":
+                from ..data.random_policy import RandomPolicy
+
+                actor, policy_id = RandomPolicy(seed=seed), "random"
+            elif policy == "scripted":
+                from ..data.scripted_policy import InteractionPolicies
+
+                actor, policy_id = InteractionPolicies([env], seed=seed), "scripted"
+            else:
+                from ..policy.runner import EnvPolicy
+
+                checkpoint = self.ensemble_pretrained() if policy == "disagreement" else self.pretrained()
+                overrides = self._cem_overrides()
+                if policy == "disagreement":
+                    overrides["planning_objective"] = "disagreement"
+                if policy == "task":
+                    overrides["planning_objective"] = "goal_distance"
+                actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain(domain).task,
+                                                  **overrides)
+                planner = actor.policy
+                policy_id = f"{policy}:{checkpoint_id(checkpoint)}"
+                if policy == "curious_online":
+                    from ..policy.online import OnlineRefit
+
+                    refit = OnlineRefit(actor, every=self.p.online_every, steps=self.p.online_steps,
+                                        batch_size=self.p.finetune_batch_size, seed=seed, source=checkpoint,
+                                        progress=self.cfg.progress)
+                if policy == "task":
+                    from .control import GoalPerEpisode
+
+                    calibration = json.loads(layout.calibration_file(self.out).read_text())
+                    actor = GoalPerEpisode(actor, env, calibration["distance_m"])
+                    policy_id += f":push{calibration['distance_m']}"
+            spec = CollectionSpec(domain=domain, policy=policy_id, seed=seed, image_size=(48, 64), video=True,
+                                  episode_length=self.p.episode_length, autograsp=True, repo_id=repo_id,
+                                  online_update_every=self.p.online_every if refit is not None else 0,
+                                  online_update_steps=self.p.online_steps if refit is not None else 0,
+                                  heldout_annotations=annotations)
+            timer = _PlanTimer(planner)
+            with timer:
+                summary = collect(env, actor, spec, root, episodes, resume=True, progress=self.cfg.progress,
+                                  refit=refit)
         finally:
             env.close()
-        return {"root": str(root), "repo_id": repo_id, "episodes": episodes, "seed": seed,
-                "grasp_fraction": summary.get("grasp_fraction")}
+        out = {"root": str(root), "repo_id": repo_id, "episodes": episodes, "seed": seed,
+               "grasp_fraction": summary.get("grasp_fraction"), "planning_s": timer.seconds,
+               "replans": timer.calls}
+        for key in ("refits", "refit_steps", "refit_seconds"):
+            if key in summary:
+                out[key] = summary[key]
+        return out
+
+    def collect_arm(self, seed: int, arm: str) -> dict:
+        """An arm's domain-B collection for ``seed`` and its compute record (``layout.compute_file``)."""
+        t0 = time.perf_counter()
+        result = self.collect(f"b_{arm}", "B", arm, self.p.n_max, seed=B_SEED_BASE + 1000 * seed, data_seed=seed)
+        compute = {"collect_s": time.perf_counter() - t0, "planning_s": result["planning_s"],
+                   "replans": result["replans"], "flops_per_replan": None,
+                   "refit_s": result.get("refit_seconds"), "refits": result.get("refits")}
+        if arm != "random":
+            compute["flops_per_replan"] = self.replan_flops(arm)
+        write_json(layout.compute_file(self.out, seed, arm), compute)
+        return {**result, "compute": str(layout.compute_file(self.out, seed, arm))}
+
+    def replan_flops(self, arm: str) -> float:
+        """FLOPs of one replan of ``arm``'s planner (convolutions and matmuls, torch's counter) from a
+        domain-B start frame; scored in one thread, which the counter sees (the scores are the same)."""
+        import torch
+        from torch.utils.flop_counter import FlopCounterMode
+
+        from ..policy.runner import EnvPolicy
+        from ..sim.env import BinArmEnv
+
+        checkpoint = self.ensemble_pretrained() if arm == "disagreement" else self.pretrained()
+        overrides = {**self._cem_overrides(), "cem_workers": 1}
+        if arm == "disagreement":
+            overrides["planning_objective"] = "disagreement"
+        actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, **overrides)
+        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=self.p.episode_length)
+        try:
+            obs, _ = env.reset(seed=HELDOUT_SEEDS["random"])
+            actor.reset(seed=0)
+            # the first action is one replan; FlopCounterMode cannot see through spectral norm under
+            # inference mode (EnvPolicy's own call): no_grad instead
+            with torch.random.fork_rng(), torch.no_grad(), FlopCounterMode(display=False) as counter:
+                actor.policy.select_action(actor._batch(obs))
+            return float(counter.get_total_flops())
+        finally:
+            env.close()
 
     def _cem_overrides(self) -> dict:
         p = self.p
@@ -378,6 +499,12 @@ class Experiment:
         forget(self.dataset("a_random")[1])  # domain A's decoded frames: no later stage reads them
         return result
 
+    def pretrain_ensemble(self) -> dict:
+        """The disagreement arm's ensemble: the same pretraining with ``ensemble_size`` predictors."""
+        return self.train(self.out / "train" / "pretrain_ensemble",
+                          self.pretrain_args() + [f"--policy.ensemble_size={self.p.ensemble_size}"],
+                          self.p.pretrain_steps, "pretrain_ensemble")
+
     def pretrain_args(self) -> list[str]:
         from ..data.lerobot_io import video_backend
 
@@ -407,32 +534,111 @@ class Experiment:
             "--num_workers=0", "--wandb.enable=false", f"--seed={seed}",
         ]
 
-    def evaluate(self, checkpoint: Path, path: Path) -> dict:
+    def evaluate(self, checkpoint: Path, paths: dict[str, Path]) -> dict:
+        """The model at ``checkpoint`` on each held-out set in ``paths`` (set -> output file)."""
         from .prediction import evaluate_prediction, load_policy
 
-        repo_id, root = self.dataset("b_control")
         policy, pre, _ = load_policy(checkpoint, device=self.cfg.device)
-        metrics = evaluate_prediction(policy, pre, repo_id, root, progress=self.cfg.progress)
-        write_json(path, metrics)
-        return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"], "file": str(path)}
+        out = {}
+        for heldout, path in paths.items():
+            repo_id, root = self.dataset(f"heldout_{heldout}")
+            metrics = evaluate_prediction(policy, pre, repo_id, root, progress=self.cfg.progress)
+            write_json(path, metrics)
+            out[heldout] = {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],
+                            "object_l2": metrics.get("object_l2"), "file": str(path)}
+        return out
 
-    def control(self, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
+    def evaluate_domain_a(self) -> dict:
+        from .prediction import evaluate_prediction, load_policy
+
+        policy, pre, _ = load_policy(self.pretrained(), device=self.cfg.device)
+        metrics = evaluate_prediction(policy, pre, *self.dataset("a_heldout"), progress=self.cfg.progress)
+        path = layout.domain_a_eval(self.out)
+        write_json(path, metrics)
+        return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],
+                "ratio_to_copy_last": metrics["l2"] / metrics["copy_last_frame_l2"]
+                if metrics["copy_last_frame_l2"] > 0 else None, "file": str(path)}
+
+    def _push_actor(self, checkpoint: Path):
         from ..policy.runner import EnvPolicy
         from ..sim.domains import get_domain
+
+        return EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain("B").task,
+                                         planning_objective="goal_distance", **self._cem_overrides())
+
+    def calibrate_control(self) -> dict:
+        """Pick the push task's distance and step count on validation scenes: the easiest setting
+        (shortest push, most steps first) whose pretrained-only success lies in ``CALIBRATION_BAND``;
+        if none does, the one closest to the band's middle (``in_band`` false)."""
         from ..sim.env import BinArmEnv
         from .control import evaluate_control, make_push_tasks
 
-        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(self.p.control_steps, 1))
+        p = self.p
+        low, high = CALIBRATION_BAND
+        candidates = [(d, steps) for d in sorted(p.control_distances)
+                      for steps in sorted({p.control_steps, max(p.control_steps // 2, 1)}, reverse=True)]
+        actor = self._push_actor(self.pretrained())
+        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(p.control_steps, 1))
+        tried = []
         try:
-            tasks = make_push_tasks(env, self.p.control_tasks, seed=CONTROL_TASK_SEED + 1000 * seed)
-            actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain("B").task,
-                                              planning_objective="goal_distance", **self._cem_overrides())
-            result = evaluate_control(env, actor, tasks, self.p.control_steps, progress=self.cfg.progress, desc=desc)
+            for distance, steps in candidates:
+                tasks = make_push_tasks(env, p.validation_tasks, seed=VALIDATION_TASK_SEED, distance=distance)
+                result = evaluate_control(env, actor, tasks, steps, progress=self.cfg.progress,
+                                          desc=f"calibrate {distance} m / {steps} steps")
+                tried.append({"distance_m": distance, "steps": steps, "success_rate": result["success_rate"],
+                              "mean_final_distance": result["mean_final_distance"]})
+                if low <= result["success_rate"] <= high:
+                    break
         finally:
             env.close()
+        in_band = [c for c in tried if low <= c["success_rate"] <= high]
+        best = in_band[0] if in_band else min(tried, key=lambda c: abs(c["success_rate"] - (low + high) / 2))
+        calibration = {"distance_m": best["distance_m"], "steps": best["steps"],
+                       "validation_success_rate": best["success_rate"], "validation_tasks": p.validation_tasks,
+                       "validation_seed": VALIDATION_TASK_SEED, "band": list(CALIBRATION_BAND),
+                       "in_band": bool(in_band), "candidates": tried}
+        write_json(layout.calibration_file(self.out), calibration)
+        return {k: calibration[k] for k in ("distance_m", "steps", "validation_success_rate", "in_band")}
+
+    def control(self, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
+        from ..sim.env import BinArmEnv
+        from .control import evaluate_control, make_push_tasks
+
+        calibration = json.loads(layout.calibration_file(self.out).read_text())
+        steps = int(calibration["steps"])
+        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(steps, 1))
+        try:
+            tasks = make_push_tasks(env, self.p.control_tasks, seed=CONTROL_TASK_SEED + 1000 * seed,
+                                    distance=float(calibration["distance_m"]))
+            result = evaluate_control(env, self._push_actor(checkpoint), tasks, steps, progress=self.cfg.progress,
+                                      desc=desc)
+        finally:
+            env.close()
+        result["distance_m"], result["steps"] = float(calibration["distance_m"]), steps
         write_json(path, result)
         return {"success_rate": result["success_rate"], "mean_final_distance": result["mean_final_distance"],
                 "file": str(path)}
+
+    def oracle(self, checkpoint: Path, name: str) -> dict:
+        from .oracle import oracle_check
+        from .prediction import load_policy
+
+        policy, pre, post = load_policy(checkpoint, device=self.cfg.device)
+        for key, value in self._cem_overrides().items():
+            setattr(policy.config, key, value)
+        p = self.p
+        result = oracle_check(policy, pre, post, domain="B", replans=p.oracle_replans,
+                              candidates=min(p.oracle_candidates, p.cem_samples),
+                              episode_length=max(p.episode_length, policy.config.context_frames + policy.config.horizon),
+                              progress=self.cfg.progress)
+        write_json(layout.oracle_file(self.out, name), result)
+        return {"rho": result["rho"]["mean"], "file": str(layout.oracle_file(self.out, name))}
+
+    def last_refit(self, seed: int) -> Path:
+        refits = sorted(p for p in self.refits_folder(seed).glob("refit_*") if p.is_dir() and not p.name.endswith(".tmp"))
+        if not refits:
+            raise RuntimeError(f"the online arm of seed {seed} has no refit in {self.refits_folder(seed)}")
+        return refits[-1]
 
     # -- the procedure ------------------------------------------------------------------------
     def run(self) -> dict:
@@ -465,48 +671,74 @@ class Experiment:
         p = self.p
         self._check_settings()
         budgets = arm_budgets(p)
+        sim_a = self.cfg.domain_a_root is None
 
-        if self.cfg.domain_a_root is None:
+        # 1. domain A and pretraining
+        if sim_a:
             stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
-                       lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
-        stage("pretrain", self.pretrain,
-                   lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
-        stage("collect_b_control",
-                   lambda: self.collect("b_control", "B", "random", p.control_episodes, seed=CONTROL_SEED),
-                   lambda r: f"domain B control set: {r['episodes']} random episodes (seeds from {CONTROL_SEED})")
+                  lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
+        stage("pretrain", self.pretrain, lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
+        stage("pretrain_ensemble", self.pretrain_ensemble,
+              lambda r: f"pretrained a {p.ensemble_size}-predictor ensemble for the disagreement arm")
+        # 2. held-out sets and settings, before any arm collects
+        stage("heldout_random", lambda: self.collect("heldout_random", "B", "random", p.control_episodes,
+                                                     seed=HELDOUT_SEEDS["random"], annotations=True),
+              lambda r: f"held-out random: {r['episodes']} episodes (seeds from {HELDOUT_SEEDS['random']})")
+        stage("heldout_interaction", lambda: self.collect("heldout_interaction", "B", "scripted", p.heldout_episodes,
+                                                          seed=HELDOUT_SEEDS["interaction"], annotations=True),
+              lambda r: f"held-out interaction: {r['episodes']} scripted episodes (seeds from {HELDOUT_SEEDS['interaction']})")
+        stage("calibrate_control", self.calibrate_control,
+              lambda r: f"push task: {r['distance_m']} m in {r['steps']} steps, pretrained-only success "
+                        f"{100 * r['validation_success_rate']:.0f}% on validation scenes"
+                        f"{'' if r['in_band'] else ' (no candidate in the band: closest taken)'}")
+        stage("heldout_task", lambda: self.collect("heldout_task", "B", "task", p.heldout_episodes,
+                                                   seed=HELDOUT_SEEDS["task"], annotations=True),
+              lambda r: f"held-out task: {r['episodes']} push-to-goal rollouts (seeds from {HELDOUT_SEEDS['task']})")
         stage("evaluate_pretrained",
-                   lambda: self.evaluate(self.pretrained(), self.out / "eval" / "pretrained_only.json"),
-                   lambda r: f"pretrained only: L2 {r['l2']:.5f}, copy-last-frame {r['copy_last_frame_l2']:.5f}")
+              lambda: self.evaluate(self.pretrained(), {h: layout.pretrained_eval(self.out, h) for h in HELDOUT_SETS}),
+              lambda r: "pretrained only: L2 " + ", ".join(f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS))
+        if sim_a:
+            stage("heldout_a", lambda: self.collect("a_heldout", "A", "random", p.control_episodes,
+                                                    seed=DOMAIN_A_HELDOUT_SEED),
+                  lambda r: f"held-out domain A: {r['episodes']} random episodes")
+            stage("evaluate_domain_a", self.evaluate_domain_a,
+                  lambda r: f"pretrained on held-out domain A: L2 {r['l2']:.5f} vs copy-last-frame "
+                            f"{r['copy_last_frame_l2']:.5f}")
+        stage("oracle_pretrained", lambda: self.oracle(self.pretrained(), "pretrained"),
+              lambda r: f"oracle on the pretrained model: Spearman rho {r['rho']:+.2f}")
+        # 3-4. per seed: the arms, the fine-tunes, the evaluations, the control
         for seed in p.seeds:
-            data_seed = B_SEED_BASE + 1000 * seed
-            for arm in ARMS:  # same episode seeds for both arms: the same initial scenes
-                stage(f"seed{seed}_collect_{arm}",
-                           lambda arm=arm, seed=seed: self.collect(f"b_{arm}", "B", arm, p.n_max, seed=data_seed,
-                                                                   data_seed=seed),
-                           lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
+            for arm in ARMS:  # same episode seeds for every arm: the same initial scenes
+                stage(f"seed{seed}_collect_{arm}", lambda arm=arm, seed=seed: self.collect_arm(seed, arm),
+                      lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
+            stage(f"seed{seed}_oracle_online", lambda seed=seed: self.oracle(self.last_refit(seed),
+                                                                             f"seed{seed}_online_last"),
+                  lambda r: f"oracle on the online arm's last refit: Spearman rho {r['rho']:+.2f}")
             for n in p.sample_counts:
                 for arm in ARMS:
                     tag = f"seed{seed}_{arm}_n{n}"
                     stage(f"{tag}_finetune",
-                               lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
-                                   self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
-                                   p.finetune_steps, f"{tag}_finetune"),
-                               lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
+                          lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
+                              self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
+                              p.finetune_steps, f"{tag}_finetune"),
+                          lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
                     stage(f"{tag}_evaluate",
-                               lambda seed=seed, arm=arm, n=n: self.evaluate(
-                                   self.finetuned(seed, arm, n), self.out / f"seed_{seed}" / "eval" / f"{arm}_n{n}.json"),
-                               lambda r, arm=arm, n=n: f"{arm} N={n}: control-set L2 {r['l2']:.5f}")
+                          lambda seed=seed, arm=arm, n=n: self.evaluate(
+                              self.finetuned(seed, arm, n),
+                              {h: layout.arm_eval(self.out, seed, h, arm, n) for h in HELDOUT_SETS}),
+                          lambda r, arm=arm, n=n: f"{arm} N={n}: L2 " + ", ".join(
+                              f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS))
             n = max(p.sample_counts)
             for arm in ARMS:
                 stage(f"seed{seed}_control_{arm}",
-                           lambda seed=seed, arm=arm: self.control(
-                               self.finetuned(seed, arm, n), seed,
-                               self.out / f"seed_{seed}" / "control" / f"{arm}_n{n}.json", desc=f"control {arm}"),
-                           lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
-                                              f"success {100 * r['success_rate']:.0f}%")
+                      lambda seed=seed, arm=arm: self.control(
+                          self.finetuned(seed, arm, n), seed, layout.control_file(self.out, seed, arm, n),
+                          desc=f"control {arm}"),
+                      lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
+                                         f"success {100 * r['success_rate']:.0f}%")
         # wall time = the stages' own times, so a resumed experiment reports its full cost
         metrics = stage("report", lambda: self.report(budgets, sum(self.timings.values())),
-                             lambda r: f"report -> {r['report']}")
+                        lambda r: f"report -> {r['report']}")
         return metrics
 
     # -- results ------------------------------------------------------------------------------
@@ -518,6 +750,33 @@ class Experiment:
 
 # ----------------------------------------------------------------------------------------------
 # helpers
+
+
+class _PlanTimer:
+    """Counts the replans of ``policy`` (an AdvCurioPolicy, or None) and their seconds while active."""
+
+    def __init__(self, policy):
+        self.policy, self.calls, self.seconds = policy, 0, 0.0
+
+    def __enter__(self):
+        if self.policy is not None:
+            plan = self.policy.plan
+
+            def timed(*args, **kwargs):
+                t0 = time.perf_counter()
+                try:
+                    return plan(*args, **kwargs)
+                finally:
+                    self.calls += 1
+                    self.seconds += time.perf_counter() - t0
+
+            self.policy.plan = timed
+        return self
+
+    def __exit__(self, *exc):
+        if self.policy is not None:
+            del self.policy.plan
+        return False
 
 
 def lerobot_train_command() -> list[str]:
