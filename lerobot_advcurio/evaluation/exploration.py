@@ -9,7 +9,10 @@ Read straight from a LeRobotDataset's tabular columns (no video decoding):
 - walls: the share of commanded motion the workspace clipped away (``action`` vs
   ``applied_action``) and the share of frames near the workspace's side walls;
 - spread: the normalised entropy of the visits on a finer grid, which, unlike the count of
-  visited cells, does not saturate once every cell has been visited.
+  visited cells, does not saturate once every cell has been visited;
+- objects: the total displacement of the objects per episode (how much the arm moved things),
+  where the dataset records object positions (an ``object_positions`` column, (3 K,) per frame:
+  x, y, z of each of K objects). The collection does not record them today, so it is None.
 """
 
 from __future__ import annotations
@@ -41,7 +44,25 @@ def dataset_columns(repo_id: str, root: str | Path) -> dict[str, np.ndarray]:
     }
     if "applied_action" in table.column_names:  # datasets from before it was recorded lack it
         columns["applied_action"] = np.stack(table["applied_action"]).astype(np.float64)
+    if "object_positions" in table.column_names:
+        columns["object_positions"] = np.stack(table["object_positions"]).astype(np.float64)
     return columns
+
+
+def object_displacement(columns: dict[str, np.ndarray]) -> list[float] | None:
+    """Per episode (in episode order): the summed xy path length of every object's centre, in metres;
+    None when the columns hold no ``object_positions``."""
+    pos = columns.get("object_positions")
+    if pos is None:
+        return None
+    pos = np.asarray(pos, dtype=np.float64)
+    xy = pos.reshape(len(pos), -1, 3)[:, :, :2]
+    episodes = np.asarray(columns["episode_index"])
+    out = []
+    for e in np.unique(episodes):
+        ep = xy[episodes == e]
+        out.append(float(np.linalg.norm(np.diff(ep, axis=0), axis=-1).sum()) if len(ep) > 1 else 0.0)
+    return out
 
 
 def wall_stats(state: np.ndarray, action: np.ndarray, applied: np.ndarray, margin: float = 0.02) -> dict:
@@ -92,6 +113,7 @@ def exploration_stats(columns: dict[str, np.ndarray], cells: int = CELLS) -> dic
     if columns.get("applied_action") is not None and columns.get("action") is not None:
         walls = wall_stats(columns["state"], columns["action"], columns["applied_action"])
         walls.pop("frames")
+    displacement = object_displacement(columns)
     return {
         "frames": int(len(force)),
         "cells_visited": int((visits > 0).sum()),
@@ -101,9 +123,10 @@ def exploration_stats(columns: dict[str, np.ndarray], cells: int = CELLS) -> dic
         "grasp_fraction": float(columns["grasped"].mean()) if len(force) else 0.0,
         "contact_fraction": float(len(nonzero) / max(len(force), 1)),
         "mean_nonzero_force": float(nonzero.mean()) if len(nonzero) else 0.0,
+        "object_displacement": None if displacement is None else float(np.mean(displacement)),
         "visits": visits.tolist(),
     }
 
 
-__all__ = ["CELLS", "ENTROPY_CELLS", "dataset_columns", "exploration_stats", "visit_counts", "visit_entropy",
-           "wall_stats"]
+__all__ = ["CELLS", "ENTROPY_CELLS", "dataset_columns", "exploration_stats", "object_displacement", "visit_counts",
+           "visit_entropy", "wall_stats"]
