@@ -60,11 +60,13 @@ def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
 
 
 @torch.no_grad()
-def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0) -> dict[str, np.ndarray]:
+def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0,
+                        include_context: bool = False) -> dict[str, np.ndarray]:
     """Ground truth and each model's open-loop prediction of one held-out window.
 
     ``models``: name -> ``(policy, preprocessor)`` (same context and horizon). Returns name ->
-    (H, h, w, 3) float frames in [0, 1], ``"ground truth"`` first.
+    (H, h, w, 3) float frames in [0, 1], ``"ground truth"`` first; with ``include_context``,
+    ``"context"`` (C, h, w, 3) comes before it.
     """
     first = next(iter(models.values()))[0].config
     ds, windows = _dataset_windows(first, repo_id, root)
@@ -75,6 +77,8 @@ def example_predictions(models: dict, repo_id: str, root: str | Path, which: int
         policy.eval()
         x = policy._split(pre({k: item[k][None] for k in keys if k in item}))
         if not out:
+            if include_context:
+                out["context"] = x["context"][0].permute(0, 2, 3, 1).float().cpu().numpy()
             out["ground truth"] = x["future"][0].permute(0, 2, 3, 1).float().cpu().numpy()
         pred = policy.predictor(x["context"], x["actions"], x["states"])
         out[name] = pred[0].permute(0, 2, 3, 1).float().cpu().numpy()

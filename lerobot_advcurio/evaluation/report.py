@@ -1,9 +1,16 @@
-"""The experiment's results: ``metrics.json``, the figures and ``report.md``, from the stage outputs.
+"""The transfer experiment's results: ``metrics.json`` (schema 2), the figures and ``report.md``.
 
-Nothing here is typed in by hand: every number comes from the files the stages wrote.
+Nothing here is typed in by hand: every number comes from the files the stages wrote, at the paths
+of :mod:`.layout`. :func:`write_report` reads the experiment's datasets and checkpoints (the
+exploration columns, the example predictions) and hands plain data to :func:`write_results`,
+which does the rest and is what the tests drive with a synthetic output folder.
 
-Standard errors: across seeds when there are two or more; with one seed, over the control-set
-windows (for the improvement: of the paired per-window L2 differences, relative to random's L2).
+Each claim compares a planning arm with ``random`` and gets a verdict by :func:`verdict`: "yes"
+where the difference exceeds 2 standard errors, "no" where it exceeds 2 SE the other way,
+"inconclusive" otherwise, "n/a" where the metric does not exist (e.g. no object pixels). The
+standard error is across seeds (of the per-seed paired differences) when there are two seeds or
+more; with one seed it is over the paired per-window differences of the held-out set (per task
+for control, per episode for exploration fractions), and each row says which.
 """
 
 from __future__ import annotations
@@ -15,103 +22,394 @@ from pathlib import Path
 
 import numpy as np
 
-from . import figures
+from . import figures, layout
 from ..results_io import mean_se, replace_block, write_json
-from .experiment import ARMS
-from .exploration import dataset_columns, exploration_stats
+from .exploration import NONZERO_FORCE_N, exploration_stats, object_displacement, wall_stats
+from .layout import ARMS, BASELINE, HELDOUT_SETS, PLANNING_ARMS
 from .prediction import psnr_from_mse
+
+SCHEMA = 2
+
+# The rules fixed before any run (the report's header prints them).
+RULES = (
+    "The held-out domain-B sets ({sets}) were generated once, from episode seeds disjoint from every "
+    "arm's, and written before any arm collected; they were never used to choose a setting.",
+    "Settings (the push task's distance and step count, D's regularisation) were chosen only on a "
+    "separate domain-B validation seed range or on domain A.",
+    "Verdict rule: \"yes\" only where the difference exceeds 2 standard errors, \"no\" where it exceeds "
+    "2 SE the other way, otherwise \"inconclusive\"; \"n/a\" where the metric does not exist.",
+    "Every arm gets the same domain-B episode seeds, episode count and fine-tuning budget.",
+)
+
+# prediction metric -> (summary key, per-window key, per-window mask key)
+PREDICTION_METRICS = {
+    "l2": ("l2", "window_l2", None),
+    "object_l2": ("object_l2", "window_object_l2", None),
+    "contact_l2": ("contact_l2", "window_l2", "window_contact"),
+}
+METRIC_LABELS = {"l2": "full-frame L2", "object_l2": "object-pixel L2", "contact_l2": "contact-window L2"}
+
+# exploration metric -> label, scale for display, format; the per-episode ones get a one-seed SE
+EXPLORATION_METRICS = {
+    "visit_entropy": ("normalised visit entropy (20 × 20 grid)", 1.0, "{:.3f}"),
+    "near_wall": ("frames within 2 cm of a side wall (%)", 100.0, "{:.1f}"),
+    "lost_motion": ("commanded motion lost to the walls (%)", 100.0, "{:.1f}"),
+    "grasp_fraction": ("frames with a grasp (%)", 100.0, "{:.1f}"),
+    "contact_fraction": ("frames with gripper contact (%)", 100.0, "{:.1f}"),
+    "cells_visited": ("workspace cells visited (of 100)", 1.0, "{:.1f}"),
+    "object_displacement": ("object displacement per episode (m)", 1.0, "{:.3f}"),
+    "mean_nonzero_force": ("mean non-zero gripper force (N)", 1.0, "{:.2f}"),
+}
+PER_EPISODE = ("near_wall", "grasp_fraction", "contact_fraction", "object_displacement")
+
+
+# ---------------------------------------------------------------------------------------------
+# small helpers
+
+
+def verdict(mean: float | None, se: float | None) -> str:
+    """The verdict rule: "yes" if mean > 2·se, "no" if mean < −2·se, else "inconclusive"
+    ("inconclusive" without a standard error; "n/a" without a mean)."""
+    if mean is None or not math.isfinite(mean):
+        return "n/a"
+    if se is None or not math.isfinite(se):
+        return "inconclusive"
+    if mean > 2 * se:
+        return "yes"
+    if mean < -2 * se:
+        return "no"
+    return "inconclusive"
+
+
+def _num(x) -> float | None:
+    """A finite float, or None (missing, None, NaN)."""
+    if x is None or isinstance(x, bool):
+        return None
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
 
 
 def _load(path: Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
-def _window_se(values: list[float]) -> float:
+def _load_optional(path: Path) -> dict | None:
+    return _load(path) if Path(path).is_file() else None
+
+
+def _se_of_mean(values) -> float | None:
     v = np.asarray(values, dtype=float)
-    return float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+    return float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else None
 
 
-def prediction_metrics(exp) -> tuple[dict, dict]:
-    """``prediction`` and ``improvement_pct`` sections of metrics.json."""
-    p = exp.p
-    evals = {
-        (seed, arm, n): _load(exp.out / f"seed_{seed}" / "eval" / f"{arm}_n{n}.json")
-        for seed in p.seeds for arm in ARMS for n in p.sample_counts
-    }
-    prediction: dict = {arm: {} for arm in ARMS}
-    improvement: dict = {}
-    for n in p.sample_counts:
-        for arm in ARMS:
-            runs = [evals[(s, arm, n)] for s in p.seeds]
-            l2, se = mean_se([r["l2"] for r in runs])
-            if len(runs) == 1:
-                se = _window_se(runs[0]["window_l2"])
-            prediction[arm][str(n)] = {
-                "l2": l2, "l2_se": se,
-                "l2_at_h": mean_se([r["l2_at_h"] for r in runs])[0],
-                "psnr": mean_se([psnr_from_mse(r["per_step"]["model_l2"]) for r in runs])[0],
-                "ssim": mean_se([r["ssim"] for r in runs])[0],
-                "per_seed_l2": [r["l2"] for r in runs],
-            }
-        per_seed = [100.0 * (evals[(s, "random", n)]["l2"] - evals[(s, "curious", n)]["l2"]) / evals[(s, "random", n)]["l2"]
-                    for s in p.seeds]
+def _mean_all(values) -> float | None:
+    """Mean of the values, None if any is missing."""
+    vals = [_num(v) for v in values]
+    return None if not vals or any(v is None for v in vals) else float(np.mean(vals))
+
+
+def _mean_curves(curves) -> list | None:
+    """Element-wise mean of per-step lists (None where any is None); None if any list is missing."""
+    if not curves or any(c is None for c in curves) or len({len(c) for c in curves}) != 1:
+        return None
+    return [_mean_all(col) for col in zip(*curves, strict=True)]
+
+
+def _compare(per_seed: list, one_seed_diffs: list | None, one_seed_scale: float = 1.0, one_seed_unit: str = "") -> dict:
+    """Mean ± SE and verdict of a per-seed paired difference. With one seed, the SE is that of the
+    mean of ``one_seed_diffs`` (paired per window / task / episode) times ``one_seed_scale``."""
+    if not per_seed or any(v is None for v in per_seed):
+        return {"mean": None, "se": None, "se_over": None, "per_seed": per_seed, "verdict": "n/a"}
+    if len(per_seed) >= 2:
         mean, se = mean_se(per_seed)
-        if len(p.seeds) == 1:
-            s = p.seeds[0]
-            diff = np.asarray(evals[(s, "random", n)]["window_l2"]) - np.asarray(evals[(s, "curious", n)]["window_l2"])
-            se = 100.0 * _window_se(diff.tolist()) / evals[(s, "random", n)]["l2"]
-        improvement[str(n)] = {"mean": mean, "se": se, "per_seed": per_seed}
-    pre = _load(exp.out / "eval" / "pretrained_only.json")
-    prediction["pretrained_only"] = {"l2": pre["l2"], "l2_se": _window_se(pre["window_l2"]), "l2_at_h": pre["l2_at_h"],
-                                     "psnr": psnr_from_mse(pre["per_step"]["model_l2"]), "ssim": pre["ssim"]}
-    prediction["copy_last_frame"] = {"l2": pre["copy_last_frame_l2"], "l2_at_h": pre["copy_last_frame_l2_at_h"],
-                                     "psnr": psnr_from_mse(pre["per_step"]["copy_l2"]), "ssim": pre["copy_last_frame_ssim"]}
-    return prediction, improvement
+        over = "seeds"
+    else:
+        mean = float(per_seed[0])
+        se = None
+        if one_seed_diffs is not None and len(one_seed_diffs) >= 2:
+            se = one_seed_scale * _se_of_mean(one_seed_diffs)
+        over = one_seed_unit if se is not None else None
+    return {"mean": mean, "se": se, "se_over": over, "per_seed": per_seed, "verdict": verdict(mean, se)}
 
 
-def exploration_metrics(exp) -> tuple[dict, dict, dict]:
-    """``exploration`` section, pooled visit counts and the non-zero forces per arm."""
-    p = exp.p
-    out, visits, forces = {}, {}, {}
-    for arm in ARMS:
-        per_seed, v_sum, f_all = [], None, []
-        for seed in p.seeds:
-            cols = dataset_columns(*exp.dataset(f"b_{arm}", seed))
-            stats = exploration_stats(cols)
-            per_seed.append(stats)
-            v = np.asarray(stats["visits"])
-            v_sum = v if v_sum is None else v_sum + v
-            f_all.append(cols["gripper_force"])
-        forces[arm] = np.concatenate(f_all)
-        nonzero = forces[arm][forces[arm] > 1e-3]
-        visits[arm] = v_sum
-        out[arm] = {
-            "cells_visited": float(np.mean([s["cells_visited"] for s in per_seed])),
-            "cells_visited_pooled": int((v_sum > 0).sum()),
-            "cells_total": per_seed[0]["cells_total"],
-            "grasp_fraction": float(np.mean([s["grasp_fraction"] for s in per_seed])),
-            "contact_fraction": float(np.mean([s["contact_fraction"] for s in per_seed])),
-            "mean_nonzero_force": float(nonzero.mean()) if len(nonzero) else 0.0,
+# ---------------------------------------------------------------------------------------------
+# prediction on the held-out sets
+
+
+def _paired_window_diffs(base: dict, arm: dict, metric: str) -> list[float] | None:
+    _, wkey, mkey = PREDICTION_METRICS[metric]
+    wb, wa = base.get(wkey), arm.get(wkey)
+    if wb is None or wa is None or len(wb) != len(wa):
+        return None
+    mask = base.get(mkey) if mkey else [True] * len(wb)
+    if mask is None or len(mask) != len(wb):
+        return None
+    return [x - y for x, y, m in zip(wb, wa, mask, strict=True) if m and _num(x) is not None and _num(y) is not None]
+
+
+def improvement(base_runs: list[dict], arm_runs: list[dict], metric: str = "l2") -> dict:
+    """% improvement of an arm over the baseline on ``metric``, paired per seed:
+    ``100 · (L_base − L_arm) / L_base`` for each seed, then mean ± SE (see the module docstring)."""
+    key = PREDICTION_METRICS[metric][0]
+    per_seed = []
+    for b, a in zip(base_runs, arm_runs, strict=True):
+        lb, la = _num(b.get(key)), _num(a.get(key))
+        per_seed.append(None if lb is None or la is None or lb <= 0 else 100.0 * (lb - la) / lb)
+    diffs, scale = None, 1.0
+    if len(base_runs) == 1 and per_seed and per_seed[0] is not None:
+        diffs = _paired_window_diffs(base_runs[0], arm_runs[0], metric)
+        scale = 100.0 / _num(base_runs[0][key])
+    return _compare(per_seed, diffs, scale, "windows")
+
+
+def _model_summary(runs: list[dict]) -> dict:
+    """An arm's mean metrics over the seeds' eval files of one held-out set and N."""
+    l2s = [r["l2"] for r in runs]
+    l2, se = mean_se(l2s)
+    over = "seeds"
+    if len(runs) == 1:
+        se, over = _se_of_mean(runs[0].get("window_l2") or []), "windows"
+    per_step = {k: _mean_curves([r.get("per_step", {}).get(k) for r in runs])
+                for k in ("model_l2", "model_object_l2", "model_contact_l2")}
+    return {
+        "l2": l2, "l2_se": se, "l2_se_over": over,
+        "object_l2": _mean_all([r.get("object_l2") for r in runs]),
+        "contact_l2": _mean_all([r.get("contact_l2") for r in runs]),
+        "l2_at_h": _mean_all([r.get("l2_at_h") for r in runs]),
+        "psnr": _mean_all([psnr_from_mse(r["per_step"]["model_l2"]) for r in runs]),
+        "ssim": _mean_all([r.get("ssim") for r in runs]),
+        "d_auc": _mean_all([r.get("d_auc") for r in runs]),
+        "per_seed_l2": l2s,
+        "per_step": {k: v for k, v in per_step.items() if v is not None},
+    }
+
+
+def _reference(ev: dict, who: str) -> dict:
+    """The pretrained model's (``who="model"``) or copy-last-frame's (``"copy"``) numbers."""
+    prefix = "" if who == "model" else "copy_last_frame_"
+    steps = ev.get("per_step", {})
+    return {
+        "l2": ev[f"{prefix}l2"],
+        "object_l2": _num(ev.get(f"{prefix}object_l2")),
+        "contact_l2": _num(ev.get(f"{prefix}contact_l2")),
+        "l2_at_h": _num(ev.get(f"{prefix}l2_at_h")),
+        "psnr": psnr_from_mse(steps[f"{who}_l2"]),
+        "ssim": _num(ev.get(f"{prefix}ssim")),
+        "per_step": {k: steps[f"{who}_{k}"] for k in ("l2", "object_l2", "contact_l2") if f"{who}_{k}" in steps},
+    }
+
+
+def prediction_section(out: Path, seeds, sample_counts) -> dict:
+    """Per held-out set: the pretrained model, copy-last-frame, each arm per N, and each planning
+    arm's improvements over random (``improvement_pct[arm][N][metric]``)."""
+    section = {}
+    for heldout in HELDOUT_SETS:
+        pre = _load(layout.pretrained_eval(out, heldout))
+        evals = {(s, arm, n): _load(layout.arm_eval(out, s, heldout, arm, n))
+                 for s in seeds for arm in ARMS for n in sample_counts}
+        runs = {(arm, n): [evals[(s, arm, n)] for s in seeds] for arm in ARMS for n in sample_counts}
+        section[heldout] = {
+            "windows": pre["windows"],
+            "object_windows": pre.get("object_windows"),
+            "contact_windows": pre.get("contact_windows"),
+            "pretrained_only": _reference(pre, "model"),
+            "copy_last_frame": _reference(pre, "copy"),
+            "arms": {arm: {str(n): _model_summary(runs[(arm, n)]) for n in sample_counts} for arm in ARMS},
+            "improvement_pct": {
+                arm: {str(n): {m: improvement(runs[(BASELINE, n)], runs[(arm, n)], m) for m in PREDICTION_METRICS}
+                      for n in sample_counts}
+                for arm in PLANNING_ARMS
+            },
         }
-    return out, visits, forces
+    return section
 
 
-def control_metrics(exp) -> dict:
-    p = exp.p
-    n = max(p.sample_counts)
-    out = {}
-    for arm in ARMS:
-        runs = [_load(exp.out / f"seed_{s}" / "control" / f"{arm}_n{n}.json") for s in p.seeds]
-        rates = [r["success_rate"] for r in runs]
-        out[arm] = {
-            "success_rate": float(np.mean(rates)),
-            "success_rate_se": mean_se(rates)[1],
-            "mean_final_distance": float(np.mean([r["mean_final_distance"] for r in runs])),
-            "mean_initial_distance": float(np.mean([r["mean_initial_distance"] for r in runs])),
-            "tasks_per_seed": p.control_tasks,
-            "model": f"fine-tuned on N={n}",
-        }
+# ---------------------------------------------------------------------------------------------
+# exploration
+
+
+def _per_episode(columns: dict, key: str) -> list[float] | None:
+    """The per-episode values of a per-frame fraction (or the displacement), in episode order."""
+    if key == "object_displacement":
+        return object_displacement(columns)
+    episodes = np.asarray(columns["episode_index"])
+    out = []
+    for e in np.unique(episodes):
+        m = episodes == e
+        if key == "grasp_fraction":
+            out.append(float(np.asarray(columns["grasped"])[m].mean()))
+        elif key == "contact_fraction":
+            out.append(float((np.asarray(columns["gripper_force"])[m] > NONZERO_FORCE_N).mean()))
+        elif key == "near_wall":
+            if columns.get("applied_action") is None:
+                return None
+            out.append(wall_stats(columns["state"][m], columns["action"][m], columns["applied_action"][m])["near_wall"])
     return out
+
+
+def exploration_section(columns: dict[str, dict[int, dict]]) -> tuple[dict, dict, dict]:
+    """``columns[arm][seed]``: ``exploration.dataset_columns`` of that arm's data. Returns the
+    metrics section (per arm, and per planning arm its differences from random), the visit counts
+    pooled over seeds and the gripper forces per arm (for the figures)."""
+    seeds = sorted(next(iter(columns.values())))
+    stats = {arm: {s: exploration_stats(columns[arm][s]) for s in seeds} for arm in ARMS}
+    section: dict = {"arms": {}, "vs_random": {}}
+    visits, forces = {}, {}
+    for arm in ARMS:
+        per_seed = [stats[arm][s] for s in seeds]
+        pooled = np.sum([np.asarray(st["visits"]) for st in per_seed], axis=0)
+        visits[arm] = pooled
+        forces[arm] = np.concatenate([np.asarray(columns[arm][s]["gripper_force"]) for s in seeds])
+        row = {}
+        for key in EXPLORATION_METRICS:
+            vals = [_num(st.get(key)) for st in per_seed]
+            row[key] = _mean_all(vals)
+            row[f"{key}_se"] = _se_of_mean(vals) if row[key] is not None else None
+        row.update(cells_visited_pooled=int((pooled > 0).sum()), cells_total=per_seed[0]["cells_total"],
+                   frames_per_seed=[st["frames"] for st in per_seed])
+        section["arms"][arm] = row
+    for arm in PLANNING_ARMS:
+        section["vs_random"][arm] = {}
+        for key in EXPLORATION_METRICS:
+            per_seed = [None if _num(stats[arm][s].get(key)) is None or _num(stats[BASELINE][s].get(key)) is None
+                        else stats[arm][s][key] - stats[BASELINE][s][key] for s in seeds]
+            diffs = None
+            if len(seeds) == 1 and key in PER_EPISODE:
+                a, b = _per_episode(columns[arm][seeds[0]], key), _per_episode(columns[BASELINE][seeds[0]], key)
+                if a is not None and b is not None and len(a) == len(b):
+                    diffs = [x - y for x, y in zip(a, b, strict=True)]
+            section["vs_random"][arm][key] = _compare(per_seed, diffs, 1.0, "episodes")
+    section["object_displacement_recorded"] = all(
+        columns[arm][s].get("object_positions") is not None for arm in ARMS for s in seeds)
+    return section, visits, forces
+
+
+# ---------------------------------------------------------------------------------------------
+# control, oracle, compute, domain A
+
+
+def _tasks_by_key(run: dict) -> dict:
+    return {(t.get("seed"), t.get("object_index")): t for t in run.get("tasks") or []}
+
+
+def control_section(out: Path, seeds, n: int) -> dict:
+    """Push-to-goal with each arm's model fine-tuned on N episodes, and each planning arm's
+    success (percentage points) and final-distance improvement (%) over random, paired per seed
+    (with one seed: per task, matched by task seed and object)."""
+    runs = {arm: [_load(layout.control_file(out, s, arm, n)) for s in seeds] for arm in ARMS}
+    section: dict = {"n": n, "arms": {}, "vs_random": {}, "calibration": None}
+    for arm in ARMS:
+        rates = [r["success_rate"] for r in runs[arm]]
+        rate, se = mean_se(rates)
+        over = "seeds"
+        if len(seeds) == 1:
+            se, over = _se_of_mean([float(t["success"]) for t in runs[arm][0].get("tasks") or []]), "tasks"
+        section["arms"][arm] = {
+            "success_rate": rate, "success_rate_se": se, "se_over": over,
+            "mean_final_distance": float(np.mean([r["mean_final_distance"] for r in runs[arm]])),
+            "mean_initial_distance": float(np.mean([r["mean_initial_distance"] for r in runs[arm]])),
+            "tasks_per_seed": [len(r.get("tasks") or []) for r in runs[arm]],
+        }
+    for arm in PLANNING_ARMS:
+        base, mine = runs[BASELINE], runs[arm]
+        success = [100.0 * (a["success_rate"] - b["success_rate"]) for a, b in zip(mine, base, strict=True)]
+        distance = [None if b["mean_final_distance"] <= 0 else
+                    100.0 * (b["mean_final_distance"] - a["mean_final_distance"]) / b["mean_final_distance"]
+                    for a, b in zip(mine, base, strict=True)]
+        s_diffs = d_diffs = None
+        d_scale = 1.0
+        if len(seeds) == 1:
+            tb, ta = _tasks_by_key(base[0]), _tasks_by_key(mine[0])
+            common = [k for k in tb if k in ta]
+            if common and len(common) == len(tb) == len(ta):
+                s_diffs = [100.0 * (float(ta[k]["success"]) - float(tb[k]["success"])) for k in common]
+                d_diffs = [tb[k]["final_distance"] - ta[k]["final_distance"] for k in common]
+                d_scale = 100.0 / base[0]["mean_final_distance"] if base[0]["mean_final_distance"] > 0 else math.nan
+        section["vs_random"][arm] = {"success_pp": _compare(success, s_diffs, 1.0, "tasks"),
+                                     "final_distance_pct": _compare(distance, d_diffs, d_scale, "tasks")}
+    cal = _load_optional(layout.calibration_file(out))
+    if cal is not None:
+        section["calibration"] = cal
+    return section
+
+
+def _oracle_summary(o: dict | None) -> dict | None:
+    if o is None:
+        return None
+    keep = ("replans", "candidates", "domain", "seed", "rho", "plan_minus_random_l2", "tie_rate", "sigmoid_tie_rate")
+    return {k: o[k] for k in keep if k in o}
+
+
+def oracle_section(out: Path, seeds) -> dict:
+    """Spearman ρ(D's unrealism, M's true error) on the pretrained model and on each seed's last
+    ``curious_online`` refit; ``online_last`` pools the seeds (mean ± SE across seeds with two or
+    more, else that seed's ρ ± its SE over replans)."""
+    pretrained = _oracle_summary(_load_optional(layout.oracle_file(out, "pretrained")))
+    online = {str(s): _oracle_summary(_load_optional(layout.oracle_file(out, layout.online_last_name(s))))
+              for s in seeds}
+    rhos = [None if o is None else _num(o["rho"]["mean"]) for o in online.values()]
+    pooled = None
+    if rhos and all(r is not None for r in rhos):
+        if len(rhos) >= 2:
+            mean, se = mean_se(rhos)
+            pooled = {"mean": mean, "se": se, "se_over": "seeds"}
+        else:
+            only = next(iter(online.values()))["rho"]
+            pooled = {"mean": rhos[0], "se": _num(only.get("se")), "se_over": "replans"}
+        pooled["verdict"] = verdict(pooled["mean"], pooled["se"])
+    if pretrained is not None:
+        r = pretrained["rho"]
+        pretrained["verdict"] = verdict(_num(r.get("mean")), _num(r.get("se")))
+    return {"pretrained": pretrained, "online_last": online, "online_last_pooled": pooled}
+
+
+COMPUTE_KEYS = ("collect_s", "planning_s", "replans", "flops_per_replan", "refit_s", "refits")
+
+
+def compute_section(out: Path, seeds) -> dict:
+    """Per arm, means over seeds of its compute file (None where missing), the planning seconds per
+    replan, and disagreement's FLOPs and planning time per replan relative to curiosity's."""
+    section: dict = {"arms": {}}
+    for arm in ARMS:
+        files = [_load_optional(layout.compute_file(out, s, arm)) for s in seeds]
+        if any(f is None for f in files):
+            section["arms"][arm] = None
+            continue
+        row = {k: _mean_all([f.get(k) for f in files]) for k in COMPUTE_KEYS}
+        per_replan = [None if not _num(f.get("replans")) else _num(f.get("planning_s")) / f["replans"] for f in files]
+        row["planning_s_per_replan"] = _mean_all(per_replan)
+        section["arms"][arm] = row
+    c, d = section["arms"].get("curious"), section["arms"].get("disagreement")
+
+    def ratio(key):
+        if c is None or d is None or not _num(c.get(key)) or _num(d.get(key)) is None:
+            return None
+        return d[key] / c[key]
+
+    section["disagreement_over_curious"] = {"flops_per_replan": ratio("flops_per_replan"),
+                                            "planning_s_per_replan": ratio("planning_s_per_replan")}
+    return section
+
+
+def domain_a_section(out: Path) -> dict | None:
+    ev = _load_optional(layout.domain_a_eval(out))
+    if ev is None:
+        return None
+    ratio = ev["l2"] / ev["copy_last_frame_l2"] if ev["copy_last_frame_l2"] > 0 else None
+    return {"windows": ev["windows"], "l2": ev["l2"], "copy_last_frame_l2": ev["copy_last_frame_l2"],
+            "model_over_copy_last": ratio, "beats_copy_last": None if ratio is None else ratio < 1.0}
+
+
+def budgets_equal(budgets: dict) -> bool:
+    values = [json.dumps(budgets[a], sort_keys=True, default=str) for a in budgets]
+    return len(set(values)) <= 1
+
+
+# ---------------------------------------------------------------------------------------------
+# the report
 
 
 def reproduce_command(cfg) -> str:
@@ -121,139 +419,290 @@ def reproduce_command(cfg) -> str:
     if cfg.sample_counts is not None:
         args.append(f"--sample_counts=[{','.join(map(str, cfg.sample_counts))}]")
     for name in ("pretrain_steps", "finetune_steps", "domain_a_repo_id", "domain_a_root"):
-        if getattr(cfg, name) is not None:
+        if getattr(cfg, name, None) is not None:
             args.append(f"--{name}={getattr(cfg, name)}")
-    if cfg.device != "cpu":
+    if getattr(cfg, "device", "cpu") != "cpu":
         args.append(f"--device={cfg.device}")
     return " ".join(shlex.quote(a) for a in args)
 
 
-def write_report(exp, budgets: dict, wall_s: float) -> dict:
-    """Write metrics.json, figures/ and report.md; returns a short summary for the stage marker."""
-    from .prediction import example_predictions, load_policy
-
-    p, out = exp.p, exp.out
-    prediction, improvement = prediction_metrics(exp)
-    exploration, visits, forces = exploration_metrics(exp)
-    control = control_metrics(exp)
-    timings = {**exp.timings, "total_before_report": wall_s}
+def build_metrics(out: Path, *, preset: str, settings: dict, seeds, sample_counts, columns: dict, budgets: dict,
+                  timings: dict, command: str) -> tuple[dict, dict, dict]:
+    """metrics.json's content from the files under ``out`` and the arms' dataset ``columns``;
+    also the pooled visits and the forces per arm (for the figures)."""
+    seeds, ns = list(seeds), list(sample_counts)
+    exploration, visits, forces = exploration_section(columns)
     metrics = {
-        "preset": exp.cfg.preset,
-        "seeds": list(p.seeds),
-        "sample_counts": list(p.sample_counts),
-        "prediction": prediction,
-        "improvement_pct": improvement,
+        "schema": SCHEMA,
+        "preset": preset,
+        "seeds": seeds,
+        "sample_counts": ns,
+        "arms": list(ARMS),
+        "heldout_sets": list(HELDOUT_SETS),
+        "se_over": "seeds" if len(seeds) > 1 else "one seed: paired per window / task / episode",
+        "prediction": prediction_section(out, seeds, ns),
         "exploration": exploration,
-        "control": control,
-        "timings_s": timings,
+        "control": control_section(out, seeds, max(ns)),
+        "oracle": oracle_section(out, seeds),
+        "compute": compute_section(out, seeds),
+        "domain_a": domain_a_section(out),
         "budgets": budgets,
-        "settings": exp.settings,
-        "command": reproduce_command(exp.cfg),
+        "budgets_equal": budgets_equal(budgets),
+        "timings_s": timings,
+        "settings": settings,
+        "command": command,
     }
+    return metrics, visits, forces
+
+
+def write_results(out: Path, *, preset: str, settings: dict, seeds, sample_counts, columns: dict, budgets: dict,
+                  timings: dict, command: str, examples: dict | None = None) -> dict:
+    """Write metrics.json, figures/ and report.md under ``out`` from plain data (see
+    :func:`build_metrics`); ``examples[set]`` = ``prediction.example_predictions(...,
+    include_context=True)`` rows for the predictions figures (none drawn without)."""
+    out = Path(out)
+    m, visits, forces = build_metrics(out, preset=preset, settings=settings, seeds=seeds, sample_counts=sample_counts,
+                                      columns=columns, budgets=budgets, timings=timings, command=command)
     fig_dir = out / "figures"
+    ns = m["sample_counts"]
+    curves = {h: {arm: {k: [m["prediction"][h]["improvement_pct"][arm][str(n)]["l2"][k] for n in ns]
+                        for k in ("mean", "se")} for arm in PLANNING_ARMS} for h in HELDOUT_SETS}
+    m["figures"] = {"l2_improvement": "figures/l2_improvement.png",
+                    "coverage": "figures/coverage_heatmaps.png", "gripper_force": "figures/gripper_force_hist.png",
+                    "predictions": {}}
+    figures.l2_improvement_by_set(ns, curves, fig_dir / "l2_improvement.png")
     figures.coverage_heatmaps(visits, fig_dir / "coverage_heatmaps.png")
     figures.gripper_force_hist(forces, fig_dir / "gripper_force_hist.png")
-    ns = list(p.sample_counts)
-    figures.l2_improvement(ns, [improvement[str(n)]["mean"] for n in ns], [improvement[str(n)]["se"] for n in ns],
-                           fig_dir / "l2_improvement.png")
-    seed, n = p.seeds[0], max(ns)
-    models = {"pretrained": exp.pretrained(), f"curious N={n}": exp.finetuned(seed, "curious", n),
-              f"random N={n}": exp.finetuned(seed, "random", n)}
+    for heldout, rows in (examples or {}).items():
+        name = f"figures/predictions_{heldout}.png"
+        figures.prediction_panel(rows, out / name, title=f"held-out set `{heldout}`")
+        m["figures"]["predictions"][heldout] = name
+    write_json(out / "metrics.json", m)
+    (out / "report.md").write_text(render_markdown(m))
+    return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json")}
+
+
+def write_report(exp, budgets: dict, wall_s: float) -> dict:
+    """The experiment's report stage: reads the arms' datasets and draws example predictions with
+    the checkpoints, then :func:`write_results`. Returns a short summary for the stage marker."""
+    from .exploration import dataset_columns
+    from .prediction import example_predictions, load_policy
+
+    p, out = exp.p, Path(exp.out)
+    columns = {arm: {s: dataset_columns(layout.arm_repo_id(s, arm), layout.arm_dataset(out, s, arm)) for s in p.seeds}
+               for arm in ARMS}
+    seed, n = p.seeds[0], max(p.sample_counts)
+    models = {"pretrained": exp.pretrained(), **{f"{arm} N={n}": exp.finetuned(seed, arm, n) for arm in ARMS}}
     loaded = {}
     for name, path in models.items():
         policy, pre, _ = load_policy(path, device=exp.cfg.device)
         loaded[name] = (policy, pre)
-    rows = example_predictions(loaded, *exp.dataset("b_control"), which=0)
-    figures.prediction_grid(rows, fig_dir / "predictions.png")
+    examples = {}
+    for heldout in HELDOUT_SETS:
+        windows = _load(layout.pretrained_eval(out, heldout))["windows"]
+        examples[heldout] = example_predictions(loaded, layout.heldout_repo_id(heldout),
+                                                layout.heldout_dataset(out, heldout), which=windows // 2,
+                                                include_context=True)
+    return write_results(out, preset=exp.cfg.preset, settings=exp.settings, seeds=p.seeds,
+                         sample_counts=p.sample_counts, columns=columns, budgets=budgets,
+                         timings={**exp.timings, "total_before_report": wall_s},
+                         command=reproduce_command(exp.cfg), examples=examples)
 
-    write_json(out / "metrics.json", metrics)
-    (out / "report.md").write_text(render_markdown(metrics, p, wall_s))
-    return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json")}
+
+# ---------------------------------------------------------------------------------------------
+# report.md
 
 
-def _pm(mean: float, se: float, fmt: str = "{:.5f}") -> str:
-    return f"{fmt.format(mean)} ± {fmt.replace('+', '').format(se)}"
+def _fmt(x, fmt: str = "{:.5f}") -> str:
+    return "n/a" if _num(x) is None else fmt.format(x)
 
 
-def render_markdown(m: dict, p, wall_s: float) -> str:
-    pred, imp, expl, ctrl = m["prediction"], m["improvement_pct"], m["exploration"], m["control"]
-    se_note = ("standard error across seeds" if len(m["seeds"]) > 1
-               else "one seed: standard error over the control-set windows")
+def _pm(c: dict | None, fmt: str = "{:+.1f}", unit: str = "") -> str:
+    """'mean ± se unit' of a comparison, 'n/a' without a mean, 'mean (no SE)' without an SE."""
+    if c is None or _num(c.get("mean")) is None:
+        return "n/a"
+    if _num(c.get("se")) is None:
+        return f"{fmt.format(c['mean'])}{unit} (no SE)"
+    return f"{fmt.format(c['mean'])} ± {fmt.replace('+', '').format(c['se'])}{unit}"
+
+
+def _claim(c: dict | None, fmt: str = "{:+.1f}", unit: str = "") -> str:
+    """A comparison with its verdict in bold where it is a yes or a no."""
+    v = "n/a" if c is None else c["verdict"]
+    return f"{_pm(c, fmt, unit)} | {f'**{v}**' if v in ('yes', 'no') else v}"
+
+
+def _se_over(c: dict | None) -> str:
+    return "" if c is None or not c.get("se_over") else c["se_over"]
+
+
+def render_markdown(m: dict) -> str:
+    s = m["settings"]
+    seeds, ns = m["seeds"], m["sample_counts"]
+    n_max = max(ns)
+    g = s.get
     lines = [
         f"# Adversarial curiosity, domain transfer A → B (preset `{m['preset']}`)",
         "",
         f"Reproduce: `{m['command']}`",
         "",
-        f"Seeds {m['seeds']}; per seed and arm {p.n_max} domain-B episodes of {p.episode_length} steps "
-        f"(both arms from the same episode seeds); fine-tuning {p.finetune_steps} steps, batch "
-        f"{p.finetune_batch_size}, on the first N episodes; evaluation on {p.control_episodes} random "
-        f"control episodes from disjoint seeds. Model preset `{p.model_preset}`, pretrained "
-        f"{p.pretrain_steps} steps (batch {p.pretrain_batch_size}) on {p.domain_a_episodes} domain-A episodes. "
-        f"CEM {p.cem_samples} samples × {p.cem_iterations} iterations, {p.cem_elites} elites, replanning "
-        f"every {p.replan_interval} steps{' (bf16 autocast)' if p.cem_bf16 else ''}. Total wall time "
-        f"{wall_s / 60:.1f} min.",
+        "## Rules fixed before the run",
         "",
-        "## Prediction error on the domain-B control set",
+        *[f"{i}. {rule.format(sets=', '.join(m['heldout_sets']))}" for i, rule in enumerate(RULES, 1)],
         "",
-        f"L2 = mean squared error per pixel over the predicted horizon (frames in [0, 1]); ± {se_note}. "
-        "Improvement = (L2 random − L2 curious) / L2 random.",
+        "Standard errors: " + (f"across the {len(seeds)} seeds, of the per-seed paired differences."
+                               if len(seeds) > 1 else
+                               "one seed only, so over the paired per-window differences of each held-out set "
+                               "(per task for control, per episode for the exploration fractions); each table "
+                               "names it."),
+        f"Budgets identical for all arms ({', '.join(m['arms'])}): **{'yes' if m['budgets_equal'] else 'NO'}**.",
         "",
-        "| N | L2 curious | L2 random | improvement (%) | PSNR curious / random | SSIM curious / random |",
-        "|---|---|---|---|---|---|",
+        "## Setup",
+        "",
+        f"Seeds {seeds}; per seed and arm {g('n_max')} domain-B episodes of {g('episode_length')} steps, the same "
+        f"episode seeds for every arm; fine-tuning {g('finetune_steps')} steps of batch {g('finetune_batch_size')} "
+        f"on the first N ∈ {ns} episodes. Model preset `{g('model_preset')}`, pretrained {g('pretrain_steps')} steps "
+        f"(batch {g('pretrain_batch_size')}) on {g('domain_a_episodes')} domain-A episodes. CEM {g('cem_samples')} "
+        f"samples × {g('cem_iterations')} iterations, {g('cem_elites')} elites, replanning every "
+        f"{g('replan_interval')} steps. Total wall time {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
+        "",
     ]
-    for n in m["sample_counts"]:
-        c, r, i = pred["curious"][str(n)], pred["random"][str(n)], imp[str(n)]
-        lines.append(
-            f"| {n} | {_pm(c['l2'], c['l2_se'])} | {_pm(r['l2'], r['l2_se'])} | {_pm(i['mean'], i['se'], '{:+.1f}')} | "
-            f"{c['psnr']:.2f} / {r['psnr']:.2f} | {c['ssim']:.3f} / {r['ssim']:.3f} |"
-        )
-    lines += [
-        f"| pretrained only | {pred['pretrained_only']['l2']:.5f} | | | {pred['pretrained_only']['psnr']:.2f} | "
-        f"{pred['pretrained_only']['ssim']:.3f} |",
-        f"| copy last frame | {pred['copy_last_frame']['l2']:.5f} | | | {pred['copy_last_frame']['psnr']:.2f} | "
-        f"{pred['copy_last_frame']['ssim']:.3f} |",
-        "",
-        "![L2 improvement](figures/l2_improvement.png)",
-        "",
-        "![predictions](figures/predictions.png)",
-        "",
-        "## Exploration (domain-B data of each arm)",
-        "",
-        "| | curious | random |",
-        "|---|---|---|",
-        f"| workspace cells visited (of {expl['curious']['cells_total']}, mean per seed) | "
-        f"{expl['curious']['cells_visited']:.1f} | {expl['random']['cells_visited']:.1f} |",
-        f"| cells visited, all seeds pooled | {expl['curious']['cells_visited_pooled']} | {expl['random']['cells_visited_pooled']} |",
-        f"| frames with a grasp | {100 * expl['curious']['grasp_fraction']:.1f}% | {100 * expl['random']['grasp_fraction']:.1f}% |",
-        f"| frames with gripper contact | {100 * expl['curious']['contact_fraction']:.1f}% | "
-        f"{100 * expl['random']['contact_fraction']:.1f}% |",
-        f"| mean non-zero gripper force (N) | {expl['curious']['mean_nonzero_force']:.2f} | "
-        f"{expl['random']['mean_nonzero_force']:.2f} |",
-        "",
-        "![coverage](figures/coverage_heatmaps.png)",
-        "",
-        "![gripper forces](figures/gripper_force_hist.png)",
-        "",
-        "## Control: push an object to a goal image (CEM, `goal_distance` objective)",
-        "",
-        "| model | success rate | mean final distance (m) | mean initial distance (m) |",
-        "|---|---|---|---|",
-    ]
+    da = m["domain_a"]
+    lines += ["## Pretraining on domain A", ""]
+    if da is None:
+        lines += ["No domain-A held-out evaluation was written: n/a.", ""]
+    else:
+        lines += [f"On {da['windows']} held-out domain-A windows the pretrained model's L2 is {da['l2']:.5f} against "
+                  f"copy-last-frame's {da['copy_last_frame_l2']:.5f}: ratio model / copy-last "
+                  f"**{_fmt(da['model_over_copy_last'], '{:.3f}')}** "
+                  f"({'beats' if da['beats_copy_last'] else 'does not beat'} copy-last-frame).", ""]
+
+    lines += ["## Prediction error on the held-out domain-B sets", "",
+              "L2 = mean squared error per pixel over the predicted horizon (frames in [0, 1]). Improvement = "
+              "(L2 random − L2 arm) / L2 random, in %, paired per seed; positive favours the arm. Object-pixel L2 "
+              "is taken over the pixels that show an object in the true frame; contact-window L2 over the windows "
+              "where a finger touches an object. n/a: the set has no such pixels or windows (or no annotations).",
+              ""]
+    for heldout in m["heldout_sets"]:
+        h = m["prediction"][heldout]
+        lines += [f"### Held-out set `{heldout}` ({h['windows']} windows"
+                  + (f", {h['contact_windows']} contact windows" if h.get("contact_windows") is not None else "")
+                  + ")", ""]
+        for metric in PREDICTION_METRICS:
+            lines += [f"Claim: fine-tuning on the arm's data lowers the {METRIC_LABELS[metric]} (vs random).", "",
+                      "| arm | N | " + f"{METRIC_LABELS[metric]} arm | random | improvement (%) | verdict | SE over |",
+                      "|---|---|---|---|---|---|---|"]
+            for arm in PLANNING_ARMS:
+                for n in ns:
+                    a, r = h["arms"][arm][str(n)], h["arms"][BASELINE][str(n)]
+                    c = h["improvement_pct"][arm][str(n)][metric]
+                    lines.append(f"| {arm} | {n} | {_fmt(a[metric])} | {_fmt(r[metric])} | {_claim(c)} | {_se_over(c)} |")
+            pre, copy = h["pretrained_only"], h["copy_last_frame"]
+            lines += ["", f"Reference: pretrained only {_fmt(pre[metric])}, copy-last-frame {_fmt(copy[metric])}.", ""]
+        lines += ["| model | L2 | PSNR | SSIM |", "|---|---|---|---|"]
+        for arm in ARMS:
+            a = h["arms"][arm][str(n_max)]
+            lines.append(f"| {arm}, N={n_max} | {_fmt(a['l2'])} | {_fmt(a['psnr'], '{:.2f}')} | {_fmt(a['ssim'], '{:.3f}')} |")
+        for name, label in (("pretrained_only", "pretrained only"), ("copy_last_frame", "copy last frame")):
+            r = h[name]
+            lines.append(f"| {label} | {_fmt(r['l2'])} | {_fmt(r['psnr'], '{:.2f}')} | {_fmt(r['ssim'], '{:.3f}')} |")
+        lines.append("")
+        if heldout in m["figures"]["predictions"]:
+            lines += [f"![predictions on `{heldout}`]({m['figures']['predictions'][heldout]})", ""]
+    lines += [f"![L2 improvement vs N]({m['figures']['l2_improvement']})", ""]
+
+    e = m["exploration"]
+    lines += ["## Exploration (each arm's domain-B data)", "",
+              "Mean per seed (± SE across seeds where there are two or more).", "",
+              "| metric | " + " | ".join(ARMS) + " |", "|---|" + "---|" * len(ARMS)]
+    for key, (label, scale, fmt) in EXPLORATION_METRICS.items():
+        cells = []
+        for arm in ARMS:
+            v, se = e["arms"][arm][key], e["arms"][arm][f"{key}_se"]
+            cells.append("n/a" if v is None else fmt.format(scale * v) + ("" if se is None else f" ± {fmt.format(scale * se)}"))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines.append(f"| cells visited, all seeds pooled (of {e['arms'][BASELINE]['cells_total']}) | "
+                 + " | ".join(str(e["arms"][arm]["cells_visited_pooled"]) for arm in ARMS) + " |")
+    if not e["object_displacement_recorded"]:
+        lines += ["", "Object displacement: n/a, the arms' datasets do not record object positions."]
+    lines += ["", "Claim: the arm's data explore more than random's (difference arm − random).", "",
+              "| metric | " + " | ".join(f"{arm} − random | verdict" for arm in PLANNING_ARMS) + " |",
+              "|---|" + "---|---|" * len(PLANNING_ARMS)]
+    for key, (label, scale, fmt) in EXPLORATION_METRICS.items():
+        cells = []
+        for arm in PLANNING_ARMS:
+            c = e["vs_random"][arm][key]
+            scaled = None if c["mean"] is None else {**c, "mean": scale * c["mean"],
+                                                     "se": None if c["se"] is None else scale * c["se"]}
+            cells.append(_claim(scaled if scaled else c, fmt.replace("{:", "{:+")))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", f"![coverage]({m['figures']['coverage']})", "", f"![gripper forces]({m['figures']['gripper_force']})", ""]
+
+    ctrl = m["control"]
+    lines += ["## Control: push an object to a goal image (CEM, `goal_distance` objective)", ""]
+    cal = ctrl["calibration"]
+    if cal is None:
+        lines += ["Calibration: n/a (no calibration file).", ""]
+    else:
+        lines += [f"Calibrated on {cal.get('validation_tasks')} validation tasks (never the held-out seeds): push distance "
+                  f"{_fmt(cal.get('distance_m'), '{:.3f}')} m in {cal.get('steps')} steps, where the pretrained-only "
+                  f"model succeeds in {_fmt(100 * cal['validation_success_rate'] if _num(cal.get('validation_success_rate')) is not None else None, '{:.0f}')}% "
+                  "(target 20–60 %).", ""]
+    lines += [f"Models fine-tuned on N={ctrl['n']}. Success = object centre within 3 cm of the goal.", "",
+              "| arm | success rate (%) | mean final distance (m) | mean initial distance (m) | tasks per seed |",
+              "|---|---|---|---|---|"]
     for arm in ARMS:
-        c = ctrl[arm]
-        lines.append(f"| {arm}, {c['model']} | {100 * c['success_rate']:.0f}% ± {100 * c['success_rate_se']:.0f} | "
-                     f"{c['mean_final_distance']:.3f} | {c['mean_initial_distance']:.3f} |")
-    lines += [
-        "",
-        f"{p.control_tasks} tasks per seed, {p.control_steps} steps each; success = object centre within 3 cm of the goal.",
-        "",
-        "## Timings (s)",
-        "",
-        "| stage | seconds |",
-        "|---|---|",
-        *[f"| {k} | {v:.0f} |" for k, v in m["timings_s"].items()],
-        "",
-    ]
+        a = ctrl["arms"][arm]
+        lines.append(f"| {arm} | {_pm({'mean': 100 * a['success_rate'], 'se': None if a['success_rate_se'] is None else 100 * a['success_rate_se']}, '{:.0f}')} | "
+                     f"{a['mean_final_distance']:.3f} | {a['mean_initial_distance']:.3f} | {a['tasks_per_seed']} |")
+    lines += ["", "Claim: the arm's model controls better than random's.", "",
+              "| arm | success − random (pp) | verdict | final-distance improvement (%) | verdict | SE over |",
+              "|---|---|---|---|---|---|"]
+    for arm in PLANNING_ARMS:
+        c = ctrl["vs_random"][arm]
+        lines.append(f"| {arm} | {_claim(c['success_pp'])} | {_claim(c['final_distance_pct'])} | "
+                     f"{_se_over(c['success_pp'])} |")
+    lines.append("")
+
+    o = m["oracle"]
+    lines += ["## Oracle check: does D's unrealism rank M's true error?", "",
+              "Spearman ρ(D's unrealism, M's true L2) over executed candidates per replan; ρ > 0 means the "
+              "curiosity assumption holds. Verdict: ρ against 0 by the rule above.", "",
+              "| model | ρ | verdict | replans | plan − random candidate L2 |", "|---|---|---|---|---|"]
+    rows = [("pretrained (before collection)", o["pretrained"])]
+    rows += [(f"curious_online, seed {s}, last refit", v) for s, v in o["online_last"].items()]
+    for label, v in rows:
+        if v is None:
+            lines.append(f"| {label} | n/a | n/a | | |")
+            continue
+        rho = {"mean": _num(v["rho"].get("mean")), "se": _num(v["rho"].get("se"))}
+        rho["verdict"] = verdict(rho["mean"], rho["se"])
+        gap = v.get("plan_minus_random_l2") or {}
+        lines.append(f"| {label} | {_claim(rho, '{:+.3f}')} | {v['rho'].get('n', v.get('replans'))} | "
+                     f"{_pm({'mean': _num(gap.get('mean')), 'se': _num(gap.get('se'))}, '{:+.5f}')} |")
+    if o["online_last_pooled"] is not None:
+        lines.append(f"| curious_online, last refit, seeds pooled (SE over {o['online_last_pooled']['se_over']}) | "
+                     f"{_claim(o['online_last_pooled'], '{:+.3f}')} | | |")
+    lines.append("")
+
+    comp = m["compute"]
+    lines += ["## Compute", "",
+              "| arm | collection (s) | planning (s) | replans | planning per replan (s) | FLOPs per replan | "
+              "online refits | refit time (s) |", "|---|---|---|---|---|---|---|---|"]
+    for arm in ARMS:
+        a = comp["arms"][arm]
+        if a is None:
+            lines.append(f"| {arm} | n/a | n/a | n/a | n/a | n/a | n/a | n/a |")
+            continue
+        lines.append(f"| {arm} | {_fmt(a['collect_s'], '{:.0f}')} | {_fmt(a['planning_s'], '{:.0f}')} | "
+                     f"{_fmt(a['replans'], '{:.0f}')} | {_fmt(a['planning_s_per_replan'], '{:.3f}')} | "
+                     f"{_fmt(a['flops_per_replan'], '{:.3g}')} | {_fmt(a['refits'], '{:.0f}')} | "
+                     f"{_fmt(a['refit_s'], '{:.0f}')} |")
+    r = comp["disagreement_over_curious"]
+    lines += ["", f"Disagreement (K-model ensemble) over curiosity, per replan: FLOPs × "
+              f"{_fmt(r['flops_per_replan'], '{:.2f}')}, wall time × {_fmt(r['planning_s_per_replan'], '{:.2f}')}.",
+              "", "## Timings (s)", "", "| stage | seconds |", "|---|---|",
+              *[f"| {k} | {v:.0f} |" for k, v in m["timings_s"].items()], ""]
     return "\n".join(lines)
 
 
@@ -271,7 +720,13 @@ def _verdict(better: bool, tie: bool = False) -> str:
 
 
 def readme_results(m: dict) -> str:
-    """The README's results block for one experiment's metrics.json (nothing typed by hand)."""
+    """The README's results block for one experiment's metrics.json (nothing typed by hand):
+    schema 2 (the four-arm experiment) or the first, two-arm format (no ``schema`` key)."""
+    return readme_results_v2(m) if m.get("schema") == SCHEMA else readme_results_v1(m)
+
+
+def readme_results_v1(m: dict) -> str:
+    """The block of a first-format metrics.json (curious vs random on one control set)."""
     pred, imp, expl, ctrl = m["prediction"], m["improvement_pct"], m["exploration"], m["control"]
     c_e, r_e = expl["curious"], expl["random"]
     lines = [
@@ -304,6 +759,48 @@ def readme_results(m: dict) -> str:
         f"copy-last-frame {pred['copy_last_frame']['l2']:.5f}. (`yes` for L2 needs the improvement to exceed one "
         "standard error.)",
     ]
+    return "\n".join(lines)
+
+
+def readme_results_v2(m: dict) -> str:
+    """The block of a schema-2 metrics.json: per held-out set each planning arm's L2 improvement
+    over random at the largest N, then control and exploration headline rows, each with its verdict."""
+    n = max(m["sample_counts"])
+    se = "across seeds" if len(m["seeds"]) > 1 else "one seed: over paired windows / tasks / episodes"
+    lines = [
+        f"From `{m['command']}` (seeds {m['seeds']}; N = {n} episodes per arm; ± standard error {se}; verdict "
+        f"\"yes\" / \"no\" only beyond 2 SE; total {m['timings_s'].get('total_before_report', float('nan')) / 60:.0f} min).",
+        "",
+        "| claim (arm vs random) | " + " | ".join(PLANNING_ARMS) + " |",
+        "|---|" + "---|" * len(PLANNING_ARMS),
+    ]
+
+    def row(label: str, comparisons: list[dict | None], fmt: str = "{:+.1f}", unit: str = "") -> str:
+        cells = []
+        for c in comparisons:
+            v = "n/a" if c is None else c["verdict"]
+            cells.append("n/a" if v == "n/a" else f"{_pm(c, fmt, unit)} ({f'**{v}**' if v in ('yes', 'no') else v})")
+        return f"| {label} | " + " | ".join(cells) + " |"
+
+    for heldout in m["heldout_sets"]:
+        imp = m["prediction"][heldout]["improvement_pct"]
+        for metric in PREDICTION_METRICS:
+            lines.append(row(f"{METRIC_LABELS[metric]} lower on held-out `{heldout}`",
+                             [imp[arm][str(n)][metric] for arm in PLANNING_ARMS], unit="%"))
+    ctrl = m["control"]["vs_random"]
+    lines.append(row("push-to-goal success higher (pp)", [ctrl[arm]["success_pp"] for arm in PLANNING_ARMS]))
+    lines.append(row("push-to-goal final distance lower", [ctrl[arm]["final_distance_pct"] for arm in PLANNING_ARMS],
+                     unit="%"))
+    e = m["exploration"]["vs_random"]
+    for key in ("visit_entropy", "contact_fraction", "object_displacement"):
+        label, scale, fmt = EXPLORATION_METRICS[key]
+        scaled = [None if e[arm][key]["mean"] is None else
+                  {**e[arm][key], "mean": scale * e[arm][key]["mean"],
+                   "se": None if e[arm][key]["se"] is None else scale * e[arm][key]["se"]} for arm in PLANNING_ARMS]
+        lines.append(row(f"{label} higher", scaled, fmt.replace("{:", "{:+")))
+    da = m.get("domain_a")
+    lines += ["", "Pretrained model / copy-last-frame L2 on held-out domain-A clips: "
+              + ("n/a" if da is None else _fmt(da["model_over_copy_last"], "{:.3f}")) + "."]
     return "\n".join(lines)
 
 
