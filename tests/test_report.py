@@ -68,11 +68,13 @@ def _eval(rng, l2: float, annotated: bool, object_l2: float | None = None) -> di
     return ev
 
 
-def _columns(rng, episodes: int, length: int, grasp_p: float, with_objects: bool) -> dict:
+def _columns(rng, episodes: int, length: int, grasp_p: float, with_objects: bool, hug_walls: bool = False) -> dict:
     low, high = np.asarray(WORKSPACE_LOW[:2]), np.asarray(WORKSPACE_HIGH[:2])
     n = episodes * length
     state = np.zeros((n, 5))
     state[:, :2] = low + (high - low) * rng.random((n, 2))
+    if hug_walls:  # every other frame 5 mm from the low-x wall
+        state[::2, 0] = low[0] + 0.005
     action = rng.uniform(-1, 1, (n, 5))
     applied = action.copy()
     applied[::3, :3] *= 0.5
@@ -126,7 +128,8 @@ def build_output(out: Path, seeds, *, annotate_random_set: bool = False, with_ob
                                                        "rho": {"mean": 0.05, "se": 0.04, "ci95": [-0.03, 0.13], "n": 10},
                                                        "plan_minus_random_l2": {"mean": 0.0, "se": 0.001}})
         _write(layout.domain_a_eval(out), {**_eval(rng, 0.009, False), "copy_last_frame_l2": 0.012})
-    columns = {arm: {s: _columns(rng, 4, 10, {"random": 0.05, "curious": 0.3}.get(arm, 0.1), with_objects)
+    columns = {arm: {s: _columns(rng, 4, 10, {"random": 0.05, "curious": 0.3}.get(arm, 0.1), with_objects,
+                                 hug_walls=arm == "curious")
                      for s in seeds} for arm in ARMS}
     settings = {"preset": "synthetic", "n_max": max(NS), "episode_length": 10, "finetune_steps": 3,
                 "finetune_batch_size": 2, "model_preset": "tiny", "pretrain_steps": 4, "pretrain_batch_size": 2,
@@ -278,6 +281,11 @@ def test_exploration_uses_the_columns(two_seeds):
     assert e["arms"]["random"]["object_displacement"] == pytest.approx(0.18)
     for key in ("visit_entropy", "near_wall", "lost_motion", "contact_fraction", "cells_visited"):
         assert e["arms"]["curious"][key] is not None
+    # walls are measured, not claimed: their comparison reads higher / lower, never yes / no
+    for arm in PLANNING_ARMS:
+        for key in ("near_wall", "lost_motion"):
+            assert e["vs_random"][arm][key]["verdict"] in ("higher", "lower", "inconclusive")
+    assert e["vs_random"]["curious"]["near_wall"]["verdict"] == "higher"  # the fixture's curious data hug the walls
 
 
 def test_report_header_states_the_rules(two_seeds):
@@ -288,6 +296,7 @@ def test_report_header_states_the_rules(two_seeds):
     for phrase in ("disjoint from every arm", "before any arm collected", "never used to choose a setting",
                    "validation seed range", "exceeds 2 standard errors", "inconclusive", "across the 2 seeds"):
         assert phrase in head, phrase
+    assert "this run: 2 seeds instead of 5; no N = 20, 40." in report
     for h in HELDOUT_SETS:
         assert f"### Held-out set `{h}`" in report
     for section in ("## Exploration", "## Control", "## Oracle check", "## Compute", "## Pretraining on domain A"):

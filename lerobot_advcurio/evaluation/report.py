@@ -61,6 +61,12 @@ EXPLORATION_METRICS = {
     "mean_nonzero_force": ("mean non-zero gripper force (N)", 1.0, "{:.2f}"),
 }
 PER_EPISODE = ("near_wall", "grasp_fraction", "contact_fraction", "object_displacement")
+# measured, but no claim of the paper: their comparison says "higher" / "lower" / "inconclusive"
+# (by the same 2-SE rule) instead of a verdict, since more is not better (pushing into the walls)
+NO_CLAIM = ("near_wall", "lost_motion")
+# the scale issue 19 aims at; the report says what this run cut from it
+AIM_SEEDS = 5
+AIM_SAMPLE_COUNTS = (5, 10, 20, 40)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,7 +287,10 @@ def exploration_section(columns: dict[str, dict[int, dict]]) -> tuple[dict, dict
                 a, b = _per_episode(columns[arm][seeds[0]], key), _per_episode(columns[BASELINE][seeds[0]], key)
                 if a is not None and b is not None and len(a) == len(b):
                     diffs = [x - y for x, y in zip(a, b, strict=True)]
-            section["vs_random"][arm][key] = _compare(per_seed, diffs, 1.0, "episodes")
+            c = _compare(per_seed, diffs, 1.0, "episodes")
+            if key in NO_CLAIM:
+                c["verdict"] = {"yes": "higher", "no": "lower"}.get(c["verdict"], c["verdict"])
+            section["vs_random"][arm][key] = c
     section["object_displacement_recorded"] = all(
         columns[arm][s].get("object_positions") is not None for arm in ARMS for s in seeds)
     return section, visits, forces
@@ -536,6 +545,18 @@ def _se_over(c: dict | None) -> str:
     return "" if c is None or not c.get("se_over") else c["se_over"]
 
 
+def _cut_line(seeds, ns) -> str:
+    """What this run has of the scale the experiment aims at, and what it cut."""
+    cut = []
+    if len(seeds) < AIM_SEEDS:
+        cut.append(f"{len(seeds)} seeds instead of {AIM_SEEDS}")
+    missing = [n for n in AIM_SAMPLE_COUNTS if n not in ns]
+    if missing:
+        cut.append(f"no N = {', '.join(map(str, missing))}")
+    aim = f"Aimed scale: {AIM_SEEDS} seeds, N ∈ {{{', '.join(map(str, AIM_SAMPLE_COUNTS))}}}"
+    return f"{aim}; this run: " + ("; ".join(cut) + "." if cut else "all of it.")
+
+
 def render_markdown(m: dict) -> str:
     s = m["settings"]
     seeds, ns = m["seeds"], m["sample_counts"]
@@ -565,6 +586,8 @@ def render_markdown(m: dict) -> str:
         f"(batch {g('pretrain_batch_size')}) on {g('domain_a_episodes')} domain-A episodes. CEM {g('cem_samples')} "
         f"samples × {g('cem_iterations')} iterations, {g('cem_elites')} elites, replanning every "
         f"{g('replan_interval')} steps. Total wall time {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
+        "",
+        _cut_line(seeds, ns),
         "",
     ]
     da = m["domain_a"]
@@ -625,7 +648,8 @@ def render_markdown(m: dict) -> str:
                  + " | ".join(str(e["arms"][arm]["cells_visited_pooled"]) for arm in ARMS) + " |")
     if not e["object_displacement_recorded"]:
         lines += ["", "Object displacement: n/a, the arms' datasets do not record object positions."]
-    lines += ["", "Claim: the arm's data explore more than random's (difference arm − random).", "",
+    lines += ["", "Claim: the arm's data explore more than random's (difference arm − random; the wall rows are "
+              "no claim, only higher / lower by the same rule).", "",
               "| metric | " + " | ".join(f"{arm} − random | verdict" for arm in PLANNING_ARMS) + " |",
               "|---|" + "---|---|" * len(PLANNING_ARMS)]
     for key, (label, scale, fmt) in EXPLORATION_METRICS.items():
