@@ -549,7 +549,7 @@ def _cut_line(seeds, ns) -> str:
     """What this run has of the scale the experiment aims at, and what it cut."""
     cut = []
     if len(seeds) < AIM_SEEDS:
-        cut.append(f"{len(seeds)} seeds instead of {AIM_SEEDS}")
+        cut.append(f"{len(seeds)} seed{'' if len(seeds) == 1 else 's'} instead of {AIM_SEEDS}")
     missing = [n for n in AIM_SAMPLE_COUNTS if n not in ns]
     if missing:
         cut.append(f"no N = {', '.join(map(str, missing))}")
