@@ -712,7 +712,7 @@ class Experiment:
                 stage(f"seed{seed}_collect_{arm}", lambda arm=arm, seed=seed: self.collect_arm(seed, arm),
                       lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
             stage(f"seed{seed}_oracle_online", lambda seed=seed: self.oracle(self.last_refit(seed),
-                                                                             f"seed{seed}_online_last"),
+                                                                             layout.online_last_name(seed)),
                   lambda r: f"oracle on the online arm's last refit: Spearman rho {r['rho']:+.2f}")
             for n in p.sample_counts:
                 for arm in ARMS:
