@@ -360,3 +360,37 @@ def test_visit_entropy_measures_how_evenly_visits_spread_and_does_not_saturate()
     cols["applied_action"] = np.ones((len(even), 5))
     with_walls = exploration_stats(cols)
     assert with_walls["lost_motion"] == 0.0 and 0 < with_walls["near_wall"] < 1
+
+
+def test_collected_object_positions_measure_how_far_the_arm_moved_things(tmp_path):
+    """Every frame stores the objects' xyz as the sim had them (zero-padded to the domain's most
+    objects); the per-episode displacement is near zero when the arm stays away and clearly
+    positive when a scripted push drives an object across the bin."""
+    from lerobot_advcurio.data.collect import CollectionSpec, collect, max_objects
+    from lerobot_advcurio.data.scripted_policy import InteractionPolicy
+    from lerobot_advcurio.evaluation.exploration import dataset_columns, object_displacement
+
+    steps, width = 30, max_objects("B")
+
+    class Still:  # commands no motion: objects only settle
+        def __call__(self, observation):
+            return np.zeros(5, dtype=np.float32)
+
+    env = BinArmEnv("B", image_size=(48, 64), episode_length=steps)
+    try:
+        roots = {}
+        for name, policy in (("still", Still()), ("push", InteractionPolicy(env, seed=3, modes=("push_across",)))):
+            spec = CollectionSpec("B", name, 3, (48, 64), False, steps, True, f"local/{name}")
+            roots[name] = tmp_path / name
+            collect(env, policy, spec, roots[name], 1, progress=False)
+        env.reset(seed=3)
+        first = env.object_positions().reshape(-1)
+    finally:
+        env.close()
+    columns = {name: dataset_columns(f"local/{name}", root) for name, root in roots.items()}
+    pos = columns["still"]["object_positions"]
+    assert pos.shape == (steps, 3 * width)
+    np.testing.assert_allclose(pos[0, : len(first)], first, atol=1e-6)
+    assert not pos[:, len(first):].any()  # no object past the episode's last
+    still, push = object_displacement(columns["still"])[0], object_displacement(columns["push"])[0]
+    assert still < 0.005 and push > 0.03, (still, push)

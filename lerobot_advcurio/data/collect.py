@@ -119,10 +119,13 @@ class CollectionSpec:
 
 
 def dataset_features(
-    image_size: tuple[int, int], video: bool, state_dim: int = 5, action_dim: int = 5, interaction: bool = True
+    image_size: tuple[int, int], video: bool, state_dim: int = 5, action_dim: int = 5, interaction: bool = True,
+    objects: int = 0,
 ) -> dict:
     """The dataset schema: camera, state, action and (``interaction``, sim data) the applied action and
-    the gripper force / grasp flags.
+    the gripper force / grasp flags; with ``objects`` > 0 also ``object_positions``, the xyz of up
+    to that many objects per frame (zeros after the episode's last object), from which the
+    exploration metrics measure how far the arm moved things.
 
     ``action`` is what the policy commanded (clipped to [-1, 1], the gripper as applied);
     ``applied_action`` is the motion the workspace let through. The extras have no ``observation.``
@@ -149,7 +152,32 @@ def dataset_features(
         features["applied_action"] = {"dtype": "float32", "shape": (action_dim,), "names": features["action"]["names"]}
         features["gripper_force"] = {"dtype": "float32", "shape": (1,), "names": ["newton"]}
         features["grasped"] = {"dtype": "bool", "shape": (1,), "names": ["grasped"]}
+    if objects:
+        features["object_positions"] = {"dtype": "float32", "shape": (3 * objects,),
+                                        "names": [f"obj{i}_{c}" for i in range(objects) for c in "xyz"]}
     return features
+
+
+def max_objects(domain: str) -> int:
+    """The most objects an episode of ``domain`` holds (the width of ``object_positions``)."""
+    return int(get_domain(domain).objects.count[1])
+
+
+def _sim(env):
+    """The bin-arm sim under ``env`` (itself, or what a wrapper wraps): it knows the objects."""
+    for candidate in (env, getattr(env, "unwrapped", None), getattr(env, "env", None)):
+        if hasattr(candidate, "object_positions") and isinstance(getattr(candidate, "domain", None), str):
+            return candidate
+    raise TypeError(f"{type(env).__name__} is not a bin-arm sim (no object_positions() and domain): the collector "
+                    "records where the objects are")
+
+
+def _object_positions(env, width: int) -> np.ndarray:
+    """The env's object xyz, flattened and zero-padded to ``width`` objects."""
+    out = np.zeros(3 * width, dtype=np.float32)
+    xyz = np.asarray(_sim(env).object_positions(), dtype=np.float32).reshape(-1)[: 3 * width]
+    out[: len(xyz)] = xyz
+    return out
 
 
 def rollout_episode(env, policy: Callable, seed: int, steps: int, annotations: bool = False) -> dict[str, np.ndarray]:
@@ -196,7 +224,7 @@ class _Episode:
     def __init__(self, index: int, obs, info):
         self.index, self.obs, self.info = index, obs, info
         self.images, self.states, self.actions, self.applied, self.forces, self.grasps = [], [], [], [], [], []
-        self.masks, self.contacts = [], []
+        self.masks, self.contacts, self.objects = [], [], []
 
     def arrays(self) -> dict[str, np.ndarray]:
         from .annotations import episode_arrays
@@ -210,6 +238,7 @@ class _Episode:
             "applied_action": np.stack(self.applied).astype(np.float32),
             "gripper_force": np.asarray(self.forces, dtype=np.float32)[:, None],
             "grasped": np.asarray(self.grasps, dtype=bool)[:, None],
+            "object_positions": np.stack(self.objects).astype(np.float32),
         }
 
 
@@ -236,6 +265,7 @@ def rollout_side_by_side(
     in the state that observation shows (the policy only reads the env between the two).
     """
     actor = _slot_policy(policy, len(envs))
+    width = max(max_objects(_sim(env).domain) for env in envs)
     pending = list(episodes)
     slots: list[_Episode | None] = [None] * len(envs)
     while True:
@@ -259,6 +289,7 @@ def rollout_side_by_side(
             ep.states.append(ep.obs["agent_pos"])
             ep.forces.append(ep.info["gripper_force"])
             ep.grasps.append(ep.info["grasped"])
+            ep.objects.append(_object_positions(envs[k], width))
             if annotations:
                 ep.masks.append(envs[k].object_mask())
                 ep.contacts.append(envs[k].finger_contact())
@@ -328,7 +359,7 @@ def _check_existing(root: Path, spec: CollectionSpec) -> int:
                 f"requested): {diff}; pass the same flags or choose another --root"
             )
     info = json.loads((root / "meta" / "info.json").read_text())
-    expected = dataset_features(spec.image_size, spec.video)
+    expected = dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain))
     have = info.get("features", {})
     for key, ft in expected.items():
         got = have.get(key)
@@ -561,7 +592,7 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
         ds = LeRobotDataset.create(
             spec.repo_id,
             fps=_env_fps(),
-            features=dataset_features(spec.image_size, spec.video),
+            features=dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain)),
             root=building,
             robot_type=domain.robot_type,
             use_videos=spec.video,
@@ -583,6 +614,7 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
                     "applied_action": arrays["applied_action"][t],
                     "gripper_force": arrays["gripper_force"][t],
                     "grasped": arrays["grasped"][t],
+                    "object_positions": arrays["object_positions"][t],
                     "task": domain.task,
                 }
             )

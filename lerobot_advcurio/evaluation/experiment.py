@@ -417,14 +417,17 @@ class Experiment:
         return out
 
     def collect_arm(self, seed: int, arm: str) -> dict:
-        """An arm's domain-B collection for ``seed`` and its compute record (``layout.compute_file``)."""
+        """An arm's domain-B collection for ``seed`` and its compute record (``layout.compute_file``).
+
+        Planning time and replans count the episodes collected by this call (a collection resumed
+        after a kill times only the rest; the time per replan stays comparable); FLOPs per replan
+        are counted on one replan of the arm's planner."""
+        flops = self.replan_flops(arm) if arm != "random" else None
         t0 = time.perf_counter()
         result = self.collect(f"b_{arm}", "B", arm, self.p.n_max, seed=B_SEED_BASE + 1000 * seed, data_seed=seed)
         compute = {"collect_s": time.perf_counter() - t0, "planning_s": result["planning_s"],
-                   "replans": result["replans"], "flops_per_replan": None,
+                   "replans": result["replans"], "flops_per_replan": flops,
                    "refit_s": result.get("refit_seconds"), "refits": result.get("refits")}
-        if arm != "random":
-            compute["flops_per_replan"] = self.replan_flops(arm)
         write_json(layout.compute_file(self.out, seed, arm), compute)
         return {**result, "compute": str(layout.compute_file(self.out, seed, arm))}
 
