@@ -90,10 +90,12 @@ def test_compute_meter_counts_the_outermost_call_into_the_running_stage():
     got = meter.seconds["seed0_random_n1_finetune"]
     assert set(got) == {"train_steps", "rollouts"}
     assert 0.1 <= got["train_steps"] < 0.2 and 0.05 <= got["rollouts"] < 0.1
-    kinds = {name: _stage_kind(name) for name in ("collect_a", "seed0_collect_curious", "seed0_collect_random",
-                                                  "pretrain", "seed0_curious_n2_finetune", "evaluate_pretrained",
-                                                  "seed0_random_n1_evaluate", "seed0_control_curious", "report")}
-    assert kinds == {"collect_a": "collect_random", "seed0_collect_curious": "collect_curious",
-                     "seed0_collect_random": "collect_random", "pretrain": "pretrain",
-                     "seed0_curious_n2_finetune": "finetune", "evaluate_pretrained": "evaluate",
-                     "seed0_random_n1_evaluate": "evaluate", "seed0_control_curious": "control", "report": "report"}
+    kinds = {"collect_a": "collect_random", "heldout_random": "collect_random", "heldout_interaction": "collect_random",
+             "heldout_a": "collect_random", "seed0_collect_random": "collect_random",
+             "heldout_task": "collect_planning", "seed0_collect_curious": "collect_planning",
+             "seed0_collect_curious_online": "collect_planning", "seed0_collect_disagreement": "collect_planning",
+             "pretrain": "pretrain", "pretrain_ensemble": "pretrain", "seed0_curious_online_n2_finetune": "finetune",
+             "evaluate_pretrained": "evaluate", "evaluate_domain_a": "evaluate", "seed0_random_n1_evaluate": "evaluate",
+             "calibrate_control": "control", "seed0_control_curious": "control", "oracle_pretrained": "oracle",
+             "seed0_oracle_online": "oracle", "report": "report"}
+    assert {name: _stage_kind(name) for name in kinds} == kinds

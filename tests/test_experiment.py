@@ -70,34 +70,55 @@ def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
 
 
 def test_all_outputs_exist_and_metrics_have_every_key(experiment):
+    """The tiny run exercises every held-out set, arm and metric the report has."""
+    from lerobot_advcurio.evaluation.layout import HELDOUT_SETS, PLANNING_ARMS
+
     out = experiment[0]
-    for name in ("report.md", "metrics.json", "figures/coverage_heatmaps.png", "figures/gripper_force_hist.png",
-                 "figures/l2_improvement.png", "figures/predictions.png"):
+    names = ["report.md", "metrics.json", "figures/coverage_heatmaps.png", "figures/gripper_force_hist.png",
+             "figures/l2_improvement.png", *[f"figures/predictions_{h}.png" for h in HELDOUT_SETS]]
+    for name in names:
         path = out / name
         assert path.is_file() and path.stat().st_size > 1000, name
     for png in (out / "figures").glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     m = json.loads((out / "metrics.json").read_text())
     p = PRESETS["tiny"]
-    assert m["preset"] == "tiny" and m["seeds"] == list(p.seeds) and m["sample_counts"] == list(p.sample_counts)
-    for arm in ("curious", "random"):
-        for n in p.sample_counts:
-            assert set(m["prediction"][arm][str(n)]) >= {"l2", "l2_se", "psnr", "ssim"}
-        assert set(m["exploration"][arm]) >= {"cells_visited", "grasp_fraction", "mean_nonzero_force"}
-        assert 0.0 <= m["control"][arm]["success_rate"] <= 1.0
-    for n in p.sample_counts:
-        assert set(m["improvement_pct"][str(n)]) >= {"mean", "se"}
-    assert set(m["prediction"]["pretrained_only"]) >= {"l2", "psnr", "ssim"}
-    assert set(m["prediction"]["copy_last_frame"]) >= {"l2", "psnr", "ssim"}
-    assert {"pretrain", "collect_b_control", "total_before_report"} <= set(m["timings_s"])
-    _finite(m)
-    # the improvement is computed from the two arms' L2, not written by hand
+    assert m["schema"] == 2 and m["preset"] == "tiny" and m["seeds"] == list(p.seeds)
+    assert m["sample_counts"] == list(p.sample_counts) and m["arms"] == list(ARMS) and m["budgets_equal"] is True
+    for heldout in HELDOUT_SETS:
+        pred = m["prediction"][heldout]
+        for arm in ARMS:
+            for n in p.sample_counts:
+                assert set(pred["arms"][arm][str(n)]) >= {"l2", "l2_se", "object_l2", "contact_l2", "psnr", "ssim",
+                                                         "per_step"}
+        for arm in PLANNING_ARMS:
+            for n in p.sample_counts:
+                imp = pred["improvement_pct"][arm][str(n)]
+                assert set(imp) >= {"l2", "object_l2", "contact_l2"}
+                assert imp["l2"]["verdict"] in ("yes", "no", "inconclusive")
+        assert pred["pretrained_only"]["object_l2"] is not None  # the held-out sets carry object masks
+    assert m["prediction"]["interaction"]["contact_windows"] > 0  # scripted pushes touch objects
+    for arm in ARMS:
+        stats = m["exploration"]["arms"][arm]
+        assert {"visit_entropy", "near_wall", "lost_motion", "grasp_fraction", "contact_fraction",
+                "cells_visited", "object_displacement"} <= set(stats), set(stats)
+        assert stats["object_displacement"] is not None
+        assert 0.0 <= m["control"]["arms"][arm]["success_rate"] <= 1.0
+    assert m["control"]["calibration"]["validation_tasks"] == p.validation_tasks
+    assert m["oracle"]["pretrained"] is not None and m["oracle"]["online_last"]
+    compute = m["compute"]["arms"]
+    assert compute["disagreement"]["flops_per_replan"] > compute["curious"]["flops_per_replan"] > 0
+    assert compute["curious_online"]["refits"] >= 1
+    assert m["domain_a"]["copy_last_frame_l2"] > 0
+    _finite({k: v for k, v in m.items() if k != "prediction"})
+    # an improvement is computed from the arms' L2, not written by hand
     n = p.sample_counts[-1]
-    c, r = m["prediction"]["curious"][str(n)]["l2"], m["prediction"]["random"][str(n)]["l2"]
-    assert m["improvement_pct"][str(n)]["mean"] == pytest.approx(100 * (r - c) / r)
+    arms = m["prediction"]["random"]["arms"]
+    c, r = arms["curious"][str(n)]["l2"], arms["random"][str(n)]["l2"]
+    assert m["prediction"]["random"]["improvement_pct"]["curious"][str(n)]["l2"]["mean"] == pytest.approx(100 * (r - c) / r)
     report = (out / "report.md").read_text()
     assert m["command"] in report and "figures/coverage_heatmaps.png" in report
-
+    assert "2 standard errors" in report and "disjoint" in report
 
 def test_every_arm_gets_the_same_budget(experiment):
     out = experiment[0]

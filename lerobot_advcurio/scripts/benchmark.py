@@ -32,7 +32,7 @@ Sections (``--only`` takes a comma list):
   candidates in one forward pass, one thread): what batching episodes can gain at most.
 - ``experiment``: the ``tiny`` experiment (``advcurio-experiment --preset=tiny``) in this process,
   each stage's wall time against its pure compute measured in the same run: training steps
-  (lerobot-train's ``update_policy``), replans (``AdvCurioPolicy.plan``), evaluation rollouts
+  (lerobot-train's ``update_policy``; online refits), replans (``AdvCurioPolicy.plan``), evaluation rollouts
   (the predictor and discriminator forward passes) and sim steps. Per stage kind: the overhead
   share (goal <= 0.15) and, for fine-tunes, the seconds a stage adds to its training steps
   (goal <= 2 s); and the whole run's wall time (``--experiment_subprocess`` adds the same run
@@ -621,13 +621,20 @@ def _stage_kind(name: str) -> str:
     """The kind of an experiment stage, from its name (see ``Experiment._run``)."""
     if name.endswith("_finetune"):
         return "finetune"
+    if name.startswith("pretrain"):
+        return "pretrain"
     if name.endswith("_evaluate") or name.startswith("evaluate"):
         return "evaluate"
-    if "collect" in name:
-        return "collect_curious" if name.endswith("_curious") else "collect_random"
+    if "oracle" in name:
+        return "oracle"
     if "control" in name:
         return "control"
-    return name  # pretrain, report, ...
+    if name in ("heldout_task",) or any(name.endswith(f"_collect_{arm}") for arm in
+                                        ("curious", "curious_online", "disagreement")):
+        return "collect_planning"
+    if "collect" in name or name.startswith("heldout"):
+        return "collect_random"
+    return name  # report, ...
 
 
 def _run_tiny_experiment(out: Path, subprocess_training: bool, meter: _ComputeMeter | None = None) -> dict:
@@ -666,10 +673,12 @@ def bench_experiment(cfg: BenchmarkConfig) -> dict:
     from ..models.discriminator import TrajectoryDiscriminator
     from ..models.predictor import FlowPredictor
     from ..policy.modeling_advcurio import AdvCurioPolicy
+    from ..policy.online import OnlineRefit
     from ..sim.env import BinArmEnv
 
     meter = _ComputeMeter()
     patches = [(lerobot_train, "update_policy", "train_steps"), (AdvCurioPolicy, "plan", "replans"),
+               (OnlineRefit, "_refit", "refits"),
                (FlowPredictor, "__call__", "rollouts"), (TrajectoryDiscriminator, "__call__", "rollouts"),
                (BinArmEnv, "step", "sim"), (BinArmEnv, "reset", "sim")]
     saved = [(owner, name, owner.__dict__.get(name)) for owner, name, _ in patches]  # None: inherited
