@@ -92,7 +92,7 @@ class ExperimentPreset:
     cem_iterations: int
     cem_elites: int
     replan_interval: int
-    cem_bf16: bool
+    cem_bf16: bool | None  # None: where the CPU or GPU computes bf16 natively (emulated bf16 is slower)
     control_tasks: int
     control_steps: int  # the longest push-task episode the calibration may pick
     heldout_episodes: int = 2  # episodes of the interaction and task held-out sets (random: control_episodes)
@@ -120,7 +120,7 @@ PRESETS: dict[str, ExperimentPreset] = {
         model_preset="small", domain_a_episodes=200, pretrain_steps=1000, pretrain_batch_size=8,
         scheduled_sampling_k=150.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=20,
         finetune_steps=100, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
-        cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=True,
+        cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=None,
         control_tasks=20, control_steps=16, heldout_episodes=20, ensemble_size=4, online_every=5,
         online_steps=50, control_distances=(0.04, 0.05, 0.06), validation_tasks=10, oracle_replans=16,
         oracle_candidates=16,
@@ -516,7 +516,7 @@ class Experiment:
         return [
             "--policy.type=advcurio", f"--policy.preset={p.model_preset}", f"--policy.device={self.cfg.device}",
             "--policy.push_to_hub=false", f"--policy.scheduled_sampling_k={p.scheduled_sampling_k}",
-            *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items()],
+            *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items() if v is not None],
             f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
             f"--steps={p.pretrain_steps}", f"--batch_size={p.pretrain_batch_size}",
             f"--save_freq={max(1, p.pretrain_steps // 4)}", f"--log_freq={max(1, p.pretrain_steps // 10)}",
