@@ -2,7 +2,7 @@
 
 Examples::
 
-    advcurio-experiment --preset=tiny --output_dir=outputs/experiment_tiny      # ~1 min
+    advcurio-experiment --preset=tiny --output_dir=outputs/experiment_tiny      # ~3 min
     advcurio-experiment --preset=small --output_dir=outputs/experiment_small    # < 1 h on 2 cores
     advcurio-experiment --preset=small --seeds=[0] --sample_counts=[5,20]
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
