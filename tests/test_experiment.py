@@ -143,7 +143,7 @@ def test_every_arm_gets_the_same_budget(experiment):
     assert len({m.total_frames for m in metas.values()}) == 1  # the same env steps
 
 
-@pytest.mark.parametrize("preset", ["tiny", "small", "paper"])
+@pytest.mark.parametrize("preset", ["tiny", "quick", "small", "paper"])
 def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(preset):
     """The rules fixed before a run: every held-out set's seeds (and the validation and task
     scenes) are disjoint from every arm's, with five seeds too; held-out stages precede the arms."""

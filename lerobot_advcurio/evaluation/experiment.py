@@ -103,6 +103,8 @@ class ExperimentPreset:
     validation_tasks: int = 2  # validation scenes per calibration candidate
     oracle_replans: int = 2
     oracle_candidates: int = 4
+    ensemble_steps: int | None = None  # the ensemble's pretraining steps (None: pretrain_steps, like M)
+    eval_stride: int = 1  # held-out windows start every this many frames (the same for every model)
 
 
 PRESETS: dict[str, ExperimentPreset] = {
@@ -115,15 +117,26 @@ PRESETS: dict[str, ExperimentPreset] = {
         control_tasks=2, control_steps=4, heldout_episodes=2, ensemble_size=2, online_every=1, online_steps=2,
         control_distances=(0.04, 0.06), validation_tasks=2, oracle_replans=2, oracle_candidates=4,
     ),
-    # The README's main command: a full report on 2 CPU cores within the hour.
+    # The committed results: every stage at a scale 2 CPU cores finish in about 100 minutes.
     "small": ExperimentPreset(
-        model_preset="small", domain_a_episodes=200, pretrain_steps=1000, pretrain_batch_size=8,
-        scheduled_sampling_k=150.0, n_max=20, sample_counts=(5, 10, 20), control_episodes=20,
-        finetune_steps=100, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
-        cem_samples=64, cem_iterations=2, cem_elites=8, replan_interval=4, cem_bf16=None,
-        control_tasks=20, control_steps=16, heldout_episodes=20, ensemble_size=4, online_every=5,
-        online_steps=50, control_distances=(0.04, 0.05, 0.06), validation_tasks=10, oracle_replans=16,
-        oracle_candidates=16,
+        model_preset="small", domain_a_episodes=150, pretrain_steps=600, pretrain_batch_size=8,
+        scheduled_sampling_k=90.0, n_max=10, sample_counts=(5, 10), control_episodes=10,
+        finetune_steps=40, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
+        cem_samples=32, cem_iterations=2, cem_elites=6, replan_interval=4, cem_bf16=None,
+        control_tasks=10, control_steps=16, heldout_episodes=10, ensemble_size=2, online_every=5,
+        online_steps=20, control_distances=(0.04, 0.05, 0.06), validation_tasks=6, oracle_replans=8,
+        oracle_candidates=12, ensemble_steps=200, eval_stride=2,
+    ),
+    # ./run.sh main: a first run of every stage on 2 CPU cores in about half an hour; its numbers
+    # are a preview (two seeds, one N), the committed results come from `small`.
+    "quick": ExperimentPreset(
+        model_preset="small", domain_a_episodes=80, pretrain_steps=250, pretrain_batch_size=8,
+        scheduled_sampling_k=40.0, n_max=5, sample_counts=(5,), control_episodes=6,
+        finetune_steps=30, finetune_batch_size=8, seeds=(0, 1), episode_length=30,
+        cem_samples=24, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=None,
+        control_tasks=5, control_steps=16, heldout_episodes=6, ensemble_size=2, online_every=3,
+        online_steps=10, control_distances=(0.04, 0.05, 0.06), validation_tasks=4, oracle_replans=4,
+        oracle_candidates=8, ensemble_steps=80, eval_stride=2,
     ),
     # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.
     "paper": ExperimentPreset(
@@ -503,23 +516,28 @@ class Experiment:
         return result
 
     def pretrain_ensemble(self) -> dict:
-        """The disagreement arm's ensemble: the same pretraining with ``ensemble_size`` predictors."""
+        """The disagreement arm's ensemble: M's pretraining with ``ensemble_size`` predictors, for
+        ``ensemble_steps`` steps (with its scheduled-sampling decay scaled to them, so that its
+        rollouts are trained closed-loop by the end like M's)."""
+        steps = self.p.ensemble_steps or self.p.pretrain_steps
         return self.train(self.out / "train" / "pretrain_ensemble",
-                          self.pretrain_args() + [f"--policy.ensemble_size={self.p.ensemble_size}"],
-                          self.p.pretrain_steps, "pretrain_ensemble")
+                          self.pretrain_args(steps) + [f"--policy.ensemble_size={self.p.ensemble_size}"],
+                          steps, "pretrain_ensemble")
 
-    def pretrain_args(self) -> list[str]:
+    def pretrain_args(self, steps: int | None = None) -> list[str]:
         from ..data.lerobot_io import video_backend
 
         p = self.p
+        steps = steps or p.pretrain_steps
+        schedule_k = p.scheduled_sampling_k * steps / p.pretrain_steps
         repo_id, root = self.dataset("a_random")
         return [
             "--policy.type=advcurio", f"--policy.preset={p.model_preset}", f"--policy.device={self.cfg.device}",
-            "--policy.push_to_hub=false", f"--policy.scheduled_sampling_k={p.scheduled_sampling_k}",
+            "--policy.push_to_hub=false", f"--policy.scheduled_sampling_k={schedule_k}",
             *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items() if v is not None],
             f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
-            f"--steps={p.pretrain_steps}", f"--batch_size={p.pretrain_batch_size}",
-            f"--save_freq={max(1, p.pretrain_steps // 4)}", f"--log_freq={max(1, p.pretrain_steps // 10)}",
+            f"--steps={steps}", f"--batch_size={p.pretrain_batch_size}",
+            f"--save_freq={max(1, steps // 4)}", f"--log_freq={max(1, steps // 10)}",
             "--num_workers=0", "--wandb.enable=false", "--seed=1000",
         ]
 
@@ -545,7 +563,8 @@ class Experiment:
         out = {}
         for heldout, path in paths.items():
             repo_id, root = self.dataset(f"heldout_{heldout}")
-            metrics = evaluate_prediction(policy, pre, repo_id, root, progress=self.cfg.progress)
+            metrics = evaluate_prediction(policy, pre, repo_id, root, stride=self.p.eval_stride,
+                                          progress=self.cfg.progress)
             write_json(path, metrics)
             out[heldout] = {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],
                             "object_l2": metrics.get("object_l2"), "file": str(path)}
@@ -555,7 +574,8 @@ class Experiment:
         from .prediction import evaluate_prediction, load_policy
 
         policy, pre, _ = load_policy(self.pretrained(), device=self.cfg.device)
-        metrics = evaluate_prediction(policy, pre, *self.dataset("a_heldout"), progress=self.cfg.progress)
+        metrics = evaluate_prediction(policy, pre, *self.dataset("a_heldout"), stride=self.p.eval_stride,
+                                      progress=self.cfg.progress)
         path = layout.domain_a_eval(self.out)
         write_json(path, metrics)
         return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],

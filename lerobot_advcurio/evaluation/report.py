@@ -67,6 +67,8 @@ NO_CLAIM = ("near_wall", "lost_motion")
 # the scale issue 19 aims at; the report says what this run cut from it
 AIM_SEEDS = 5
 AIM_SAMPLE_COUNTS = (5, 10, 20, 40)
+AIM_CONTROL_TASKS = 20
+AIM_ENSEMBLE_SIZE = 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -545,15 +547,23 @@ def _se_over(c: dict | None) -> str:
     return "" if c is None or not c.get("se_over") else c["se_over"]
 
 
-def _cut_line(seeds, ns) -> str:
+def _cut_line(seeds, ns, settings: dict | None = None) -> str:
     """What this run has of the scale the experiment aims at, and what it cut."""
+    g = (settings or {}).get
     cut = []
     if len(seeds) < AIM_SEEDS:
         cut.append(f"{len(seeds)} seed{'' if len(seeds) == 1 else 's'} instead of {AIM_SEEDS}")
     missing = [n for n in AIM_SAMPLE_COUNTS if n not in ns]
     if missing:
         cut.append(f"no N = {', '.join(map(str, missing))}")
-    aim = f"Aimed scale: {AIM_SEEDS} seeds, N ∈ {{{', '.join(map(str, AIM_SAMPLE_COUNTS))}}}"
+    if g("control_tasks") is not None and g("control_tasks") < AIM_CONTROL_TASKS:
+        cut.append(f"{g('control_tasks')} push tasks per seed and arm instead of {AIM_CONTROL_TASKS}")
+    if g("ensemble_size") is not None and g("ensemble_size") < AIM_ENSEMBLE_SIZE:
+        cut.append(f"a K = {g('ensemble_size')} ensemble instead of {AIM_ENSEMBLE_SIZE}")
+    if g("ensemble_steps") and g("pretrain_steps") and g("ensemble_steps") < g("pretrain_steps"):
+        cut.append(f"the ensemble pretrained {g('ensemble_steps')} steps, M {g('pretrain_steps')}")
+    aim = (f"Aimed scale: {AIM_SEEDS} seeds, N ∈ {{{', '.join(map(str, AIM_SAMPLE_COUNTS))}}}, "
+           f"≥ {AIM_CONTROL_TASKS} push tasks, a K = {AIM_ENSEMBLE_SIZE} ensemble pretrained like M")
     return f"{aim}; this run: " + ("; ".join(cut) + "." if cut else "all of it.")
 
 
@@ -585,9 +595,10 @@ def render_markdown(m: dict) -> str:
         f"on the first N ∈ {ns} episodes. Model preset `{g('model_preset')}`, pretrained {g('pretrain_steps')} steps "
         f"(batch {g('pretrain_batch_size')}) on {g('domain_a_episodes')} domain-A episodes. CEM {g('cem_samples')} "
         f"samples × {g('cem_iterations')} iterations, {g('cem_elites')} elites, replanning every "
-        f"{g('replan_interval')} steps. Total wall time {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
+        f"{g('replan_interval')} steps. Held-out windows start every {g('eval_stride') or 1} frame(s). "
+        f"Total wall time {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
         "",
-        _cut_line(seeds, ns),
+        _cut_line(seeds, ns, s),
         "",
     ]
     da = m["domain_a"]
