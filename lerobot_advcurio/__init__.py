@@ -16,6 +16,9 @@ __version__ = "0.1.0"
 # Sleeping waits cost nothing measurable alone. Only takes effect if set before torch starts its
 # thread pool, i.e. for our CLIs and the lerobot-train runs they start; set it yourself otherwise.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# The AV1 encoder (SVT-AV1, through PyAV) prints ~50 info lines per encoded video unless told to
+# report errors only; every LeRobot tool that imports this plugin (lerobot-record, -rollout ...) too.
+os.environ.setdefault("SVT_LOG", "1")
 
 
 def _register() -> None:
@@ -31,7 +34,31 @@ def _register() -> None:
         from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
         from .sim import lerobot_robot  # noqa: F401  (registers RobotConfig type "advcurio_sim")
     except ImportError:  # lerobot not installed: the sim and gym id still work
-        pass
+        return
+    _shorten_torchcodec_fallback()
+
+
+FALLBACK_LINE = "torchcodec cannot load (no system FFmpeg libraries): LeRobot decodes videos with PyAV"
+
+
+class _TorchcodecFallbackFilter:
+    """Shortens LeRobot's warning that torchcodec is installed but cannot load (a ~110-line
+    traceback of every FFmpeg version it tried) to :data:`FALLBACK_LINE`; other records pass."""
+
+    def filter(self, record) -> bool:
+        if "'torchcodec' is installed but cannot be loaded" in str(record.msg):
+            record.msg, record.args = FALLBACK_LINE, ()
+        return True
+
+
+def _shorten_torchcodec_fallback() -> None:
+    # LeRobot's video-backend probe logs on this logger; every stock CLI imports this plugin
+    # (register_third_party_plugins) before it parses its config, which runs the probe.
+    import logging
+
+    logger = logging.getLogger("lerobot.utils.import_utils")
+    if not any(isinstance(f, _TorchcodecFallbackFilter) for f in logger.filters):
+        logger.addFilter(_TorchcodecFallbackFilter())
 
 
 _register()

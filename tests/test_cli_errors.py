@@ -305,7 +305,11 @@ def truncated_checkpoint(checkpoint: Path, folder: Path) -> Path:
         ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--seed=-1"], ["--seed must be >= 0, got -1"]),
         ("evaluate", ["--policy_path=CKPT", "--mode=oracle", "--seed=-1"], ["--seed must be >= 0, got -1"]),
         ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=[100000,100000]"],
-         ["image_size must be at most 1024 pixels per side, got 100000x100000", "--image_size=[48,64]"]),
+         ["image_size must be at most 1024 pixels per side, got 100000x100000", "--image_size=48,64"]),
+        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=50,60"],
+         ["image_size 50x60 cannot be used by the predictor", "multiples of 8", "--image_size=48,64"]),
+        ("convert_robonet", ["--src=TMP", "--root=TMP/ds", "--image_size=45x64"],
+         ["image_size 45x64 cannot be used by the predictor", "--image_size=48,64"]),
         ("convert_robonet", ["--src=TMP", "--root=TMP/ds", "--image_size=48,2000"],
          ["image_size must be at most 1024 pixels per side, got 48x2000", "--image_size=48,64"]),
         ("collect", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json: No such file"]),
@@ -322,7 +326,8 @@ def truncated_checkpoint(checkpoint: Path, folder: Path) -> Path:
         ("evaluate", ["--policy_path=CKPT", "--batch_size=0"], ["--batch_size must be >= 1, got 0"]),
         ("evaluate", ["--dataset.root=DS", "--output=TMP/m.json"], ["--policy_path is required", "pretrained_model"]),
     ],
-    ids=["collect-negative-seed", "evaluate-negative-seed", "collect-huge-image", "convert-huge-image",
+    ids=["collect-negative-seed", "evaluate-negative-seed", "collect-huge-image", "collect-odd-image",
+         "convert-odd-image", "convert-huge-image",
          "collect-no-config", "evaluate-no-config", "convert-no-config", "experiment-no-config",
          "collect-truncated-checkpoint", "evaluate-truncated-checkpoint", "evaluate-stride-0", "evaluate-batch-0",
          "evaluate-no-policy-path"],
@@ -448,3 +453,17 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, ch
         assert not any(k.endswith(".tmp") for k in staged)
         after = {k: v for k, v in after.items() if k not in staged}
     assert after == before
+
+
+@pytest.mark.parametrize("form", [["--image_size=48,64"], ["--image_size=48x64"], ["--image_size=[48,64]"],
+                                  ["--image_size=(48, 64)"], ["--image_size", "48,64"], ["--image_size", "48", "64"]])
+@pytest.mark.parametrize("module", ["collect", "convert_robonet"])
+def test_image_size_takes_the_same_forms_in_every_command(module, form):
+    """``advcurio-collect`` and ``advcurio-convert-robonet`` read ``--image_size`` alike."""
+    from lerobot_advcurio.scripts import collect, convert_robonet
+    from lerobot_advcurio.scripts._cli import parse, size_flags
+
+    config = {"collect": collect.CollectConfig, "convert_robonet": convert_robonet.ConvertRoboNetConfig}[module]
+    base = ["--domain=A"] if module == "collect" else ["--src=somewhere"]
+    cfg = parse(config, module, size_flags([*base, *form, "--progress=false"]))
+    assert tuple(cfg.image_size) == (48, 64) and cfg.progress is False

@@ -121,7 +121,10 @@ def _runs(data, pretrained, tmp: Path, train):
     stock_resume = _killed_after_step_2(tmp / "inproc", tmp / "stock_resume")
     inproc_resume = _killed_after_step_2(tmp / "inproc", tmp / "inproc_resume")
     logs = [tmp / "stock.log", tmp / "stock_resume.log"]
-    procs = [_stock(logs[0], *_finetune_args(data, pretrained, tmp / "stock")), _stock(logs[1], *stock_resume)]
+    stock_args = _finetune_args(data, pretrained, tmp / "stock")
+    if video_backend() == "pyav":  # no FFmpeg here: let lerobot-train probe torchcodec itself (it then uses PyAV)
+        stock_args = [a for a in stock_args if not a.startswith("--dataset.video_backend=")]
+    procs = [_stock(logs[0], *stock_args), _stock(logs[1], *stock_resume)]
     try:
         resumed = train(inproc_resume, progress=False)
         train(_finetune_args(data, pretrained, tmp / "seed4", seed=4), progress=False)
@@ -136,6 +139,18 @@ def _runs(data, pretrained, tmp: Path, train):
     for p, log in zip(procs, logs, strict=True):
         assert p.returncode == 0, log.read_text()[-4000:]
     return tmp, summary, resumed
+
+
+def test_stock_lerobot_train_says_the_pyav_fallback_in_one_line(runs):
+    """Without system FFmpeg, LeRobot's probe of torchcodec would log a ~110-line traceback in every
+    stock CLI; with the plugin imported it is one line."""
+    from lerobot_advcurio import FALLBACK_LINE
+
+    if video_backend() != "pyav":
+        pytest.skip("torchcodec loads on this machine: there is no fallback to report")
+    log = (runs[0] / "stock.log").read_text()
+    assert FALLBACK_LINE in log
+    assert "Traceback" not in log and "libtorchcodec" not in log, log[:3000]
 
 
 def test_in_process_fine_tune_equals_stock_lerobot_train(runs):

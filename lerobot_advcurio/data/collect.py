@@ -51,6 +51,21 @@ MAX_IMAGE_SIDE = 1024
 SPEC_FILE = "meta/advcurio_collection.json"
 
 
+def image_size_problem(h: int, w: int) -> str | None:
+    """Why ``h`` x ``w`` frames cannot be collected for the predictor (None: they can): 8 to
+    ``MAX_IMAGE_SIDE`` pixels per side, both multiples of 8 (the predictor halves a frame three times)."""
+    example = "e.g. --image_size=48,64 (RoboNet's size)"
+    if h < 8 or w < 8:
+        return f"image_size must be at least 8x8, got {h}x{w}; {example}"
+    if h > MAX_IMAGE_SIDE or w > MAX_IMAGE_SIDE:
+        return f"image_size must be at most {MAX_IMAGE_SIDE} pixels per side, got {h}x{w}; {example}"
+    if h % 8 or w % 8:
+        near = f"{max(8, round(h / 8) * 8)},{max(8, round(w / 8) * 8)}"
+        return (f"image_size {h}x{w} cannot be used by the predictor: both sides must be multiples of 8 "
+                f"(it halves a frame three times); e.g. --image_size={near}")
+    return None
+
+
 def video_width_problem(width: int) -> str | None:
     """Why frames ``width`` pixels wide cannot be stored as video (None: they can)."""
     if width >= MIN_VIDEO_WIDTH:
@@ -104,12 +119,8 @@ class CollectionSpec:
         if self.seed < 0:  # numpy and gymnasium seed with non-negative integers only
             raise CollectionError(f"--seed must be >= 0, got {self.seed}")
         h, w = self.image_size
-        if h < 8 or w < 8:
-            raise CollectionError(f"image_size must be at least 8x8, got {h}x{w}")
-        max_side = MAX_IMAGE_SIDE
-        if h > max_side or w > max_side:
-            raise CollectionError(f"image_size must be at most {max_side} pixels per side, got {h}x{w}; "
-                                  "e.g. --image_size=[48,64] (RoboNet's size)")
+        if problem := image_size_problem(h, w):
+            raise CollectionError(problem)
         if self.video and (problem := video_width_problem(w)):
             raise CollectionError(problem)
         if self.episode_length < 2:

@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import IMAGE_KEY, MAX_IMAGE_SIDE, dataset_features, is_dataset, video_width_problem
+from .collect import IMAGE_KEY, dataset_features, image_size_problem, is_dataset, video_width_problem
 from .folders import (FolderError, check_owned, discard_build, layout, own_entries, recover, start_build,
                       swap_into_place)
 
@@ -110,13 +110,9 @@ class ConvertSpec:
     fps: int = 10
 
     def validate(self) -> None:
-        h, w = self.image_size
-        if h < 8 or w < 8:
-            raise ConversionError(f"image_size must be at least 8x8, got {h}x{w}; e.g. --image_size=48,64")
-        max_side = MAX_IMAGE_SIDE  # every frame of a file is resized and held in memory at this size
-        if h > max_side or w > max_side:
-            raise ConversionError(f"image_size must be at most {max_side} pixels per side, got {h}x{w}; "
-                                  "e.g. --image_size=48,64 (RoboNet's loader)")
+        h, w = self.image_size  # every frame of a file is resized and held in memory at this size
+        if problem := image_size_problem(h, w):
+            raise ConversionError(problem)
         if self.video and (problem := video_width_problem(w)):
             raise ConversionError(problem)
         if self.camera < 0:

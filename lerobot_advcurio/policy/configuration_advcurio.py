@@ -13,6 +13,9 @@ from ..planning.feasible import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
 from ..planning.objectives import OBJECTIVES
 
 PRESETS = ("tiny", "small", "paper")
+# (samples, iterations, elites) per preset: a replan of tiny takes well under a second on 2 CPU
+# cores, of small a few seconds; paper is visual_foresight's 200 x 3 with 10 elites
+CEM_PRESETS = {"tiny": (16, 2, 4), "small": (64, 2, 8), "paper": (200, 3, 10)}
 GAN_LOSSES = ("log", "lsgan")
 
 
@@ -68,9 +71,10 @@ class AdvCurioConfig(PreTrainedConfig):
         planning_objective: what ``select_action`` minimises: ``curiosity`` (D's realism of M's
             prediction, the paper), ``disagreement`` (minus the ensemble's variance), ``goal_distance``
             (pixel distance to the image set with ``policy.set_goal``) or ``random``.
-        cem_samples: candidate action sequences per CEM iteration (visual_foresight: 200).
-        cem_iterations: CEM refits (visual_foresight: 3).
-        cem_elites: candidates kept to refit mean and std (visual_foresight: 10).
+        cem_samples: candidate action sequences per CEM iteration (``None``: the preset's, see
+            ``CEM_PRESETS``: ``tiny`` 16, ``small`` 64, ``paper`` 200 as visual_foresight).
+        cem_iterations: CEM refits (``None``: the preset's; ``paper`` 3 as visual_foresight).
+        cem_elites: candidates kept to refit mean and std (``None``: the preset's; ``paper`` 10).
         cem_init_std: initial std of the sampling distribution, in normalised action units ([-1, 1]);
             1.0 is about the random collection policy's spread (visual_foresight starts CEM from the
             random-collection distribution), so curiosity chooses among random-like candidates.
@@ -160,9 +164,9 @@ class AdvCurioConfig(PreTrainedConfig):
 
     # Curiosity planning (CEM)
     planning_objective: str = "curiosity"
-    cem_samples: int = 200
-    cem_iterations: int = 3
-    cem_elites: int = 10
+    cem_samples: int | None = None
+    cem_iterations: int | None = None
+    cem_elites: int | None = None
     cem_init_std: float = 1.0
     cem_min_std: float = 0.05
     cem_execute: str = "best"
@@ -184,6 +188,13 @@ class AdvCurioConfig(PreTrainedConfig):
         super().__post_init__()
         if self.preset not in PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(PRESETS)}")
+        # the CEM budget follows the model's size unless set: seconds per replan on 2 CPU cores for
+        # tiny and small, the paper's budget for paper
+        samples, iterations, elites = CEM_PRESETS[self.preset]
+        if self.cem_elites is None:  # the preset's share of the samples
+            self.cem_elites = min(elites, self.cem_samples or samples)
+        self.cem_samples = samples if self.cem_samples is None else self.cem_samples
+        self.cem_iterations = iterations if self.cem_iterations is None else self.cem_iterations
         if self.gan_loss not in GAN_LOSSES:
             raise ValueError(f"unknown gan_loss {self.gan_loss!r}: valid are {', '.join(GAN_LOSSES)}")
         if self.planning_objective not in OBJECTIVES:

@@ -51,6 +51,34 @@ def _config_path(args: list[str]) -> str | None:
     return None
 
 
+_SIZE = re.compile(r"^\s*[\[(]?\s*(\d+)\s*[,x ]\s*(\d+)\s*[\])]?\s*$")
+SIZE_HINT = " (write it as H,W, e.g. --image_size=48,64)"
+
+
+def size_flags(argv: list[str], flag: str = "--image_size") -> list[str]:
+    """``argv`` with every form of an ``H,W`` flag turned into draccus' ``[H,W]``: ``--image_size=48,64``,
+    ``=48x64``, ``=[48,64]``, ``=(48, 64)``, ``--image_size 48,64`` and ``--image_size 48 64``."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        key, eq, value = arg.partition("=")
+        if key == flag and not eq and i + 1 < len(argv):  # the value in the next word(s)
+            nxt = argv[i + 1]
+            if i + 2 < len(argv) and nxt.isdigit() and argv[i + 2].isdigit():
+                value, i = f"{nxt},{argv[i + 2]}", i + 2
+            else:
+                value, i = nxt, i + 1
+            key, eq = flag, "="
+        if key == flag and eq and (m := _SIZE.match(value)):
+            arg = f"{flag}=[{m.group(1)},{m.group(2)}]"
+        elif key == flag and eq:
+            arg = f"{flag}={value}"
+        out.append(arg)
+        i += 1
+    return out
+
+
 def parse(config_class: type[T], prog: str, argv: list[str] | None, hints: dict[str, str] | None = None) -> T:
     """``draccus.parse`` of ``argv`` (None: the command line); a flag value of the wrong type or a
     ``--config_path`` that cannot be read is a one-line error instead of a traceback. ``hints`` maps

@@ -11,11 +11,12 @@ Examples::
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.lerobot_io import PushError
-from ._cli import ENVIRONMENT, fail, os_error, parse
+from ._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
 
 POLICIES = ("random", "curious", "scripted")
 
@@ -38,7 +39,8 @@ class CollectConfig:
         root: dataset folder; default ``outputs/datasets/<repo_id>``.
         seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data; >= 0.
         video: store the camera as MP4 video (``false``: PNG images).
-        image_size: camera image ``[height, width]`` (RoboNet: 48 x 64), 8 to 1024 pixels per side.
+        image_size: camera image ``H,W`` (RoboNet: 48,64; also ``48x64`` or ``[48,64]``), multiples of 8 from 8 to
+            1024 pixels per side (the predictor halves a frame three times).
         episode_length: steps (= frames) per episode (RoboNet: 30).
         autograsp: RoboNet's autograsp primitive drives the gripper.
         push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
@@ -241,7 +243,8 @@ def push(repo_id: str, root: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     from ..data.collect import CollectionError
 
-    cfg = parse(CollectConfig, "advcurio-collect", argv)
+    cfg = parse(CollectConfig, "advcurio-collect", size_flags(sys.argv[1:] if argv is None else argv),
+                hints={"image_size": SIZE_HINT})
     try:
         summary = run(cfg)
     except (CollectionError, PushError) as e:

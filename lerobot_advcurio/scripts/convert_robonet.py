@@ -14,13 +14,12 @@ as it was), 2 for bad input, 3 when the hub push failed (the local dataset is co
 from __future__ import annotations
 
 import json
-import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.lerobot_io import PushError
-from ._cli import ENVIRONMENT, fail, os_error, parse
+from ._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
 
 PROG = "advcurio-convert-robonet"
 
@@ -115,23 +114,9 @@ def _stderr(line: str) -> None:
     tqdm.write(line, file=sys.stderr)
 
 
-_SIZE = re.compile(r"^\s*\(?\s*(\d+)\s*[,x]\s*(\d+)\s*\)?\s*$")
-
-
-def _normalise(argv: list[str]) -> list[str]:
-    """Accept ``--image_size=48,64`` and ``48x64`` besides draccus' ``[48,64]``."""
-    out = []
-    for arg in argv:
-        key, eq, value = arg.partition("=")
-        if key == "--image_size" and eq and (m := _SIZE.match(value)):
-            arg = f"--image_size=[{m.group(1)},{m.group(2)}]"
-        out.append(arg)
-    return out
-
-
 def main(argv: list[str] | None = None) -> None:
-    args = _normalise(sys.argv[1:] if argv is None else argv)
-    cfg = parse(ConvertRoboNetConfig, PROG, args, hints={"image_size": " (use --image_size=H,W, e.g. 48,64)"})
+    args = size_flags(sys.argv[1:] if argv is None else argv)
+    cfg = parse(ConvertRoboNetConfig, PROG, args, hints={"image_size": SIZE_HINT})
 
     from ..data.robonet import ConversionError, NothingConverted
 
