@@ -107,12 +107,16 @@ def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path)
     root = tmp_path / "rollout"
     run("lerobot.scripts.lerobot_rollout", "--strategy.type=episodic", "--robot.type=advcurio_sim",
         "--robot.domain=B", f"--policy.path={checkpoint}", "--policy.device=cpu", "--policy.cem_samples=8",
-        "--policy.cem_elites=2", "--policy.cem_iterations=1", "--fps=10", "--task=explore the bin",
-        "--dataset.repo_id=local/rollout_sim", f"--dataset.root={root}", "--dataset.num_episodes=2",
-        "--dataset.episode_time_s=2", "--dataset.reset_time_s=0", "--dataset.push_to_hub=false",
-        "--return_to_initial_position=false", "--play_sounds=false")
+        "--policy.cem_elites=2", "--policy.cem_iterations=1", "--fps=10", "--dataset.fps=10",
+        "--task=explore the bin", "--dataset.repo_id=local/rollout_sim", f"--dataset.root={root}",
+        "--dataset.num_episodes=2", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0",
+        "--dataset.push_to_hub=false", "--return_to_initial_position=false", "--play_sounds=false")
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
-    assert ds.num_episodes == 2 and ds.num_frames > 10
+    # the README's form: the dataset's fps is --dataset.fps; 2 s at 10 fps is up to 20 frames per
+    # episode (wall-clock timed: fewer when a replan makes a step late)
+    assert ds.fps == 10 and ds.num_episodes == 2
+    lengths = np.asarray(ds.meta.episodes["length"])
+    assert np.all(lengths >= 10) and np.all(lengths <= 21), lengths
     assert tuple(ds.meta.features["observation.state"]["shape"]) == (5,)
     assert tuple(ds.meta.features["action"]["shape"]) == (5,)
     assert ds.meta.robot_type == "advcurio_sim"

@@ -180,6 +180,9 @@ def _policy(preset: str, device, **overrides):
     from ..policy.configuration_advcurio import AdvCurioConfig
     from ..policy.modeling_advcurio import AdvCurioPolicy
 
+    # the planning rows keep one CEM budget across presets and history (200 x 3, 10 elites), not
+    # the preset defaults
+    overrides = {"cem_samples": 200, "cem_iterations": 3, "cem_elites": 10, **overrides}
     cfg = AdvCurioConfig(preset=preset, device=str(device), **overrides)
     cfg.input_features = {
         "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
