@@ -43,10 +43,16 @@ FALLBACK_LINE = "torchcodec cannot load (no system FFmpeg libraries): LeRobot de
 
 class _TorchcodecFallbackFilter:
     """Shortens LeRobot's warning that torchcodec is installed but cannot load (a ~110-line
-    traceback of every FFmpeg version it tried) to :data:`FALLBACK_LINE`; other records pass."""
+    traceback of every FFmpeg version it tried) to :data:`FALLBACK_LINE`, once per process; other
+    records pass."""
+
+    said = False
 
     def filter(self, record) -> bool:
         if "'torchcodec' is installed but cannot be loaded" in str(record.msg):
+            if self.said:  # LeRobot probes once per config it builds: say it once
+                return False
+            self.said = True
             record.msg, record.args = FALLBACK_LINE, ()
         return True
 

@@ -467,3 +467,19 @@ def test_image_size_takes_the_same_forms_in_every_command(module, form):
     base = ["--domain=A"] if module == "collect" else ["--src=somewhere"]
     cfg = parse(config, module, size_flags([*base, *form, "--progress=false"]))
     assert tuple(cfg.image_size) == (48, 64) and cfg.progress is False
+
+
+@pytest.mark.parametrize("tool,flags,message", [
+    ("lerobot_train", ["--policy.type=advcurio", "--policy.preset=huge", "--dataset.repo_id=local/x"],
+     "error: unknown preset 'huge': valid presets are tiny, small, paper"),
+    ("lerobot_eval", ["--env.type=advcurio", "--env.domain=C", "--policy.type=advcurio"],
+     "error: unknown domain 'C': valid domains are A, B"),
+], ids=["train-preset", "eval-domain"])
+def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message):
+    """Through lerobot-train / lerobot-eval a refused value reaches the user as the plugin's one line,
+    before draccus' own report (which hides the reason or buries it in a traceback)."""
+    proc = subprocess.run([sys.executable, "-m", f"lerobot.scripts.{tool}", *flags], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT, check=False)
+    assert proc.returncode != 0
+    lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith(("WARNING", "INFO"))]
+    assert lines and lines[0].endswith(message) and "lerobot" in lines[0].split(":")[0], proc.stderr[-2000:]

@@ -340,3 +340,18 @@ def test_old_format_metrics_keep_their_rendering():
     assert "schema" not in old
     assert readme_results(old).startswith("From `advcurio-experiment")
     assert "| paper's claim |" in readme_results(old)
+
+
+def test_gripper_force_histogram_says_no_contact_instead_of_empty_axes(tmp_path, monkeypatch):
+    """Arms whose data hold no gripper contact: the figure says so, with a y axis from 0."""
+    from lerobot_advcurio.evaluation import figures
+
+    drawn = {}
+    real_save = figures._save
+    monkeypatch.setattr(figures, "_save", lambda fig, path: drawn.setdefault("fig", fig) and real_save(fig, path))
+    out = figures.gripper_force_hist({"random": np.zeros(30), "curious": np.zeros(30)}, tmp_path / "f.png")
+    assert out.is_file()
+    ax = drawn["fig"].axes[0]
+    assert "no gripper contact in any arm's data" in [t.get_text() for t in ax.texts]
+    assert ax.get_ylim()[0] == 0
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["random (no contact)", "curious (no contact)"]

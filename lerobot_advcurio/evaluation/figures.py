@@ -60,7 +60,15 @@ def gripper_force_hist(forces: dict[str, np.ndarray], path: Path) -> Path:
     top = max([float(v.max()) for v in nonzero.values() if len(v)] or [1.0])
     bins = np.linspace(0, top, 25)
     for name, v in nonzero.items():
-        ax.hist(v, bins=bins, histtype="step", lw=1.6, color=ARM_COLOURS.get(name), label=f"{name} ({len(v)} frames)")
+        if len(v):
+            ax.hist(v, bins=bins, histtype="step", lw=1.6, color=ARM_COLOURS.get(name),
+                    label=f"{name} ({len(v)} frames)")
+        else:  # an empty histogram draws nothing useful (and a negative y range): say it instead
+            ax.plot([], [], color=ARM_COLOURS.get(name), lw=1.6, label=f"{name} (no contact)")
+    if not any(len(v) for v in nonzero.values()):
+        ax.text(0.5, 0.5, "no gripper contact in any arm's data", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlim(0, top)
+    ax.set_ylim(bottom=0)
     ax.set_xlabel("gripper contact force (N), non-zero frames")
     ax.set_ylabel("frames")
     ax.legend()

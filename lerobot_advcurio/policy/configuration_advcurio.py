@@ -186,6 +186,15 @@ class AdvCurioConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        try:
+            self._check()
+        except ValueError as e:  # under lerobot-train & co. draccus would hide the reason
+            from ..stock_cli import announce
+
+            announce(e)
+            raise
+
+    def _check(self) -> None:
         if self.preset not in PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(PRESETS)}")
         # the CEM budget follows the model's size unless set: seconds per replan on 2 CPU cores for
