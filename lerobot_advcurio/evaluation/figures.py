@@ -155,4 +155,24 @@ def prediction_panel(rows: dict[str, np.ndarray], path: Path, title: str = "") -
     return _save(fig, path)
 
 
-__all__ = ["ARM_COLOURS", "coverage_heatmaps", "gripper_force_hist", "l2_improvement_by_set", "prediction_panel"]
+def domain_pictures(path: Path, image_size: tuple[int, int] = (240, 320), seed: int = 0) -> Path:
+    """Domains A and B side by side: the first camera frame of an episode of each, rendered at
+    ``image_size`` (the datasets use 48 x 64 of the same camera)."""
+    from ..sim.domains import get_domain
+    from ..sim.env import BinArmEnv
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), constrained_layout=True)
+    for ax, name in zip(axes, ("A", "B"), strict=True):
+        env = BinArmEnv(domain=name, image_size=image_size)
+        try:
+            obs, _ = env.reset(seed=seed)
+        finally:
+            env.close()
+        ax.imshow(obs["pixels"]["top"])
+        ax.set_title(f"domain {name}: {get_domain(name).description.split(':')[0]}", fontsize=10)
+        ax.axis("off")
+    return _save(fig, path)
+
+
+__all__ = ["ARM_COLOURS", "coverage_heatmaps", "domain_pictures", "gripper_force_hist", "l2_improvement_by_set", "prediction_panel"]
