@@ -306,7 +306,7 @@ def test_strict_and_nothing_converted_exit_1_and_write_nothing(robonet, tmp_path
     [
         ([], "--src is required"),
         (["--src=/nonexistent/robonet"], "does not exist"),
-        (["--src=SRC", "--image_size=48"], "use --image_size=H,W"),
+        (["--src=SRC", "--image_size=48"], "write it as H,W, e.g. --image_size=48,64"),
         (["--src=SRC", "--image_size=4,4"], "image_size must be at least 8x8"),
         (["--src=SRC", "--repo_id=noslash"], "repo_id must look like 'user/name'"),
         (["--src=SRC", "--camera=-1"], "--camera must be >= 0"),
