@@ -44,9 +44,13 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job: the domain-transfer experiment (small preset, < 1 h on 2 cores) and its report.
-    # Rerunning resumes: finished stages are skipped. Extra flags go to advcurio-experiment.
-    .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small "$@"
+    # Main job: a first run of the domain-transfer experiment (quick preset, ~30 min on 2 cores)
+    # and its report. Rerunning resumes: finished stages are skipped. Extra flags go to
+    # advcurio-experiment.
+    .venv/bin/advcurio-experiment --preset=quick --output_dir=outputs/experiment_quick "$@"
+    echo "run.sh: the quick preset is a preview (2 seeds, N = 5). The committed results come from the"
+    echo "small preset (3 seeds, N in {5, 10}; ~100 min on 2 cores, resumable):"
+    echo "  .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small"
     ;;
   test)
     setup

@@ -120,12 +120,12 @@ PRESETS: dict[str, ExperimentPreset] = {
     # The committed results: every stage at a scale 2 CPU cores finish in about 100 minutes.
     "small": ExperimentPreset(
         model_preset="small", domain_a_episodes=150, pretrain_steps=600, pretrain_batch_size=8,
-        scheduled_sampling_k=90.0, n_max=10, sample_counts=(5, 10), control_episodes=10,
-        finetune_steps=40, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
+        scheduled_sampling_k=90.0, n_max=6, sample_counts=(3, 6), control_episodes=8,
+        finetune_steps=25, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
         cem_samples=32, cem_iterations=2, cem_elites=6, replan_interval=4, cem_bf16=None,
-        control_tasks=10, control_steps=16, heldout_episodes=10, ensemble_size=2, online_every=5,
-        online_steps=20, control_distances=(0.04, 0.05, 0.06), validation_tasks=6, oracle_replans=8,
-        oracle_candidates=12, ensemble_steps=200, eval_stride=2,
+        control_tasks=6, control_steps=16, heldout_episodes=8, ensemble_size=2, online_every=3,
+        online_steps=20, control_distances=(0.04, 0.05, 0.06), validation_tasks=5, oracle_replans=4,
+        oracle_candidates=12, ensemble_steps=100, eval_stride=2,
     ),
     # ./run.sh main: a first run of every stage on 2 CPU cores in about half an hour; its numbers
     # are a preview (two seeds, one N), the committed results come from `small`.
