@@ -48,8 +48,8 @@ case "$cmd" in
     # and its report. Rerunning resumes: finished stages are skipped. Extra flags go to
     # advcurio-experiment.
     .venv/bin/advcurio-experiment --preset=quick --output_dir=outputs/experiment_quick "$@"
-    echo "run.sh: the quick preset is a preview (2 seeds, N = 5). The committed results come from the"
-    echo "small preset (3 seeds, N in {5, 10}; ~100 min on 2 cores, resumable):"
+    echo "run.sh: the quick preset is a preview (one seed, N = 4). The committed results come from the"
+    echo "small preset (3 seeds, N in {3, 6}; about 2 h on 2 cores, resumable):"
     echo "  .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small"
     ;;
   test)

@@ -128,15 +128,15 @@ PRESETS: dict[str, ExperimentPreset] = {
         oracle_candidates=12, ensemble_steps=100, eval_stride=2,
     ),
     # ./run.sh main: a first run of every stage on 2 CPU cores in about half an hour; its numbers
-    # are a preview (two seeds, one N), the committed results come from `small`.
+    # are a preview (one seed, one N), the committed results come from `small`.
     "quick": ExperimentPreset(
-        model_preset="small", domain_a_episodes=80, pretrain_steps=250, pretrain_batch_size=8,
-        scheduled_sampling_k=40.0, n_max=5, sample_counts=(5,), control_episodes=6,
-        finetune_steps=30, finetune_batch_size=8, seeds=(0, 1), episode_length=30,
+        model_preset="small", domain_a_episodes=60, pretrain_steps=150, pretrain_batch_size=8,
+        scheduled_sampling_k=22.5, n_max=4, sample_counts=(4,), control_episodes=4,
+        finetune_steps=20, finetune_batch_size=8, seeds=(0,), episode_length=30,
         cem_samples=24, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=None,
-        control_tasks=5, control_steps=16, heldout_episodes=6, ensemble_size=2, online_every=3,
-        online_steps=10, control_distances=(0.04, 0.05, 0.06), validation_tasks=4, oracle_replans=4,
-        oracle_candidates=8, ensemble_steps=80, eval_stride=2,
+        control_tasks=4, control_steps=16, heldout_episodes=4, ensemble_size=2, online_every=2,
+        online_steps=10, control_distances=(0.04, 0.05, 0.06), validation_tasks=3, oracle_replans=4,
+        oracle_candidates=8, ensemble_steps=50, eval_stride=2,
     ),
     # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.
     "paper": ExperimentPreset(
