@@ -30,7 +30,7 @@ SMALL_COUNTS = {
     "lerobot-eval --policy.path=": ["--eval.n_episodes=1"],
     "lerobot-rollout --strategy.type=episodic": ["--dataset.num_episodes=1", "--dataset.episode_time_s=1"],
     "advcurio-evaluate --policy_path=": ["--stride=5", "--progress=false"],
-    "advcurio-benchmark --only=planning": ["--repeats=1"],
+    "advcurio-benchmark --only=planning": ["--repeats=1", "--ensemble_sizes=2", "--precisions=fp32"],
     "advcurio-state-experiment --preset=tiny": ["--progress=false"],
 }
 # command prefix -> why it is not run here, and where it is tested instead
@@ -79,6 +79,7 @@ def _run(argv: list[str], cwd: Path, env: dict) -> None:
     assert "Traceback" not in proc.stderr, f"{shlex.join(argv)} printed a traceback:\n{proc.stderr[-3000:]}"
 
 
+@pytest.mark.timeout(1800)  # a dozen commands, each starting Python, LeRobot and torch
 def test_readme_commands_run_in_order_from_a_fresh_folder(tmp_path):
     shutil.copytree(ROOT / "datasets_cfg", tmp_path / "datasets_cfg")
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_LEROBOT_HOME": str(tmp_path / "lerobot_home"),
