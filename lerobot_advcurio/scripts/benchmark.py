@@ -288,8 +288,12 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
 def _matmul_gflops(device) -> dict:
     import torch
 
+    from ..policy.configuration_advcurio import native_cpu_bf16
+
     res = {}
-    for dtype in (torch.float32, torch.bfloat16):
+    # bf16 only where it is native: emulated, a 2048^3 bf16 matmul takes tens of seconds a round
+    native = device.type == "cuda" or native_cpu_bf16()
+    for dtype in (torch.float32, torch.bfloat16) if native else (torch.float32,):
         n = 2048
         a = torch.randn(n, n, device=device, dtype=dtype)
         b = torch.randn(n, n, device=device, dtype=dtype)
