@@ -335,8 +335,8 @@ def test_schema_2_readme_block_renders(two_seeds, tmp_path):
 
 
 def test_old_format_metrics_keep_their_rendering():
-    root = Path(__file__).resolve().parents[1]
-    old = json.loads((root / "docs" / "results" / "small" / "metrics.json").read_text())
+    """A first-format metrics.json (the two-arm run once committed under docs/results/small)."""
+    old = json.loads((Path(__file__).parent / "data" / "metrics_schema1.json").read_text())
     assert "schema" not in old
     assert readme_results(old).startswith("From `advcurio-experiment")
     assert "| paper's claim |" in readme_results(old)
