@@ -187,6 +187,18 @@ DOMAINS: dict[str, DomainSpec] = {
 }
 
 
+def check_domain(name: str) -> None:
+    """Fail early on an unknown domain, listing the valid ones; under stock LeRobot tools (whose
+    draccus buries the reason in a traceback) the reason is printed first as one line."""
+    try:
+        get_domain(name)
+    except ValueError as e:
+        from ..stock_cli import announce
+
+        announce(e)
+        raise
+
+
 def get_domain(name: str) -> DomainSpec:
     """Return the spec of domain ``name``; a clear error lists the valid names otherwise."""
     try:

@@ -10,8 +10,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from . import GYM_ID
-from ..stock_cli import announce
-from .domains import DOMAINS, get_domain
+from .domains import DOMAINS, check_domain
 
 
 @EnvConfig.register_subclass("advcurio")
@@ -45,7 +44,7 @@ class AdvCurioEnvConfig(EnvConfig):
     )
 
     def __post_init__(self):
-        _check_domain(self.domain)  # fail early, listing the valid domains
+        check_domain(self.domain)  # fail early, listing the valid domains
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(5,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(5,)),
@@ -89,12 +88,3 @@ class AdvCurioEnvConfig(EnvConfig):
 
 
 __all__ = ["AdvCurioEnvConfig", "DOMAINS"]
-
-
-def _check_domain(name: str) -> None:
-    """Fail early on an unknown domain, listing the valid ones (one line under stock LeRobot tools)."""
-    try:
-        get_domain(name)
-    except ValueError as e:
-        announce(e)
-        raise

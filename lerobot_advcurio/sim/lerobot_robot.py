@@ -20,8 +20,7 @@ from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 
 from ..data.collect import ACTION_NAMES, STATE_NAMES
-from ..stock_cli import announce
-from .domains import get_domain
+from .domains import check_domain
 
 STATE_KEYS = tuple(f"{n}.pos" for n in STATE_NAMES)
 ACTION_KEYS = tuple(f"{n}.vel" for n in ACTION_NAMES)
@@ -47,7 +46,7 @@ class AdvCurioSimRobotConfig(RobotConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        _check_domain(self.domain)
+        check_domain(self.domain)
 
 
 class AdvCurioSimRobot(Robot):
@@ -119,12 +118,3 @@ class AdvCurioSimRobot(Robot):
         if self.env is not None:
             self.env.close()
             self.env = None
-
-
-def _check_domain(name: str) -> None:
-    """Fail early on an unknown domain, listing the valid ones (one line under stock LeRobot tools)."""
-    try:
-        get_domain(name)
-    except ValueError as e:
-        announce(e)
-        raise
