@@ -7,6 +7,7 @@ in the border cell. Test points sit at cell centres (half a cell from any edge) 
 """
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,9 +16,14 @@ from lerobot.configs import FeatureType, PolicyFeature
 from torch import nn
 
 from lerobot_advcurio.evaluation.control import (
+    PUSH_CLEARANCE,
+    PUSH_HEIGHT,
     SUCCESS_RADIUS,
+    GoalPerEpisode,
     PushTask,
     evaluate_control,
+    goal_image,
+    goal_tensor,
     make_push_tasks,
     run_push_task,
 )
@@ -107,6 +113,20 @@ def test_exploration_stats_of_an_empty_dataset_are_zero():
 # ---------------------------------------------------------------------------- push tasks
 
 
+def _check_geometry(t, footprint, distance=0.06):
+    """The gripper starts ``footprint + PUSH_CLEARANCE`` behind the object on the push line, low,
+    fingers across the push, and the goal image's gripper is moved with the object."""
+    u = (np.array(t.goal_xy) - np.array(t.start_xy)) / distance
+    assert np.hypot(*u) == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(t.ee_start[:2], np.array(t.start_xy) - (footprint + PUSH_CLEARANCE) * u, atol=1e-9)
+    assert t.ee_start[2] == PUSH_HEIGHT == t.ee_goal[2]
+    yaw = t.ee_start[3]
+    assert -math.pi / 2 <= yaw <= math.pi / 2 and t.ee_goal[3] == yaw
+    assert abs(math.cos(yaw) * u[0] + math.sin(yaw) * u[1]) == pytest.approx(1.0, abs=1e-9)  # hand x along the push
+    np.testing.assert_allclose(np.array(t.ee_goal[:2]) - t.ee_start[:2], np.array(t.goal_xy) - t.start_xy, atol=1e-12)
+    assert all(-0.13 - 1e-12 <= v <= 0.13 + 1e-12 for v in t.ee_start[:2])  # the workspace
+
+
 def test_make_push_tasks_are_reproducible_and_inside_the_workspace():
     env = BinArmEnv("B", image_size=(48, 64), render_mode=None)
     try:
@@ -119,6 +139,7 @@ def test_make_push_tasks_are_reproducible_and_inside_the_workspace():
             np.testing.assert_allclose(t.start_xy, positions[t.object_index], atol=1e-12)
             assert math.dist(t.start_xy, t.goal_xy) == pytest.approx(0.06, abs=1e-12)
             assert all(-0.12 - 1e-12 <= v <= 0.12 + 1e-12 for v in t.goal_xy)  # workspace less 1 cm
+            _check_geometry(t, env.objects[t.object_index].footprint)
         assert make_push_tasks(env, 6, seed=7) == tasks
         other = make_push_tasks(env, 6, seed=100)
         assert [t.seed for t in other] == list(range(100, 106))
@@ -127,14 +148,102 @@ def test_make_push_tasks_are_reproducible_and_inside_the_workspace():
         env.close()
 
 
+def test_a_push_task_starts_at_the_object_and_a_straight_push_solves_it():
+    # the task is the push, not the search: the gripper starts low behind the object without moving
+    # it, and pushing straight at the goal for the task's steps reaches it (a task no planner could
+    # solve would make the control check meaningless)
+    env = BinArmEnv("B", image_size=(48, 64))
+    try:
+        tasks = make_push_tasks(env, 10, seed=950_000, distance=0.06)
+        hits = 0
+        for t in tasks:
+            env.reset(seed=t.seed)
+            objects = env.object_positions()
+            env.reset(seed=t.seed, options=t.reset_options)
+            np.testing.assert_allclose(env.object_positions(), objects, atol=5e-3)  # the same scene
+            np.testing.assert_allclose(env.object_positions()[t.object_index], objects[t.object_index], atol=2e-3)
+            np.testing.assert_allclose(env.ee_pose()[:2], t.ee_start[:2], atol=5e-3)
+            assert env.ee_pose()[2] < 0.045  # under the autograsp height: a closed-finger pusher
+            u = (np.array(t.goal_xy) - np.array(t.start_xy)) / 0.06
+            for _ in range(8):
+                left = np.array(t.ee_goal[:2]) - env.target_pose[:2]
+                step = np.clip(left / 0.03, -1, 1)  # XYZ_PER_UNIT: 3 cm per action unit
+                env.step(np.array([step[0], step[1], 0.0, 0.0, 0.0], dtype=np.float32))
+            hits += float(np.linalg.norm(env.object_positions()[t.object_index, :2] - t.goal_xy)) < SUCCESS_RADIUS
+            assert np.dot(env.object_positions()[t.object_index, :2] - t.start_xy, u) > 0.01  # pushed along
+        assert hits >= 6  # most: a pushed object can slide off the pads sideways
+    finally:
+        env.close()
+
+
+def test_the_goal_image_shows_the_object_at_the_goal_and_the_gripper_moved_with_it():
+    env = BinArmEnv("B", image_size=(48, 64))
+    try:
+        (t,) = make_push_tasks(env, 1, seed=950_003, distance=0.06)
+        env.reset(seed=t.seed, options=t.reset_options)
+        before = env.render()
+        goal = goal_image(env, t)
+        assert np.array_equal(env.render(), before)  # the episode is untouched
+        # a straight push ends in (nearly) that picture: much closer to it than the start is
+        for _ in range(8):
+            left = np.array(t.ee_goal[:2]) - env.target_pose[:2]
+            step = np.clip(left / 0.03, -1, 1)
+            env.step(np.array([step[0], step[1], 0.0, 0.0, 0.0], dtype=np.float32))
+        assert np.linalg.norm(env.object_positions()[t.object_index, :2] - t.goal_xy) < SUCCESS_RADIUS
+        mse = lambda a, b: float(np.mean((a.astype(float) - b.astype(float)) ** 2))  # noqa: E731
+        assert mse(env.render(), goal) < 0.5 * mse(before, goal)
+        without_arm_moved = env.render_with_objects({t.object_index: t.goal_xy}, ee=t.ee_start)
+        assert mse(env.render(), goal) < 0.5 * mse(env.render(), without_arm_moved)  # the gripper is drawn moved
+    finally:
+        env.close()
+
+
+def test_goal_per_episode_collects_from_the_task_start_pose():
+    from lerobot_advcurio.data.collect import rollout_episode
+
+    env = BinArmEnv("B", image_size=(48, 64), episode_length=3)
+    try:
+        actor = GoalPerEpisode(ScriptedPolicy([np.zeros(5)] * 3), env, distance=0.06)
+        actor.policy.observations = []
+        arrays = rollout_episode(env, _Obs(actor), seed=950_001, steps=3)
+        (t,) = make_push_tasks(env, 1, seed=950_001, distance=0.06)
+        np.testing.assert_allclose(arrays["state"][0, :2], t.ee_start[:2], atol=5e-3)  # the first frame
+        (goal,) = actor.policy.policy.goals
+        env.reset(seed=t.seed, options=t.reset_options)
+        assert torch.equal(goal, goal_tensor(goal_image(env, t)))
+        with pytest.raises(RuntimeError, match=r"reset_options\(seed\)"):
+            GoalPerEpisode(actor.policy, env, distance=0.06).reset(seed=3)
+    finally:
+        env.close()
+
+
+class _Obs:
+    """Passes a ``GoalPerEpisode`` through with ``ScriptedPolicy`` fed the step count."""
+
+    def __init__(self, actor):
+        self.actor, self.t = actor, 0
+
+    def reset_options(self, seed):
+        return self.actor.reset_options(seed)
+
+    def reset(self, seed=None):
+        self.t = 0
+        self.actor.reset(seed=seed)
+
+    def __call__(self, obs):
+        self.t += 1
+        return np.zeros(5, dtype=np.float32)
+
+
 class FixedObjects:
-    """A stand-in env whose objects always reset to the given xy positions."""
+    """A stand-in env whose objects always reset to the given xy positions (footprint 2 cm)."""
 
     def __init__(self, *xy):
         self.positions = np.array([[x, y, 0.02] for x, y in xy])
+        self.objects = [SimpleNamespace(footprint=0.02) for _ in xy]
         self.seeds = []
 
-    def reset(self, seed=None):
+    def reset(self, seed=None, options=None):
         self.seeds.append(seed)
         return {}, {}
 
@@ -142,27 +251,37 @@ class FixedObjects:
         return self.positions.copy()
 
 
-def test_make_push_tasks_from_a_corner_pushes_inwards():
-    # from the corner (0.12, 0.12) of the goal area only directions with cos <= 0 and sin <= 0 stay inside
-    env = FixedObjects((0.12, 0.12))
+def test_make_push_tasks_near_a_corner_keeps_goal_and_gripper_inside():
+    # from (0.09, 0.09) the goal must stay within 0.12 (u <= 0.5 per axis) and the gripper start,
+    # 0.047 m behind, within 0.13 (u >= -0.85 per axis)
+    env = FixedObjects((0.09, 0.09))
     tasks = make_push_tasks(env, 20, seed=3)
     assert env.seeds == list(range(3, 23))
     for t in tasks:
-        assert t.object_index == 0 and t.start_xy == (0.12, 0.12)
+        assert t.object_index == 0 and t.start_xy == (0.09, 0.09)
         assert math.dist(t.start_xy, t.goal_xy) == pytest.approx(0.06, abs=1e-12)
-        assert 0.06 - 1e-12 <= t.goal_xy[0] <= 0.12 + 1e-12 and 0.06 - 1e-12 <= t.goal_xy[1] <= 0.12 + 1e-12
+        assert max(t.goal_xy) <= 0.12 + 1e-12
+        _check_geometry(t, 0.02)
+
+
+def test_make_push_tasks_picks_an_object_that_fits_before_falling_back():
+    # object 0 in the corner cannot be pushed from behind inside the workspace; object 1 can
+    env = FixedObjects((0.13, 0.13), (0.0, 0.0))
+    assert {t.object_index for t in make_push_tasks(env, 10, seed=0)} == {1}
 
 
 def test_make_push_tasks_falls_back_to_pushing_towards_the_centre():
     # at (0.3, 0.4) every goal 6 cm away has x >= 0.24 > 0.12: no random direction fits, so the
     # fallback moves it 6 cm towards the centre, (0.3, 0.4) - 0.06 * (0.6, 0.8) = (0.264, 0.352),
-    # and clips that into the goal area [-0.12, 0.12]^2
+    # and clips that into the goal area [-0.12, 0.12]^2; the gripper start is clipped to the workspace
     (task,) = make_push_tasks(FixedObjects((0.3, 0.4)), 1, seed=0)
     assert task.start_xy == pytest.approx((0.3, 0.4))
     assert task.goal_xy == pytest.approx((0.12, 0.12), abs=1e-12)
+    assert task.ee_start[:2] == pytest.approx((0.13, 0.13))
     # past the border on one axis: (0.2, 0) -> 6 cm towards the centre (0.14, 0) -> clipped (0.12, 0)
     (task,) = make_push_tasks(FixedObjects((0.2, 0.0)), 1, seed=0)
     assert task.goal_xy == pytest.approx((0.12, 0.0), abs=1e-12)
+    assert task.ee_start[3] == pytest.approx(0.0)  # pushing along -x: the hand's x axis along it
 
 
 def test_make_push_tasks_refuses_a_distance_that_cannot_stay_inside():
@@ -182,16 +301,16 @@ class ScriptedEnv:
         self.terminate_at = terminate_at
         self.calls = []
 
-    def reset(self, seed=None):
+    def reset(self, seed=None, options=None):
         self.positions, self.steps = self.starts.copy(), 0
-        self.calls.append(("reset", seed))
+        self.calls.append(("reset", seed, options))
         return {"t": 0}, {}
 
     def object_positions(self):
         return self.positions.copy()
 
-    def render_with_objects(self, xy):
-        self.calls.append(("render", dict(xy)))
+    def render_with_objects(self, xy, ee=None):
+        self.calls.append(("render", dict(xy), ee))
         image = np.zeros((4, 6, 3), dtype=np.uint8)
         image[1, 2] = (255, 51, 0)
         return image
@@ -239,7 +358,8 @@ class ScriptedPolicy:
 def test_run_push_task_success_is_strictly_within_the_radius(final, success):
     assert SUCCESS_RADIUS == 0.03
     env = ScriptedEnv([(-0.05, 0.05), (0.07, 0.0)])
-    task = PushTask(seed=11, object_index=1, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0))
+    task = PushTask(seed=11, object_index=1, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0),
+                    ee_start=(0.1, 0.0, 0.02, 0.0), ee_goal=(0.03, 0.0, 0.02, 0.0))
     # first move the other object onto the goal (must not count), then object 1 to ``final``
     policy = ScriptedPolicy([(0, 0.0, 0.0), (1, *final)])
     result = run_push_task(env, policy, task, steps=2)
@@ -247,7 +367,8 @@ def test_run_push_task_success_is_strictly_within_the_radius(final, success):
     assert result["initial_distance"] == pytest.approx(0.07)
     assert result["final_distance"] == pytest.approx(math.hypot(*final))
     assert result["seed"] == 11 and result["object_index"] == 1 and result["goal_xy"] == (0.0, 0.0)
-    assert env.calls == [("reset", 11), ("render", {1: (0.0, 0.0)})]
+    assert env.calls == [("reset", 11, {"ee_start": (0.1, 0.0, 0.02, 0.0)}),
+                         ("render", {1: (0.0, 0.0)}, (0.03, 0.0, 0.02, 0.0))]
     assert policy.seeds == [11] and policy.observations == [0, 1]
     (goal,) = policy.policy.goals  # the rendered goal image as the predictor's frame: (1, 3, h, w) in [0, 1]
     assert goal.shape == (1, 3, 4, 6) and goal.dtype == torch.float32
@@ -255,17 +376,20 @@ def test_run_push_task_success_is_strictly_within_the_radius(final, success):
     assert float(goal.sum()) == pytest.approx(1.2)
 
 
+EE = (0.1, 0.0, 0.02, 0.0)  # a gripper pose the stand-in env ignores
+
+
 def test_run_push_task_stops_when_the_episode_terminates_and_control_aggregates():
     # terminated after the first step: the second (winning) move is never played
     env = ScriptedEnv([(0.07, 0.0)], terminate_at=1)
-    task = PushTask(seed=0, object_index=0, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0))
+    task = PushTask(0, 0, (0.07, 0.0), (0.0, 0.0), EE, EE)
     policy = ScriptedPolicy([(0, 0.05, 0.0), (0, 0.0, 0.0)])
     result = run_push_task(env, policy, task, steps=5)
     assert policy.observations == [0]
     assert result["final_distance"] == pytest.approx(0.05) and result["success"] is False
 
     env = ScriptedEnv([(0.07, 0.0)])
-    tasks = [PushTask(1, 0, (0.07, 0.0), (0.0, 0.0)), PushTask(2, 0, (0.07, 0.0), (0.08, 0.0))]
+    tasks = [PushTask(1, 0, (0.07, 0.0), (0.0, 0.0), EE, EE), PushTask(2, 0, (0.07, 0.0), (0.08, 0.0), EE, EE)]
 
     class PerTask(ScriptedPolicy):  # task 1: to 0.01 from its goal (hit), task 2: 0.05 from its goal (miss)
         def __call__(self, obs):

@@ -1,7 +1,8 @@
 """Roll out any policy in the bin-arm sim and write a LeRobotDataset (v3.0).
 
 A policy is any callable ``observation -> action`` (the env's observation dict, a (5,) action);
-if it has ``reset(seed=...)``, it is called at the start of each episode with that episode's seed.
+if it has ``reset(seed=...)``, it is called at the start of each episode with that episode's seed (after the
+env's reset, which takes ``reset_options(seed)``'s dict as its options where the policy has one).
 
 Collection is crash-safe and resumable in two phases:
 
@@ -221,6 +222,10 @@ class _Copies:
     def __init__(self, policies: list[Callable]):
         self.policies = policies
 
+    def reset_options(self, slot: int, seed: int) -> dict | None:
+        make = getattr(self.policies[slot], "reset_options", None)
+        return make(seed) if make is not None else None
+
     def reset(self, slot: int, seed: int) -> None:
         if hasattr(self.policies[slot], "reset"):
             self.policies[slot].reset(seed=seed)
@@ -287,7 +292,8 @@ def rollout_side_by_side(
                 index, seed = pending.pop(0)
                 if on_start is not None:
                     on_start(index)
-                obs, info = env.reset(seed=seed)
+                options = actor.reset_options(k, seed) if hasattr(actor, "reset_options") else None
+                obs, info = env.reset(seed=seed, options=options)
                 actor.reset(k, seed)
                 slots[k] = _Episode(index, obs, info)
         live = [k for k, ep in enumerate(slots) if ep is not None]

@@ -123,8 +123,8 @@ PRESETS: dict[str, ExperimentPreset] = {
         scheduled_sampling_k=90.0, n_max=6, sample_counts=(3, 6), control_episodes=8,
         finetune_steps=25, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
         cem_samples=32, cem_iterations=2, cem_elites=6, replan_interval=4, cem_bf16=None,
-        control_tasks=6, control_steps=16, heldout_episodes=8, ensemble_size=2, online_every=3,
-        online_steps=20, control_distances=(0.04, 0.05, 0.06), validation_tasks=5, oracle_replans=4,
+        control_tasks=20, control_steps=8, heldout_episodes=8, ensemble_size=2, online_every=3,
+        online_steps=20, control_distances=(0.04, 0.06, 0.08), validation_tasks=10, oracle_replans=4,
         oracle_candidates=12, ensemble_steps=100, eval_stride=2,
     ),
     # ./run.sh main: a first run of every stage on 2 CPU cores in about half an hour; its numbers
@@ -134,8 +134,8 @@ PRESETS: dict[str, ExperimentPreset] = {
         scheduled_sampling_k=22.5, n_max=4, sample_counts=(4,), control_episodes=4,
         finetune_steps=20, finetune_batch_size=8, seeds=(0,), episode_length=30,
         cem_samples=24, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=None,
-        control_tasks=4, control_steps=16, heldout_episodes=4, ensemble_size=2, online_every=2,
-        online_steps=10, control_distances=(0.04, 0.05, 0.06), validation_tasks=3, oracle_replans=4,
+        control_tasks=8, control_steps=8, heldout_episodes=4, ensemble_size=2, online_every=2,
+        online_steps=10, control_distances=(0.04, 0.06, 0.08), validation_tasks=6, oracle_replans=4,
         oracle_candidates=8, ensemble_steps=50, eval_stride=2,
     ),
     # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.

@@ -683,7 +683,9 @@ def render_markdown(m: dict) -> str:
                   f"{_fmt(cal.get('distance_m'), '{:.3f}')} m in {cal.get('steps')} steps, where the pretrained-only "
                   f"model succeeds in {_fmt(100 * cal['validation_success_rate'] if _num(cal.get('validation_success_rate')) is not None else None, '{:.0f}')}% "
                   "(target 20–60 %).", ""]
-    lines += [f"Models fine-tuned on N={ctrl['n']}. Success = object centre within 3 cm of the goal.", "",
+    lines += [f"Models fine-tuned on N={ctrl['n']}. Each task starts the gripper low, right behind the object; the goal "
+              "image is the scene a straight push ends in (object at the goal, gripper moved with it). "
+              "Success = object centre within 3 cm of the goal.", "",
               "| arm | success rate (%) | mean final distance (m) | mean initial distance (m) | tasks per seed |",
               "|---|---|---|---|---|"]
     for arm in ARMS:

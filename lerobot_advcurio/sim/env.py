@@ -89,7 +89,7 @@ class BinArmEnv(gym.Env):
         self._contact_force = np.zeros(6)
 
     # ------------------------------------------------------------------ build
-    def _build(self, start: np.ndarray) -> None:
+    def _build(self, start: np.ndarray, closed: bool = False) -> None:
         self.objects = sample_objects(self.spec_domain, self.np_random)
         xml = build_mjcf(self.spec_domain, self.objects, self.image_size)
         self.model = mujoco.MjModel.from_xml_string(xml)
@@ -106,8 +106,8 @@ class BinArmEnv(gym.Env):
         self._object_bodies = [name2id(mujoco.mjtObj.mjOBJ_BODY, f"obj{i}") for i in range(len(self.objects))]
 
         d.qpos[self._arm_qpos] = arm_ik(self.spec_domain.arm, *start)
-        d.qpos[self._finger_qpos] = FINGER_TRAVEL
-        d.ctrl[:] = FINGER_TRAVEL
+        d.qpos[self._finger_qpos] = 0.0 if closed else FINGER_TRAVEL
+        d.ctrl[:] = 0.0 if closed else FINGER_TRAVEL
         self._target = start[:3].copy()
         self._yaw = float(start[3])
         self._set_mocap(self._target, self._yaw)
@@ -127,6 +127,11 @@ class BinArmEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
+        # the random start is drawn either way, so a seed gives the same objects with or without ee_start
+        xy = self.np_random.uniform(self._low[:2] * 0.8, self._high[:2] * 0.8)
+        z = self.np_random.uniform(0.14, self._high[2])
+        yaw = self.np_random.uniform(-YAW_LIMIT / 2, YAW_LIMIT / 2)
+        start = np.array([xy[0], xy[1], z, yaw])
         if "ee_start" in options:
             start = np.asarray(options["ee_start"], dtype=np.float64)
             if start.shape != (4,):
@@ -135,14 +140,11 @@ class BinArmEnv(gym.Env):
                 raise ValueError(f"options['ee_start'] must be finite, got {start.tolist()}")
             start[:3] = np.clip(start[:3], self._low, self._high)
             start[3] = float(np.clip(start[3], -YAW_LIMIT, YAW_LIMIT))
-        else:
-            xy = self.np_random.uniform(self._low[:2] * 0.8, self._high[:2] * 0.8)
-            z = self.np_random.uniform(0.14, self._high[2])
-            yaw = self.np_random.uniform(-YAW_LIMIT / 2, YAW_LIMIT / 2)
-            start = np.array([xy[0], xy[1], z, yaw])
-        self._build(start)
+        # a start under the autograsp height has the gripper closed, as the first step would make it
+        closed = self.autograsp and start[2] < AUTOGRASP_Z
+        self._build(start, closed)
         self._steps = 0
-        self._closed = False
+        self._closed = closed
         force, grasped = self._grasp_state()
         self._grasped = grasped
         zero = np.zeros(5, dtype=np.float32)
@@ -266,10 +268,12 @@ class BinArmEnv(gym.Env):
                 return True
         return False
 
-    def render_with_objects(self, xy: dict[int, tuple[float, float]]) -> np.ndarray:
-        """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation).
+    def render_with_objects(self, xy: dict[int, tuple[float, float]], ee: tuple[float, ...] | None = None) -> np.ndarray:
+        """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation) and,
+        with ``ee = (x, y, z, yaw)``, the arm at that grasp pose (fingers as the gripper would hold
+        them there: closed below the autograsp height, open above).
 
-        The simulation state is restored afterwards, so this renders e.g. the goal image of a
+        The episode's simulation state is not touched, so this renders e.g. the goal image of a
         push task without changing the episode.
         """
         if self.data is None or self.render_mode is None:
@@ -279,6 +283,11 @@ class BinArmEnv(gym.Env):
         for i, (x, y) in xy.items():
             adr = m.jnt_qposadr[m.body_jntadr[self._object_bodies[i]]]  # free joint: x, y, z, quat
             d.qpos[adr : adr + 2] = (x, y)
+        if ee is not None:
+            pose = np.clip(np.asarray(ee, dtype=np.float64), [*self._low, -YAW_LIMIT], [*self._high, YAW_LIMIT])
+            d.qpos[self._arm_qpos] = arm_ik(self.spec_domain.arm, *pose)
+            closed = self.autograsp and pose[2] < AUTOGRASP_Z
+            d.qpos[self._finger_qpos] = 0.0 if closed else FINGER_TRAVEL
         mujoco.mj_kinematics(m, d)
         return self._require_camera().render(d)
 
