@@ -119,9 +119,59 @@ def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path)
     assert np.all(lengths >= 1) and np.all(lengths <= 21), lengths
     assert tuple(ds.meta.features["observation.state"]["shape"]) == (5,)
     assert tuple(ds.meta.features["action"]["shape"]) == (5,)
-    assert ds.meta.robot_type == "advcurio_sim"
+    assert ds.meta.robot_type == "advcurio_baxter_sim"  # the domain's robot, as in collected datasets
+    from lerobot_advcurio.data.collect import dataset_features
+
+    collected = dataset_features((48, 64), True)
+    for key in ("observation.state", "action"):  # one naming scheme: trains like a collected dataset
+        assert ds.meta.features[key]["names"] == collected[key]["names"]
     actions = np.asarray(ds.hf_dataset.with_format("numpy")["action"])
     assert np.all(np.isfinite(actions)) and np.abs(actions).max() <= 1.0 + 1e-6
+
+
+def _replay(monkeypatch, root, episode, seed):
+    """Run stock lerobot-replay in this process; return the robot states it passed through."""
+    from lerobot.scripts import lerobot_replay
+
+    from lerobot_advcurio.sim.lerobot_robot import AdvCurioSimRobot
+
+    seen, observe = [], AdvCurioSimRobot.get_observation
+
+    def recording(self):
+        obs = observe(self)
+        seen.append([obs[k] for k in ("ee_x.pos", "ee_y.pos", "ee_z.pos", "yaw.pos", "gripper_aperture.pos")])
+        return obs
+
+    monkeypatch.setattr(AdvCurioSimRobot, "get_observation", recording)
+    monkeypatch.setattr(sys, "argv", [
+        "lerobot-replay", "--robot.type=advcurio_sim", "--robot.domain=B", f"--robot.seed={seed}",
+        "--robot.episode_length=6", "--dataset.repo_id=local/replay", f"--dataset.root={root}",
+        f"--dataset.episode={episode}", "--play_sounds=false"])
+    lerobot_replay.replay()
+    return np.asarray(seen, dtype=np.float32)
+
+
+def test_lerobot_replay_replays_a_collected_episode_on_the_sim_robot(tmp_path, monkeypatch):
+    # collected datasets and the sim robot share feature names, so stock lerobot-replay sends the
+    # recorded actions as they are; the episode's seed rebuilds its scene: the replay passes through
+    # the recorded states (old datasets with the plain names dx ... grip replay the same)
+    spec = CollectionSpec("B", "random", 5, (48, 64), False, 6, True, "local/replay")
+    env = BinArmEnv("B", episode_length=6)
+    collect(env, RandomPolicy(5), spec, tmp_path / "b", 2, progress=False)
+    env.close()
+    ds = LeRobotDataset("local/replay", root=tmp_path / "b")
+    assert ds.meta.features["action"]["names"] == ["dx.vel", "dy.vel", "dz.vel", "dyaw.vel", "grip.vel"]
+    frames = ds.hf_dataset.with_format("numpy")
+    recorded = np.asarray(frames["observation.state"])[np.asarray(frames["episode_index"]) == 1]
+    states = _replay(monkeypatch, tmp_path / "b", episode=1, seed=6)
+    assert states.shape == (6, 5)
+    np.testing.assert_allclose(states, recorded, atol=1e-5)
+
+    info_file = tmp_path / "b" / "meta" / "info.json"
+    info = json.loads(info_file.read_text())
+    info["features"]["action"]["names"] = ["dx", "dy", "dz", "dyaw", "grip"]  # the older scheme
+    info_file.write_text(json.dumps(info))
+    np.testing.assert_allclose(_replay(monkeypatch, tmp_path / "b", episode=1, seed=6), recorded, atol=1e-5)
 
 
 def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, tmp_path):

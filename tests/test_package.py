@@ -39,3 +39,22 @@ def test_lerobot_plugin_discovery_registers_env_type_and_gym_id():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_help_lists_each_flag_once(capsys):
+    # draccus files a nested config's --<group> flag twice in the options group; the CLIs show it once
+    import re
+
+    import pytest
+
+    from lerobot_advcurio.scripts._cli import parse
+    from lerobot_advcurio.scripts.evaluate import EvaluateConfig
+
+    with pytest.raises(SystemExit) as exit_info:
+        parse(EvaluateConfig, "advcurio-evaluate", ["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    options = text[text.index("options:"):]
+    flags = re.findall(r"^  (--[\w.]+)", options, flags=re.MULTILINE)
+    assert "--dataset" in flags and "--dataset.repo_id" in flags
+    assert len(flags) == len(set(flags)), flags

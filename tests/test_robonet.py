@@ -206,7 +206,7 @@ def test_stock_lerobot_loads_the_result_offline_with_sim_keys(converted, robonet
     assert feats["observation.images.top"]["dtype"] == "image"
     assert tuple(feats["observation.images.top"]["shape"]) == (48, 64, 3)
     assert tuple(feats["observation.state"]["shape"]) == (5,) and tuple(feats["action"]["shape"]) == (5,)
-    assert feats["action"]["names"] == ["dx", "dy", "dz", "dyaw", "grip"]
+    assert feats["action"]["names"] == ["dx.vel", "dy.vel", "dz.vel", "dyaw.vel", "grip.vel"]
     assert ds[0]["observation.images.top"].shape == (3, 48, 64)
     assert sorted(ds.meta.tasks.index) == sorted(f"robonet sawyer: {name}" for name in sawyer)
     sources = json.loads((root / "meta" / "robonet_sources.json").read_text())

@@ -40,8 +40,14 @@ from tqdm.auto import tqdm
 from ..sim.domains import get_domain
 from .folders import FolderError, Layout, check_owned, layout, make_owned, own_entries, recover, remove_owned
 
-STATE_NAMES = ["ee_x", "ee_y", "ee_z", "yaw", "gripper_aperture"]
-ACTION_NAMES = ["dx", "dy", "dz", "dyaw", "grip"]
+# One naming scheme for every dataset of the sim's robot (collected, converted with 5-D vectors, and
+# recorded by lerobot-rollout / lerobot-record on advcurio_sim): LeRobot's motor names, a position
+# suffix for the state and a velocity suffix for the (delta) action, so lerobot-replay can send a
+# collected episode's actions to the robot as they are.
+STATE_NAMES = ["ee_x.pos", "ee_y.pos", "ee_z.pos", "yaw.pos", "gripper_aperture.pos"]
+ACTION_NAMES = ["dx.vel", "dy.vel", "dz.vel", "dyaw.vel", "grip.vel"]
+# The action names of datasets collected before (they load and replay the same)
+LEGACY_ACTION_NAMES = [n.split(".")[0] for n in ACTION_NAMES]
 IMAGE_KEY = "observation.images.top"
 # LeRobot's AV1 encoding of narrower frames dies in the encoder (SIGFPE, no message): widths of 8-24
 # pixels crashed here, 25 and up worked; 32 leaves a margin.

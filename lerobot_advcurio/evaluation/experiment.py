@@ -120,14 +120,14 @@ PRESETS: dict[str, ExperimentPreset] = {
     # The committed results: every stage at a scale 2 CPU cores finish in about 100 minutes.
     "small": ExperimentPreset(
         model_preset="small", domain_a_episodes=150, pretrain_steps=600, pretrain_batch_size=8,
-        scheduled_sampling_k=90.0, n_max=6, sample_counts=(3, 6), control_episodes=8,
-        finetune_steps=25, finetune_batch_size=8, seeds=(0, 1, 2), episode_length=30,
+        scheduled_sampling_k=90.0, n_max=10, sample_counts=(5, 10), control_episodes=8,
+        finetune_steps=25, finetune_batch_size=8, seeds=(0, 1, 2, 3, 4), episode_length=30,
         cem_samples=32, cem_iterations=2, cem_elites=6, replan_interval=4, cem_bf16=None,
-        control_tasks=20, control_steps=8, heldout_episodes=8, ensemble_size=2, online_every=3,
+        control_tasks=20, control_steps=8, heldout_episodes=8, ensemble_size=4, online_every=3,
         online_steps=20, control_distances=(0.04, 0.06, 0.08), validation_tasks=10, oracle_replans=4,
         oracle_candidates=12, ensemble_steps=100, eval_stride=2,
     ),
-    # ./run.sh main: a first run of every stage on 2 CPU cores in about half an hour; its numbers
+    # ./run.sh main: a first run of every stage on 2 CPU cores in minutes (7 on a fast VM); its numbers
     # are a preview (one seed, one N), the committed results come from `small`.
     "quick": ExperimentPreset(
         model_preset="small", domain_a_episodes=60, pretrain_steps=150, pretrain_batch_size=8,

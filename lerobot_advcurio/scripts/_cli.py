@@ -79,13 +79,29 @@ def size_flags(argv: list[str], flag: str = "--image_size") -> list[str]:
     return out
 
 
+def _one_help_line_per_flag(parser) -> None:
+    """draccus files a nested config's ``--<group>`` (config file) flag twice in ``--help``'s
+    options group; keep each flag once."""
+    for group in parser._action_groups:
+        seen: set[tuple[str, ...]] = set()
+        kept = []
+        for action in group._group_actions:
+            flags = tuple(action.option_strings)
+            if not flags or flags not in seen:
+                kept.append(action)
+            seen.add(flags)
+        group._group_actions[:] = kept
+
+
 def parse(config_class: type[T], prog: str, argv: list[str] | None, hints: dict[str, str] | None = None) -> T:
     """``draccus.parse`` of ``argv`` (None: the command line); a flag value of the wrong type or a
     ``--config_path`` that cannot be read is a one-line error instead of a traceback. ``hints`` maps
     a word of draccus' message (e.g. a flag's name) to text appended to the error."""
     args = sys.argv[1:] if argv is None else list(argv)
     try:
-        return draccus.parse(config_class, args=args)
+        parser = draccus.argparsing.ArgumentParser(config_class=config_class, prog=prog)
+        _one_help_line_per_flag(parser.parser)
+        return parser.parse_args(args)
     except draccus.utils.DecodingError as e:
         message = one_line(e)
         hint = next((h for word, h in (hints or {}).items() if word in message), "")

@@ -5,9 +5,12 @@ hardware: ``get_observation`` returns the five state values and the ``top`` came
 ``send_action`` takes ``dx, dy, dz, dyaw, grip``. The sim resets itself (next seed) when an
 episode of ``episode_length`` steps ends.
 
-Feature names carry LeRobot's motor suffixes (``ee_x.pos`` ..., ``dx.vel`` ...): lerobot-rollout
-routes only ``*.pos`` / ``*.vel`` scalars to the policy as ``observation.state`` and from it as
-``action``. The order is the datasets' (``observation.state`` and ``action`` of advcurio-collect).
+Feature names are the datasets' (``ee_x.pos`` ..., ``dx.vel`` ..., in the order of
+``observation.state`` and ``action`` of advcurio-collect, with LeRobot's motor suffixes that
+lerobot-rollout routes to and from the policy), so ``lerobot-replay`` sends a collected episode's
+actions as they are (``--robot.seed`` = the episode's seed rebuilds its scene); datasets with the
+older plain names (``dx`` ...) replay too. The robot type recorded in a dataset is the domain's
+robot (``advcurio_baxter_sim`` for ``B``), as in collected datasets.
 """
 
 from __future__ import annotations
@@ -19,11 +22,11 @@ import numpy as np
 from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 
-from ..data.collect import ACTION_NAMES, STATE_NAMES
-from .domains import check_domain
+from ..data.collect import ACTION_NAMES, LEGACY_ACTION_NAMES, STATE_NAMES
+from .domains import check_domain, get_domain
 
-STATE_KEYS = tuple(f"{n}.pos" for n in STATE_NAMES)
-ACTION_KEYS = tuple(f"{n}.vel" for n in ACTION_NAMES)
+STATE_KEYS = tuple(STATE_NAMES)
+ACTION_KEYS = tuple(ACTION_NAMES)
 
 
 @RobotConfig.register_subclass("advcurio_sim")
@@ -54,6 +57,7 @@ class AdvCurioSimRobot(Robot):
     name = "advcurio_sim"
 
     def __init__(self, config: AdvCurioSimRobotConfig):
+        self.name = get_domain(config.domain).robot_type  # what datasets record as robot_type
         super().__init__(config)
         self.config = config
         self.env = None
@@ -105,10 +109,13 @@ class AdvCurioSimRobot(Robot):
     def send_action(self, action: dict) -> dict:
         if not self.is_connected:
             raise ConnectionError("advcurio_sim is not connected; call connect() first")
-        missing = [n for n in ACTION_KEYS if n not in action]
+        keys = ACTION_KEYS
+        if not all(n in action for n in keys) and all(n in action for n in LEGACY_ACTION_NAMES):
+            keys = LEGACY_ACTION_NAMES  # a dataset collected with the older names
+        missing = [n for n in keys if n not in action]
         if missing:
             raise ValueError(f"action is missing {missing}; advcurio_sim expects {list(ACTION_KEYS)}")
-        vector = np.array([float(action[n]) for n in ACTION_KEYS], dtype=np.float32)
+        vector = np.array([float(action[n]) for n in keys], dtype=np.float32)
         self._obs, _, terminated, truncated, info = self.env.step(vector)
         if terminated or truncated:
             self._reset()
