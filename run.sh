@@ -44,7 +44,7 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job: a first run of the domain-transfer experiment (quick preset, ~30 min on 2 cores)
+    # Main job: a first run of the domain-transfer experiment (quick preset, 7-20 min on 2 cores)
     # and its report. Rerunning resumes: finished stages are skipped. Extra flags go to
     # advcurio-experiment.
     .venv/bin/advcurio-experiment --preset=quick --output_dir=outputs/experiment_quick "$@"

@@ -225,7 +225,7 @@ def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "curiosity_small" / "metrics.json").read_text())
-    assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+    assert read_block(root / "docs" / "results.md", README_START, README_END) == readme_block(metrics).strip()
 
 
 # ----------------------------------------------------------------------------------------------

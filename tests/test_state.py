@@ -415,7 +415,7 @@ def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())
     assert metrics["runs"] == 120 and len(metrics["seeds"]) >= 3
-    assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+    assert read_block(root / "docs" / "results.md", README_START, README_END) == readme_block(metrics).strip()
 
 
 @pytest.mark.parametrize("env, method", [("half_cheetah", "adversarial"), ("ant_maze", "jdrx")])

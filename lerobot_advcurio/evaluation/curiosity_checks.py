@@ -1,8 +1,8 @@
-"""The curiosity checks' summary and README block (``docs/results/curiosity_small/run.sh`` makes the inputs).
+"""The curiosity checks' summary and its block in docs/results.md (``docs/results/curiosity_small/run.sh`` makes the inputs).
 
 ``python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON`` reads a run's
-folder and writes its metrics.json; ``... readme README.md METRICS_JSON`` rewrites the README's
-block from it (a test checks the two agree).
+folder and writes its metrics.json; ``... readme docs/results.md METRICS_JSON`` rewrites the
+block there from it (a test checks the two agree).
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ if __name__ == "__main__":
 
     if len(sys.argv) != 4 or sys.argv[1] not in ("summarise", "readme"):
         sys.exit("usage: python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON | "
-                 "readme README.md METRICS_JSON")
+                 "readme docs/results.md METRICS_JSON")
     if sys.argv[1] == "summarise":
         Path(sys.argv[3]).write_text(json.dumps(summarise(Path(sys.argv[2])), indent=2))
     else:

@@ -211,12 +211,13 @@ README_END = "<!-- state-results:end -->"
 
 
 def readme_block(m: dict) -> str:
-    """The README's block for a state sweep's metrics.json (nothing typed by hand)."""
+    """The block of ``docs/results.md`` for a state sweep's metrics.json (nothing typed by hand; its
+    link is relative to ``docs/``)."""
     ks = [str(k) for k in m["ensemble_sizes"]]
     lines = [
         f"From `advcurio-state-experiment --preset={m['preset']}` ({m['runs']} runs, seeds {m['seeds']}, "
         f"{m['runs_total_seconds'] / 3600:.1f} h of runs on 2 CPU cores; mean ± standard error across seeds; "
-        f"full report with compute tables: [report.md](docs/results/state_{m['preset']}/report.md)).",
+        f"full report with compute tables: [report.md](results/state_{m['preset']}/report.md)).",
         "",
         "| env / metric | method | " + " | ".join(f"K={k}" for k in ks) + " |",
         "|---|---|" + "---|" * len(ks),
@@ -252,11 +253,11 @@ def readme_block(m: dict) -> str:
 
 
 def update_readme(readme: Path, metrics_path: Path) -> None:
-    """Replace the README's state-sweep block with the rendering of ``metrics_path``."""
+    """Replace the state-sweep block of ``readme`` (``docs/results.md``) with the rendering of ``metrics_path``."""
     replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
 
 
-if __name__ == "__main__":  # python -m lerobot_advcurio.state.report README.md docs/results/state_small/metrics.json
+if __name__ == "__main__":  # python -m lerobot_advcurio.state.report docs/results.md docs/results/state_small/metrics.json
     import sys
 
     update_readme(Path(sys.argv[1]), Path(sys.argv[2]))

@@ -2,7 +2,7 @@
 # The curiosity checks on the `small` setting of the transfer experiment (its domain-A data,
 # pretraining and planner budget), with the planner that plans only what the robot does.
 # Writes everything under $OUT (default outputs/curiosity_small) and the summary metrics.json
-# next to this script, and the README block from it. Rerunning skips finished steps. ~90 min on
+# next to this script, and the docs/results.md block from it. Rerunning skips finished steps. ~90 min on
 # 2 CPU cores.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../../.."
@@ -105,5 +105,5 @@ CKSEL=$OUT/dreg_$SEL/checkpoints/last/pretrained_model
 
 M=docs/results/curiosity_small/metrics.json
 $BIN/python -m lerobot_advcurio.evaluation.curiosity_checks summarise $OUT $M
-$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks readme README.md $M
-echo "wrote $M and the README block"
+$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks readme docs/results.md $M
+echo "wrote $M and the docs/results.md block"
