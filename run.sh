@@ -2,6 +2,7 @@
 # lerobot-advcurio: one entry point that sets everything up on a brand-new machine.
 #   ./run.sh main   create .venv (Python 3.12) if missing, install, run the main job
 #   ./run.sh test   create .venv (Python 3.12) if missing, install, run the test suite
+#   ./run.sh lint   create .venv (Python 3.12) if missing, install, ruff check + ruff format --check
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")"
 
@@ -49,7 +50,7 @@ case "$cmd" in
     # advcurio-experiment.
     .venv/bin/advcurio-experiment --preset=quick --output_dir=outputs/experiment_quick "$@"
     echo "run.sh: the quick preset is a preview (one seed, N = 4). The committed results come from the"
-    echo "small preset (3 seeds, N in {3, 6}; about 2 h on 2 cores, resumable):"
+    echo "small preset (5 seeds, N in {5, 10}; about 1.5 h on 2 cores, resumable):"
     echo "  .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small"
     ;;
   test)
@@ -61,8 +62,13 @@ case "$cmd" in
     if [ "$rc" -eq 5 ]; then echo "run.sh: error: no tests were collected" >&2; exit 1; fi
     exit "$rc"
     ;;
+  lint)
+    setup
+    .venv/bin/ruff check .
+    .venv/bin/ruff format --check .
+    ;;
   *)
-    echo "usage: ./run.sh main|test [extra args]" >&2
+    echo "usage: ./run.sh main|test|lint [extra args]" >&2
     exit 2
     ;;
 esac

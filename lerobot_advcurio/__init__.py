@@ -29,10 +29,14 @@ def _register() -> None:
     if GYM_ID not in gym.registry:
         gym.register(id=GYM_ID, entry_point="lerobot_advcurio.sim.env:BinArmEnv")
     try:
-        from .policy import configuration_advcurio  # noqa: F401  (registers policy type "advcurio")
-        from .policy import processor_advcurio  # noqa: F401  (registers the pinned (un)normaliser steps)
-        from .sim import lerobot_env  # noqa: F401  (registers EnvConfig type "advcurio")
-        from .sim import lerobot_robot  # noqa: F401  (registers RobotConfig type "advcurio_sim")
+        from .policy import (
+            configuration_advcurio,  # noqa: F401  (registers policy type "advcurio")
+            processor_advcurio,  # noqa: F401  (registers the pinned (un)normaliser steps)
+        )
+        from .sim import (
+            lerobot_env,  # noqa: F401  (registers EnvConfig type "advcurio")
+            lerobot_robot,  # noqa: F401  (registers RobotConfig type "advcurio_sim")
+        )
     except ImportError:  # lerobot not installed: the sim and gym id still work
         return
     _shorten_torchcodec_fallback()

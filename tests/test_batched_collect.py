@@ -72,8 +72,13 @@ class OneAtATime:
 def files(root: Path) -> dict:
     """Every file under ``root``: its bytes, or a parquet file's table (its schema metadata holds
     the ``datasets`` library's random fingerprint; the columns hold the frames and PNG bytes)."""
-    return {str(p.relative_to(root)): pq.read_table(p).replace_schema_metadata(None) if p.suffix == ".parquet"
-            else p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): pq.read_table(p).replace_schema_metadata(None)
+        if p.suffix == ".parquet"
+        else p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def run(envs, policy, root: Path, episodes: int = EPISODES, **kwargs) -> dict:
@@ -90,8 +95,14 @@ def actor(tmp_path_factory) -> EnvPolicy:
     tmp = tmp_path_factory.mktemp("batched")
     env = BinArmEnv("A", episode_length=4)
     try:
-        collect(env, RandomPolicy(0), CollectionSpec("A", "random", 0, (48, 64), False, 4, True, "local/a"),
-                tmp / "a", 1, progress=False)
+        collect(
+            env,
+            RandomPolicy(0),
+            CollectionSpec("A", "random", 0, (48, 64), False, 4, True, "local/a"),
+            tmp / "a",
+            1,
+            progress=False,
+        )
     finally:
         env.close()
     meta = LeRobotDataset("local/a", root=tmp / "a", video_backend="pyav").meta
@@ -187,14 +198,21 @@ def test_random_policy_side_by_side_and_refit_windows(tmp_path):
 def test_num_envs_flag(tmp_path, capsys):
     from lerobot_advcurio.scripts.collect import main
 
-    flags = ["--domain=B", "--policy=random", "--seed=11", f"--episode_length={STEPS}", "--video=false",
-             "--repo_id=local/batched", "--progress=false", "--episodes=2"]
+    flags = [
+        "--domain=B",
+        "--policy=random",
+        "--seed=11",
+        f"--episode_length={STEPS}",
+        "--video=false",
+        "--repo_id=local/batched",
+        "--progress=false",
+        "--episodes=2",
+    ]
     with pytest.raises(SystemExit) as exc:
         main([*flags, f"--root={tmp_path / 'bad'}", "--num_envs=0"])
     err = capsys.readouterr().err.strip().splitlines()
     assert exc.value.code == 2 and err == ["advcurio-collect: error: --num_envs must be >= 1, got 0"]
     assert not (tmp_path / "bad").exists() and not (tmp_path / "bad.partial").exists()
     main([*flags, f"--root={tmp_path / 'two'}", "--num_envs=2"])
-    run([BinArmEnv("B", episode_length=STEPS)], RandomPolicy(11), tmp_path / "one", episodes=2,
-        spec=spec("random"))
+    run([BinArmEnv("B", episode_length=STEPS)], RandomPolicy(11), tmp_path / "one", episodes=2, spec=spec("random"))
     assert files(tmp_path / "two") == files(tmp_path / "one")

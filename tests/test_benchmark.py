@@ -41,14 +41,20 @@ def test_cli_env_section_writes_the_machine_record_and_positive_numbers(tmp_path
     assert set(results) == {"machine", "env"}  # only the chosen section ran
     assert {"cpu_model", "cpu_capability", "native_cpu_bf16", "torch", "cpus"} <= set(results["machine"])
     env = results["env"]
-    assert set(env) == {"steps", "steps_per_s", "steps_per_s_without_resets", "reset_ms", "render_ms",
-                        "goal_steps_per_s"}
+    assert set(env) == {
+        "steps",
+        "steps_per_s",
+        "steps_per_s_without_resets",
+        "reset_ms",
+        "render_ms",
+        "goal_steps_per_s",
+    }
     assert env["steps"] == 30  # 1 episode x the env's 30 steps
     for key in ("steps_per_s", "steps_per_s_without_resets", "reset_ms", "render_ms"):
         assert isinstance(env[key], float) and env[key] > 0, (key, env[key])
     assert env["steps_per_s_without_resets"] >= env["steps_per_s"]  # the same steps in less time
     printed = capsys.readouterr().out
-    assert printed.startswith("[env] {") and json.loads(printed[printed.index("\n") + 1:]) == results
+    assert printed.startswith("[env] {") and json.loads(printed[printed.index("\n") + 1 :]) == results
 
 
 def test_cli_unknown_section_exits_2_with_one_line_naming_the_valid_ones(tmp_path, capsys):
@@ -90,12 +96,26 @@ def test_compute_meter_counts_the_outermost_call_into_the_running_stage():
     got = meter.seconds["seed0_random_n1_finetune"]
     assert set(got) == {"train_steps", "rollouts"}
     assert 0.1 <= got["train_steps"] < 0.2 and 0.05 <= got["rollouts"] < 0.1
-    kinds = {"collect_a": "collect_random", "heldout_random": "collect_random", "heldout_interaction": "collect_random",
-             "heldout_a": "collect_random", "seed0_collect_random": "collect_random",
-             "heldout_task": "collect_planning", "seed0_collect_curious": "collect_planning",
-             "seed0_collect_curious_online": "collect_planning", "seed0_collect_disagreement": "collect_planning",
-             "pretrain": "pretrain", "pretrain_ensemble": "pretrain", "seed0_curious_online_n2_finetune": "finetune",
-             "evaluate_pretrained": "evaluate", "evaluate_domain_a": "evaluate", "seed0_random_n1_evaluate": "evaluate",
-             "calibrate_control": "control", "seed0_control_curious": "control", "oracle_pretrained": "oracle",
-             "seed0_oracle_online": "oracle", "report": "report"}
+    kinds = {
+        "collect_a": "collect_random",
+        "heldout_random": "collect_random",
+        "heldout_interaction": "collect_random",
+        "heldout_a": "collect_random",
+        "seed0_collect_random": "collect_random",
+        "heldout_task": "collect_planning",
+        "seed0_collect_curious": "collect_planning",
+        "seed0_collect_curious_online": "collect_planning",
+        "seed0_collect_disagreement": "collect_planning",
+        "pretrain": "pretrain",
+        "pretrain_ensemble": "pretrain",
+        "seed0_curious_online_n2_finetune": "finetune",
+        "evaluate_pretrained": "evaluate",
+        "evaluate_domain_a": "evaluate",
+        "seed0_random_n1_evaluate": "evaluate",
+        "calibrate_control": "control",
+        "seed0_control_curious": "control",
+        "oracle_pretrained": "oracle",
+        "seed0_oracle_online": "oracle",
+        "report": "report",
+    }
     assert {name: _stage_kind(name) for name in kinds} == kinds

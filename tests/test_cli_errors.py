@@ -31,8 +31,14 @@ ROOT = Path(__file__).resolve().parents[1]
 REPO_ID = "local/cli_errors"
 EPISODE_LENGTH = 6  # < context 2 + horizon 10 of the tiny preset: no complete prediction window
 # the advcurio-collect flags that reproduce the shared dataset
-DATASET_FLAGS = ["--domain=A", "--policy=random", "--seed=1", f"--episode_length={EPISODE_LENGTH}", "--video=false",
-                 f"--repo_id={REPO_ID}"]
+DATASET_FLAGS = [
+    "--domain=A",
+    "--policy=random",
+    "--seed=1",
+    f"--episode_length={EPISODE_LENGTH}",
+    "--video=false",
+    f"--repo_id={REPO_ID}",
+]
 
 
 def cli(module: str, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
@@ -96,8 +102,9 @@ def checkpoint(dataset, tmp_path_factory) -> Path:
 def test_collect_into_finished_dataset_without_resume_is_refused(dataset):
     before = snapshot(dataset.parent)
     out = cli("collect", *DATASET_FLAGS, "--episodes=2", f"--root={dataset}")
-    assert_one_line_error(out, "advcurio-collect", f"a dataset already exists at {dataset}", "--resume=true",
-                          "choose another --root")
+    assert_one_line_error(
+        out, "advcurio-collect", f"a dataset already exists at {dataset}", "--resume=true", "choose another --root"
+    )
     assert out.stdout == ""
     assert snapshot(dataset.parent) == before
 
@@ -114,8 +121,13 @@ def test_resume_with_other_settings_is_refused(dataset, flags, phrases):
     before = snapshot(dataset.parent)
     # the flags that differ come last: draccus takes the last value of a repeated flag
     out = cli("collect", *DATASET_FLAGS, "--episodes=2", "--resume=true", f"--root={dataset}", *flags)
-    assert_one_line_error(out, "advcurio-collect", f"cannot resume: the dataset at {dataset}", *phrases,
-                          "pass the same flags or choose another --root")
+    assert_one_line_error(
+        out,
+        "advcurio-collect",
+        f"cannot resume: the dataset at {dataset}",
+        *phrases,
+        "pass the same flags or choose another --root",
+    )
     assert out.stdout == ""
     assert snapshot(dataset.parent) == before
 
@@ -126,9 +138,13 @@ def test_resume_of_a_dataset_without_a_recorded_spec_checks_the_robot(dataset, t
     (root / "meta" / "advcurio_collection.json").unlink()  # as written before the spec was recorded
     before = snapshot(tmp_path)
     out = cli("collect", *DATASET_FLAGS, "--episodes=2", "--resume=true", f"--root={root}", "--domain=B")
-    assert_one_line_error(out, "advcurio-collect", f"dataset at {root}",
-                          "is from robot 'advcurio_sawyer_sim', not 'advcurio_baxter_sim' (domain B)",
-                          "choose another --root")
+    assert_one_line_error(
+        out,
+        "advcurio-collect",
+        f"dataset at {root}",
+        "is from robot 'advcurio_sawyer_sim', not 'advcurio_baxter_sim' (domain B)",
+        "choose another --root",
+    )
     assert snapshot(tmp_path) == before
 
 
@@ -172,20 +188,36 @@ def test_root_that_is_or_is_inside_a_regular_file_is_refused(tmp_path, inside):
 def test_evaluate_missing_dataset_root_is_refused(checkpoint, tmp_path):
     missing = tmp_path / "no_such_dataset"
     output = tmp_path / "eval" / "metrics.json"
-    out = cli("evaluate", f"--policy_path={checkpoint}", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={missing}",
-              f"--output={output}")
-    assert_one_line_error(out, "advcurio-evaluate", f"--dataset.root {missing} is not a LeRobot dataset",
-                          "no meta/info.json")
+    out = cli(
+        "evaluate",
+        f"--policy_path={checkpoint}",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={missing}",
+        f"--output={output}",
+    )
+    assert_one_line_error(
+        out, "advcurio-evaluate", f"--dataset.root {missing} is not a LeRobot dataset", "no meta/info.json"
+    )
     assert list(tmp_path.iterdir()) == []  # neither the dataset folder nor the output's
 
 
 def test_evaluate_episodes_too_short_for_a_window_is_refused(checkpoint, dataset, tmp_path):
     before = snapshot(dataset.parent)
     output = tmp_path / "eval" / "metrics.json"
-    out = cli("evaluate", f"--policy_path={checkpoint}", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={dataset}",
-              f"--output={output}")
-    assert_one_line_error(out, "advcurio-evaluate", f"no complete 2+10-frame window in {dataset}",
-                          "episodes are too short", "--episode_length >= 12")
+    out = cli(
+        "evaluate",
+        f"--policy_path={checkpoint}",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={dataset}",
+        f"--output={output}",
+    )
+    assert_one_line_error(
+        out,
+        "advcurio-evaluate",
+        f"no complete 2+10-frame window in {dataset}",
+        "episodes are too short",
+        "--episode_length >= 12",
+    )
     assert '"windows"' not in out.stdout  # no metrics printed
     assert list(tmp_path.iterdir()) == []
     assert snapshot(dataset.parent) == before
@@ -251,10 +283,17 @@ def test_collect_spec_and_staging_edge_cases(tmp_path, monkeypatch):
     assert prepare(Path("."), spec, 1, resume=False) == 0
 
 
-@pytest.mark.parametrize("module,flag", [
-    ("collect", "--episodes=abc"), ("evaluate", "--batch_size=abc"), ("experiment", "--seeds=abc"),
-    ("benchmark", "--repeats=abc"), ("state_explore", "--steps=abc"), ("state_experiment", "--seeds=abc"),
-])
+@pytest.mark.parametrize(
+    "module,flag",
+    [
+        ("collect", "--episodes=abc"),
+        ("evaluate", "--batch_size=abc"),
+        ("experiment", "--seeds=abc"),
+        ("benchmark", "--repeats=abc"),
+        ("state_explore", "--steps=abc"),
+        ("state_experiment", "--seeds=abc"),
+    ],
+)
 def test_a_flag_value_of_the_wrong_type_is_one_line(module, flag, capsys):
     import importlib
 
@@ -272,8 +311,12 @@ def test_a_flag_value_of_the_wrong_type_is_one_line(module, flag, capsys):
 # bad input and 1 when the environment failed the run (disk full, read-only folder), nothing
 # half-written.
 
-PROGS = {"collect": "advcurio-collect", "evaluate": "advcurio-evaluate", "convert_robonet": "advcurio-convert-robonet",
-         "experiment": "advcurio-experiment"}
+PROGS = {
+    "collect": "advcurio-collect",
+    "evaluate": "advcurio-evaluate",
+    "convert_robonet": "advcurio-convert-robonet",
+    "experiment": "advcurio-experiment",
+}
 
 
 def run_main(capsys, module: str, *args: str) -> tuple[int, str, str]:
@@ -304,33 +347,65 @@ def truncated_checkpoint(checkpoint: Path, folder: Path) -> Path:
     [
         ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--seed=-1"], ["--seed must be >= 0, got -1"]),
         ("evaluate", ["--policy_path=CKPT", "--mode=oracle", "--seed=-1"], ["--seed must be >= 0, got -1"]),
-        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=[100000,100000]"],
-         ["image_size must be at most 1024 pixels per side, got 100000x100000", "--image_size=48,64"]),
-        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=50,60"],
-         ["image_size 50x60 cannot be used by the predictor", "multiples of 8", "--image_size=48,64"]),
-        ("convert_robonet", ["--src=TMP", "--root=TMP/ds", "--image_size=45x64"],
-         ["image_size 45x64 cannot be used by the predictor", "--image_size=48,64"]),
-        ("convert_robonet", ["--src=TMP", "--root=TMP/ds", "--image_size=48,2000"],
-         ["image_size must be at most 1024 pixels per side, got 48x2000", "--image_size=48,64"]),
+        (
+            "collect",
+            [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=[100000,100000]"],
+            ["image_size must be at most 1024 pixels per side, got 100000x100000", "--image_size=48,64"],
+        ),
+        (
+            "collect",
+            [*DATASET_FLAGS, "--root=TMP/ds", "--image_size=50,60"],
+            ["image_size 50x60 cannot be used by the predictor", "multiples of 8", "--image_size=48,64"],
+        ),
+        (
+            "convert_robonet",
+            ["--src=TMP", "--root=TMP/ds", "--image_size=45x64"],
+            ["image_size 45x64 cannot be used by the predictor", "--image_size=48,64"],
+        ),
+        (
+            "convert_robonet",
+            ["--src=TMP", "--root=TMP/ds", "--image_size=48,2000"],
+            ["image_size must be at most 1024 pixels per side, got 48x2000", "--image_size=48,64"],
+        ),
         ("collect", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json: No such file"]),
         ("evaluate", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json: No such file"]),
         ("convert_robonet", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json"]),
         ("experiment", ["--config_path=TMP/nope.json"], ["cannot read --config_path TMP/nope.json"]),
-        ("collect", [*DATASET_FLAGS, "--root=TMP/ds", "--policy=curious", "--policy_path=TRUNC"],
-         ["cannot load --policy_path TRUNC", "TRUNC/model.safetensors is not a readable checkpoint: ",
-          "retrain or re-download"]),
-        ("evaluate", ["--policy_path=TRUNC", f"--dataset.repo_id={REPO_ID}", "--dataset.root=DS",
-                      "--output=TMP/m.json"],
-         ["TRUNC/model.safetensors is not a readable checkpoint: ", "retrain or re-download"]),
+        (
+            "collect",
+            [*DATASET_FLAGS, "--root=TMP/ds", "--policy=curious", "--policy_path=TRUNC"],
+            [
+                "cannot load --policy_path TRUNC",
+                "TRUNC/model.safetensors is not a readable checkpoint: ",
+                "retrain or re-download",
+            ],
+        ),
+        (
+            "evaluate",
+            ["--policy_path=TRUNC", f"--dataset.repo_id={REPO_ID}", "--dataset.root=DS", "--output=TMP/m.json"],
+            ["TRUNC/model.safetensors is not a readable checkpoint: ", "retrain or re-download"],
+        ),
         ("evaluate", ["--policy_path=CKPT", "--stride=0"], ["--stride must be >= 1, got 0"]),
         ("evaluate", ["--policy_path=CKPT", "--batch_size=0"], ["--batch_size must be >= 1, got 0"]),
         ("evaluate", ["--dataset.root=DS", "--output=TMP/m.json"], ["--policy_path is required", "pretrained_model"]),
     ],
-    ids=["collect-negative-seed", "evaluate-negative-seed", "collect-huge-image", "collect-odd-image",
-         "convert-odd-image", "convert-huge-image",
-         "collect-no-config", "evaluate-no-config", "convert-no-config", "experiment-no-config",
-         "collect-truncated-checkpoint", "evaluate-truncated-checkpoint", "evaluate-stride-0", "evaluate-batch-0",
-         "evaluate-no-policy-path"],
+    ids=[
+        "collect-negative-seed",
+        "evaluate-negative-seed",
+        "collect-huge-image",
+        "collect-odd-image",
+        "convert-odd-image",
+        "convert-huge-image",
+        "collect-no-config",
+        "evaluate-no-config",
+        "convert-no-config",
+        "experiment-no-config",
+        "collect-truncated-checkpoint",
+        "evaluate-truncated-checkpoint",
+        "evaluate-stride-0",
+        "evaluate-batch-0",
+        "evaluate-no-policy-path",
+    ],
 )
 def test_bad_input_is_one_line_exit_2_in_process(module, flags, phrases, dataset, checkpoint, tmp_path, capsys):
     trunc = truncated_checkpoint(checkpoint, tmp_path) if any("TRUNC" in f for f in flags) else None
@@ -363,10 +438,20 @@ def _no_space(*_args, **_kwargs):
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
-@pytest.mark.parametrize("case", ["collect-full-staging", "collect-full-frames", "convert-full-frames",
-                                  "collect-read-only", "convert-read-only", "evaluate-full-output"])
-def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, checkpoint, tmp_path, monkeypatch,
-                                                                        capsys):
+@pytest.mark.parametrize(
+    "case",
+    [
+        "collect-full-staging",
+        "collect-full-frames",
+        "convert-full-frames",
+        "collect-read-only",
+        "convert-read-only",
+        "evaluate-full-output",
+    ],
+)
+def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(
+    case, checkpoint, tmp_path, monkeypatch, capsys
+):
     """Fault injection: ENOSPC from numpy.savez (staging), PNG frames left empty by a full disk (LeRobot
     logs the failed write and fails reading the frame back), a read-only parent folder (chmod, or EROFS
     from mkdir when running as root, which ignores permissions), a half-written --output."""
@@ -383,9 +468,16 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, ch
     elif module == "convert":
         module, args = "convert_robonet", [f"--src={src}", "--repo_id=local/ro", f"--root={root}", "--video=false"]
     else:
-        args = ["--mode=oracle", f"--policy_path={checkpoint}", "--replans=1", "--candidates=2",
-                "--episode_length=12", "--cem_samples=2", "--cem_iterations=1",
-                f"--output={parent / 'eval' / 'oracle.json'}"]
+        args = [
+            "--mode=oracle",
+            f"--policy_path={checkpoint}",
+            "--replans=1",
+            "--candidates=2",
+            "--episode_length=12",
+            "--cem_samples=2",
+            "--cem_iterations=1",
+            f"--output={parent / 'eval' / 'oracle.json'}",
+        ]
     if case == "collect-full-staging":  # the second episode's file: the first stays staged
         real_savez, calls = np.savez, []
 
@@ -397,16 +489,22 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, ch
             real_savez(f, **arrays)
 
         monkeypatch.setattr(np, "savez", savez)
-        phrases = [f"no space left on device writing {parent}/ds.partial/ep_000001.npz; free space and rerun "
-                   "with --resume=true: the staged episodes are kept"]
+        phrases = [
+            f"no space left on device writing {parent}/ds.partial/ep_000001.npz; free space and rerun "
+            "with --resume=true: the staged episodes are kept"
+        ]
     elif case.endswith("full-frames"):
+
         def save(self, fp, *args, **kwargs):
             Path(fp).write_bytes(b"")  # what a full disk leaves
             _no_space()
 
         monkeypatch.setattr(Image.Image, "save", save)
-        phrases = [f"could not write frames under {parent}/ds.building", "(disk full?): cannot identify image file",
-                   "free space and rerun"]
+        phrases = [
+            f"could not write frames under {parent}/ds.building",
+            "(disk full?): cannot identify image file",
+            "free space and rerun",
+        ]
     elif case.endswith("read-only"):
         if os.geteuid() == 0:
             real_mkdir = Path.mkdir
@@ -455,8 +553,17 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(case, ch
     assert after == before
 
 
-@pytest.mark.parametrize("form", [["--image_size=48,64"], ["--image_size=48x64"], ["--image_size=[48,64]"],
-                                  ["--image_size=(48, 64)"], ["--image_size", "48,64"], ["--image_size", "48", "64"]])
+@pytest.mark.parametrize(
+    "form",
+    [
+        ["--image_size=48,64"],
+        ["--image_size=48x64"],
+        ["--image_size=[48,64]"],
+        ["--image_size=(48, 64)"],
+        ["--image_size", "48,64"],
+        ["--image_size", "48", "64"],
+    ],
+)
 @pytest.mark.parametrize("module", ["collect", "convert_robonet"])
 def test_image_size_takes_the_same_forms_in_every_command(module, form):
     """``advcurio-collect`` and ``advcurio-convert-robonet`` read ``--image_size`` alike."""
@@ -469,17 +576,33 @@ def test_image_size_takes_the_same_forms_in_every_command(module, form):
     assert tuple(cfg.image_size) == (48, 64) and cfg.progress is False
 
 
-@pytest.mark.parametrize("tool,flags,message", [
-    ("lerobot_train", ["--policy.type=advcurio", "--policy.preset=huge", "--dataset.repo_id=local/x"],
-     "error: unknown preset 'huge': valid presets are tiny, small, paper"),
-    ("lerobot_eval", ["--env.type=advcurio", "--env.domain=C", "--policy.type=advcurio"],
-     "error: unknown domain 'C': valid domains are A, B"),
-], ids=["train-preset", "eval-domain"])
+@pytest.mark.parametrize(
+    "tool,flags,message",
+    [
+        (
+            "lerobot_train",
+            ["--policy.type=advcurio", "--policy.preset=huge", "--dataset.repo_id=local/x"],
+            "error: unknown preset 'huge': valid presets are tiny, small, paper",
+        ),
+        (
+            "lerobot_eval",
+            ["--env.type=advcurio", "--env.domain=C", "--policy.type=advcurio"],
+            "error: unknown domain 'C': valid domains are A, B",
+        ),
+    ],
+    ids=["train-preset", "eval-domain"],
+)
 def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message):
     """Through lerobot-train / lerobot-eval a refused value reaches the user as the plugin's one line,
     before draccus' own report (which hides the reason or buries it in a traceback)."""
-    proc = subprocess.run([sys.executable, "-m", f"lerobot.scripts.{tool}", *flags], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", f"lerobot.scripts.{tool}", *flags],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        check=False,
+    )
     assert proc.returncode != 0
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith(("WARNING", "INFO"))]
     assert lines and lines[0].endswith(message) and "lerobot" in lines[0].split(":")[0], proc.stderr[-2000:]

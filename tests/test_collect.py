@@ -50,7 +50,7 @@ def test_collect_b_random_loads_in_lerobot(b_dataset):
         assert tuple(feats[key]["shape"]) == shape, key
     item = ds[0]
     assert item["observation.images.top"].shape == (3, 48, 64)
-    assert 0.0 <= float(item["observation.images.top"].min()) and float(item["observation.images.top"].max()) <= 1.0
+    assert float(item["observation.images.top"].min()) >= 0.0 and float(item["observation.images.top"].max()) <= 1.0
     assert item["task"] == "explore the bin with the baxter-like arm"
     cols = episode_columns(ds)
     assert np.all(np.abs(cols["action"]) <= 1.0 + 1e-6)
@@ -157,8 +157,14 @@ def test_root_that_is_not_a_dataset_is_refused(tmp_path):
 
 def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(tmp_path):
     root = tmp_path / "ds"
-    out = collect("--episodes=1", f"--root={root}", "--repo_id=someone/advcurio_test", "--push_to_hub=true",
-                  "--video=false", check=False)
+    out = collect(
+        "--episodes=1",
+        f"--root={root}",
+        "--repo_id=someone/advcurio_test",
+        "--push_to_hub=true",
+        "--video=false",
+        check=False,
+    )
     assert out.returncode != 0
     assert "push to the hub failed" in out.stderr and "nothing was uploaded" in out.stderr
     assert '"pushed"' not in out.stdout

@@ -18,8 +18,9 @@ CEM = ["--cem_samples=8", "--cem_iterations=2"]
 
 
 def run(module, *args, check=True, timeout=600):
-    out = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout,
-                         cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
     if check:
         assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     return out
@@ -33,10 +34,21 @@ def checkpoint(tmp_path_factory):
     env = BinArmEnv("A")
     collect(env, RandomPolicy(0), spec, tmp / "a", 4, progress=False)
     env.close()
-    run("lerobot.scripts.lerobot_train", "--policy.type=advcurio", "--policy.preset=tiny", "--policy.device=cpu",
-        "--dataset.repo_id=local/a", f"--dataset.root={tmp / 'a'}", "--steps=3", "--batch_size=2",
-        "--policy.push_to_hub=false", f"--output_dir={tmp / 'train'}", "--wandb.enable=false", "--num_workers=0",
-        "--save_freq=3")
+    run(
+        "lerobot.scripts.lerobot_train",
+        "--policy.type=advcurio",
+        "--policy.preset=tiny",
+        "--policy.device=cpu",
+        "--dataset.repo_id=local/a",
+        f"--dataset.root={tmp / 'a'}",
+        "--steps=3",
+        "--batch_size=2",
+        "--policy.push_to_hub=false",
+        f"--output_dir={tmp / 'train'}",
+        "--wandb.enable=false",
+        "--num_workers=0",
+        "--save_freq=3",
+    )
     return tmp / "train" / "checkpoints" / "last" / "pretrained_model"
 
 
@@ -46,13 +58,24 @@ def actions_of(root, repo_id="local/b"):
 
 
 def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkpoint, tmp_path):
-    args = ["--domain=B", "--policy=curious", f"--policy_path={checkpoint}", "--episodes=3", "--repo_id=local/b",
-            "--seed=7", "--video=false", "--progress=false", *CEM]
+    args = [
+        "--domain=B",
+        "--policy=curious",
+        f"--policy_path={checkpoint}",
+        "--episodes=3",
+        "--repo_id=local/b",
+        "--seed=7",
+        "--video=false",
+        "--progress=false",
+        *CEM,
+    ]
     run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'one'}")
     ds, first = actions_of(tmp_path / "one")
     assert ds.num_episodes == 3 and ds.num_frames == 90
     assert ds.meta.robot_type == "advcurio_baxter_sim"
-    assert {"observation.images.top", "observation.state", "action", "gripper_force", "grasped"} <= set(ds.meta.features)
+    assert {"observation.images.top", "observation.state", "action", "gripper_force", "grasped"} <= set(
+        ds.meta.features
+    )
     assert np.all(np.abs(first) <= 1.0 + 1e-6)
     # nothing a hub push uploads (the dataset folder) holds a local path, the checkpoint's included
     local = str(tmp_path.parent).encode()
@@ -64,25 +87,56 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
     _, second = actions_of(tmp_path / "two")
     assert np.array_equal(first, second)  # same seed + checkpoint -> same actions
     # the curious policy does not act like the random one
-    run("lerobot_advcurio.scripts.collect", "--domain=B", "--episodes=3", "--repo_id=local/b", "--seed=7",
-        "--video=false", "--progress=false", f"--root={tmp_path / 'random'}")
+    run(
+        "lerobot_advcurio.scripts.collect",
+        "--domain=B",
+        "--episodes=3",
+        "--repo_id=local/b",
+        "--seed=7",
+        "--video=false",
+        "--progress=false",
+        f"--root={tmp_path / 'random'}",
+    )
     assert not np.allclose(actions_of(tmp_path / "random")[1][:, :4], first[:, :4])
 
 
 def test_curious_needs_a_checkpoint(tmp_path):
-    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--policy=curious", "--episodes=1",
-              f"--root={tmp_path / 'x'}", check=False)
+    out = run(
+        "lerobot_advcurio.scripts.collect",
+        "--domain=B",
+        "--policy=curious",
+        "--episodes=1",
+        f"--root={tmp_path / 'x'}",
+        check=False,
+    )
     assert out.returncode != 0 and "--policy=curious needs --policy_path" in out.stderr
-    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--policy=curious", f"--policy_path={tmp_path}",
-              "--episodes=1", f"--root={tmp_path / 'x'}", check=False)
+    out = run(
+        "lerobot_advcurio.scripts.collect",
+        "--domain=B",
+        "--policy=curious",
+        f"--policy_path={tmp_path}",
+        "--episodes=1",
+        f"--root={tmp_path / 'x'}",
+        check=False,
+    )
     assert out.returncode != 0 and "is not a saved policy" in out.stderr
     assert not (tmp_path / "x").exists()
 
 
 def test_lerobot_eval_runs_the_policy_in_the_sim(checkpoint, tmp_path):
-    run("lerobot.scripts.lerobot_eval", f"--policy.path={checkpoint}", "--env.type=advcurio", "--env.domain=B",
-        "--eval.n_episodes=2", "--eval.batch_size=1", "--policy.device=cpu", "--policy.cem_samples=8",
-        "--policy.cem_elites=4", "--policy.cem_iterations=2", f"--output_dir={tmp_path / 'eval'}")
+    run(
+        "lerobot.scripts.lerobot_eval",
+        f"--policy.path={checkpoint}",
+        "--env.type=advcurio",
+        "--env.domain=B",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=1",
+        "--policy.device=cpu",
+        "--policy.cem_samples=8",
+        "--policy.cem_elites=4",
+        "--policy.cem_iterations=2",
+        f"--output_dir={tmp_path / 'eval'}",
+    )
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2
     assert info["overall"]["pc_success"] == 0.0  # exploration env: no success criterion (documented)
@@ -94,23 +148,52 @@ def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path)
     collect(env, RandomPolicy(3), spec, tmp_path / "b", 2, progress=False)
     env.close()
     common = ["--steps=2", "--batch_size=2", "--save_freq=2", "--log_freq=1"]
-    run("lerobot.scripts.lerobot_train", "--config_path=train_configs/pretrain_domain_a.json", "--policy.preset=tiny",
-        "--dataset.repo_id=local/b", f"--dataset.root={tmp_path / 'b'}", f"--output_dir={tmp_path / 'pre'}", *common)
-    run("lerobot.scripts.lerobot_train", "--config_path=train_configs/finetune_domain_b.json",
-        f"--policy.path={checkpoint}", "--dataset.repo_id=local/b", f"--dataset.root={tmp_path / 'b'}",
-        f"--output_dir={tmp_path / 'ft'}", *common)
+    run(
+        "lerobot.scripts.lerobot_train",
+        "--config_path=train_configs/pretrain_domain_a.json",
+        "--policy.preset=tiny",
+        "--dataset.repo_id=local/b",
+        f"--dataset.root={tmp_path / 'b'}",
+        f"--output_dir={tmp_path / 'pre'}",
+        *common,
+    )
+    run(
+        "lerobot.scripts.lerobot_train",
+        "--config_path=train_configs/finetune_domain_b.json",
+        f"--policy.path={checkpoint}",
+        "--dataset.repo_id=local/b",
+        f"--dataset.root={tmp_path / 'b'}",
+        f"--output_dir={tmp_path / 'ft'}",
+        *common,
+    )
     for out in ("pre", "ft"):
         assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
 def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
     root = tmp_path / "rollout"
-    run("lerobot.scripts.lerobot_rollout", "--strategy.type=episodic", "--robot.type=advcurio_sim",
-        "--robot.domain=B", f"--policy.path={checkpoint}", "--policy.device=cpu", "--policy.cem_samples=8",
-        "--policy.cem_elites=2", "--policy.cem_iterations=1", "--fps=10", "--dataset.fps=10",
-        "--task=explore the bin", "--dataset.repo_id=local/rollout_sim", f"--dataset.root={root}",
-        "--dataset.num_episodes=2", "--dataset.episode_time_s=2", "--dataset.reset_time_s=0",
-        "--dataset.push_to_hub=false", "--return_to_initial_position=false", "--play_sounds=false")
+    run(
+        "lerobot.scripts.lerobot_rollout",
+        "--strategy.type=episodic",
+        "--robot.type=advcurio_sim",
+        "--robot.domain=B",
+        f"--policy.path={checkpoint}",
+        "--policy.device=cpu",
+        "--policy.cem_samples=8",
+        "--policy.cem_elites=2",
+        "--policy.cem_iterations=1",
+        "--fps=10",
+        "--dataset.fps=10",
+        "--task=explore the bin",
+        "--dataset.repo_id=local/rollout_sim",
+        f"--dataset.root={root}",
+        "--dataset.num_episodes=2",
+        "--dataset.episode_time_s=2",
+        "--dataset.reset_time_s=0",
+        "--dataset.push_to_hub=false",
+        "--return_to_initial_position=false",
+        "--play_sounds=false",
+    )
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
     # the README's form: the dataset's fps is --dataset.fps (without it: 30); 2 s at 10 fps is at
     # most ~20 frames per episode, fewer when replans make steps late (episodes are wall-clock timed)
@@ -143,10 +226,21 @@ def _replay(monkeypatch, root, episode, seed):
         return obs
 
     monkeypatch.setattr(AdvCurioSimRobot, "get_observation", recording)
-    monkeypatch.setattr(sys, "argv", [
-        "lerobot-replay", "--robot.type=advcurio_sim", "--robot.domain=B", f"--robot.seed={seed}",
-        "--robot.episode_length=6", "--dataset.repo_id=local/replay", f"--dataset.root={root}",
-        f"--dataset.episode={episode}", "--play_sounds=false"])
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "lerobot-replay",
+            "--robot.type=advcurio_sim",
+            "--robot.domain=B",
+            f"--robot.seed={seed}",
+            "--robot.episode_length=6",
+            "--dataset.repo_id=local/replay",
+            f"--dataset.root={root}",
+            f"--dataset.episode={episode}",
+            "--play_sounds=false",
+        ],
+    )
     lerobot_replay.replay()
     return np.asarray(seen, dtype=np.float32)
 
@@ -180,8 +274,15 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     collect(env, RandomPolicy(11), spec, tmp_path / "control", 2, progress=False)
     env.close()
     out = tmp_path / "metrics.json"
-    run("lerobot_advcurio.scripts.evaluate", f"--policy_path={checkpoint}", "--dataset.repo_id=local/control",
-        f"--dataset.root={tmp_path / 'control'}", f"--output={out}", "--stride=3", "--progress=false")
+    run(
+        "lerobot_advcurio.scripts.evaluate",
+        f"--policy_path={checkpoint}",
+        "--dataset.repo_id=local/control",
+        f"--dataset.root={tmp_path / 'control'}",
+        f"--output={out}",
+        "--stride=3",
+        "--progress=false",
+    )
     metrics = json.loads(out.read_text())
     # complete windows start at frames 1..19 of each 30-frame episode; every 3rd index: 6 per episode
     assert metrics["windows"] == 12
@@ -194,8 +295,10 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     ds = LeRobotDataset("local/control", root=tmp_path / "control", video_backend="pyav")
     frames = np.stack([ds[i]["observation.images.top"].numpy() for i in range(len(ds))]).reshape(2, 30, 3, 48, 64)
     starts = [t for t in range(0, 30, 3) if 1 <= t <= 19]
-    copy_l2 = [np.mean([((frames[e, t + 1 + k] - frames[e, t]) ** 2).mean() for e in (0, 1) for t in starts])
-               for k in range(10)]
+    copy_l2 = [
+        np.mean([((frames[e, t + 1 + k] - frames[e, t]) ** 2).mean() for e in (0, 1) for t in starts])
+        for k in range(10)
+    ]
     assert metrics["per_step"]["copy_l2"] == pytest.approx(copy_l2, rel=1e-4)
     bad = run("lerobot_advcurio.scripts.evaluate", f"--policy_path={tmp_path}", check=False)
     assert bad.returncode == 2 and "is not a saved policy" in bad.stderr
@@ -229,8 +332,17 @@ def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkp
 
 def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
     out = tmp_path / "oracle.json"
-    run("lerobot_advcurio.scripts.evaluate", "--mode=oracle", f"--policy_path={checkpoint}", "--replans=2",
-        "--candidates=3", "--cem_samples=6", "--cem_iterations=1", f"--output={out}", "--progress=false")
+    run(
+        "lerobot_advcurio.scripts.evaluate",
+        "--mode=oracle",
+        f"--policy_path={checkpoint}",
+        "--replans=2",
+        "--candidates=3",
+        "--cem_samples=6",
+        "--cem_iterations=1",
+        f"--output={out}",
+        "--progress=false",
+    )
     result = json.loads(out.read_text())
     for key in ("rho", "plan_l2", "random_candidate_l2", "plan_minus_random_l2", "tie_rate"):
         assert {"mean", "se", "ci95", "n"} <= set(result[key]), key
@@ -268,9 +380,21 @@ def test_pinned_stats_can_be_refreshed_as_the_readme_shows(checkpoint, tmp_path)
     assert torch.allclose(AdvCurioPolicy.from_pretrained(ckpt).stats_state_mean, want)
 
 
-ONLINE = ["--domain=B", "--policy=curious", "--episodes=4", "--episode_length=14", "--repo_id=local/online",
-          "--seed=3", "--video=false", "--progress=false", "--online_update_every=2", "--online_update_steps=2",
-          "--online_batch_size=2", "--cem_samples=8", "--cem_iterations=1"]
+ONLINE = [
+    "--domain=B",
+    "--policy=curious",
+    "--episodes=4",
+    "--episode_length=14",
+    "--repo_id=local/online",
+    "--seed=3",
+    "--video=false",
+    "--progress=false",
+    "--online_update_every=2",
+    "--online_update_steps=2",
+    "--online_batch_size=2",
+    "--cem_samples=8",
+    "--cem_iterations=1",
+]
 
 
 def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_result(checkpoint, tmp_path):
@@ -297,8 +421,12 @@ def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_resu
 
     # killed after the first refit, then resumed: the same episodes and the same refits
     cut = tmp_path / "cut"
-    proc = subprocess.Popen([sys.executable, "-m", "lerobot_advcurio.scripts.collect", *args, f"--root={cut}"],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lerobot_advcurio.scripts.collect", *args, f"--root={cut}"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     first = tmp_path / "cut.refits" / "refit_000002" / "model.safetensors"
     deadline = time.time() + 300
     while not first.exists() and proc.poll() is None and time.time() < deadline:
@@ -322,26 +450,44 @@ def torch_equal(a, b) -> bool:
     return bool(torch.equal(a, b))
 
 
-@pytest.mark.parametrize("flags, message", [
-    (["--policy=random", "--online_update_every=2"], "needs --policy=curious"),
-    (["--policy=curious", "--online_update_every=0"], "--online_update_every must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--policy=random", "--online_update_every=2"], "needs --policy=curious"),
+        (["--policy=curious", "--online_update_every=0"], "--online_update_every must be >= 1"),
+    ],
+)
 def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
-    out = run("lerobot_advcurio.scripts.collect", "--domain=B", "--episodes=1", *flags, f"--root={tmp_path / 'x'}",
-              check=False)
+    out = run(
+        "lerobot_advcurio.scripts.collect",
+        "--domain=B",
+        "--episodes=1",
+        *flags,
+        f"--root={tmp_path / 'x'}",
+        check=False,
+    )
     assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
 
 
 def test_online_refit_mixes_in_the_pretraining_data(checkpoint, tmp_path):
     """--online_pretrain_share draws that share of each refit batch from the checkpoint's training data."""
-    args = [a for a in ONLINE if not a.startswith("--episodes")] + ["--episodes=2", "--online_pretrain_share=0.5",
-                                                                      f"--policy_path={checkpoint}"]
+    args = [a for a in ONLINE if not a.startswith("--episodes")] + [
+        "--episodes=2",
+        "--online_pretrain_share=0.5",
+        f"--policy_path={checkpoint}",
+    ]
     run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'mixed'}")
     refit = json.loads((tmp_path / "mixed.refits" / "refit_000002" / "refit.json").read_text())
     assert refit["pretrain_windows_per_batch"] == 1 and refit["batch_size"] == 2
     spec = json.loads((tmp_path / "mixed" / "meta" / "advcurio_collection.json").read_text())["spec"]
     assert spec["online_pretrain_share"] == 0.5
-    bad = run("lerobot_advcurio.scripts.collect", *args[:-2], "--online_pretrain_share=1.5",
-              f"--policy_path={checkpoint}", f"--root={tmp_path / 'bad'}", check=False)
+    bad = run(
+        "lerobot_advcurio.scripts.collect",
+        *args[:-2],
+        "--online_pretrain_share=1.5",
+        f"--policy_path={checkpoint}",
+        f"--root={tmp_path / 'bad'}",
+        check=False,
+    )
     assert bad.returncode == 2 and "--online_pretrain_share must be in [0, 1)" in bad.stderr

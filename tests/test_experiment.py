@@ -1,5 +1,6 @@
 """advcurio-experiment end to end on the tiny preset: outputs, metrics keys, resume, equal budgets."""
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -39,17 +40,20 @@ def experiment(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp") / "tiny"
     marker = out / "stages" / "pretrain.json"
     last = out / "train" / "pretrain" / "checkpoints" / "last"
-    first = subprocess.Popen([*CMD, f"--output_dir={out}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, start_new_session=True)
+    first = subprocess.Popen(
+        [*CMD, f"--output_dir={out}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     deadline = time.time() + 400
     while not last.is_symlink() and first.poll() is None and time.time() < deadline:
         time.sleep(0.1)
     os.kill(first.pid, signal.SIGKILL)  # the experiment's pid: it has no training child to take down
     first.wait()
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(first.pid, signal.SIGKILL)  # anything it had started (nothing, normally)
-    except ProcessLookupError:
-        pass
     assert last.is_symlink(), f"pretraining wrote no checkpoint: {first.communicate()[0][-3000:]}"
     killed_at = int(os.readlink(last))  # the step of the checkpoint the rerun resumes from
     assert not marker.exists() and killed_at < PRESETS["tiny"].pretrain_steps, "killed too late to test a resume"
@@ -62,8 +66,9 @@ def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
     out, log, killed_at, err = experiment
     assert "[collect_a] done earlier" in log
     assert f"[pretrain] resuming from its step-{killed_at} checkpoint" in log
-    step = json.loads((out / "train" / "pretrain" / "checkpoints" / "last" / "training_state" /
-                       "training_step.json").read_text())["step"]
+    step = json.loads(
+        (out / "train" / "pretrain" / "checkpoints" / "last" / "training_state" / "training_step.json").read_text()
+    )["step"]
     assert step == PRESETS["tiny"].pretrain_steps
     assert "[report] report ->" in log
     assert "step/s" not in err and "s/step" not in err  # --progress=false: no training bars
@@ -74,8 +79,14 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     from lerobot_advcurio.evaluation.layout import HELDOUT_SETS, PLANNING_ARMS
 
     out = experiment[0]
-    names = ["report.md", "metrics.json", "figures/coverage_heatmaps.png", "figures/gripper_force_hist.png",
-             "figures/l2_improvement.png", *[f"figures/predictions_{h}.png" for h in HELDOUT_SETS]]
+    names = [
+        "report.md",
+        "metrics.json",
+        "figures/coverage_heatmaps.png",
+        "figures/gripper_force_hist.png",
+        "figures/l2_improvement.png",
+        *[f"figures/predictions_{h}.png" for h in HELDOUT_SETS],
+    ]
     for name in names:
         path = out / name
         assert path.is_file() and path.stat().st_size > 1000, name
@@ -89,8 +100,15 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
         pred = m["prediction"][heldout]
         for arm in ARMS:
             for n in p.sample_counts:
-                assert set(pred["arms"][arm][str(n)]) >= {"l2", "l2_se", "object_l2", "contact_l2", "psnr", "ssim",
-                                                         "per_step"}
+                assert set(pred["arms"][arm][str(n)]) >= {
+                    "l2",
+                    "l2_se",
+                    "object_l2",
+                    "contact_l2",
+                    "psnr",
+                    "ssim",
+                    "per_step",
+                }
         for arm in PLANNING_ARMS:
             for n in p.sample_counts:
                 imp = pred["improvement_pct"][arm][str(n)]
@@ -100,8 +118,15 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     assert m["prediction"]["interaction"]["contact_windows"] > 0  # scripted pushes touch objects
     for arm in ARMS:
         stats = m["exploration"]["arms"][arm]
-        assert {"visit_entropy", "near_wall", "lost_motion", "grasp_fraction", "contact_fraction",
-                "cells_visited", "object_displacement"} <= set(stats), set(stats)
+        assert {
+            "visit_entropy",
+            "near_wall",
+            "lost_motion",
+            "grasp_fraction",
+            "contact_fraction",
+            "cells_visited",
+            "object_displacement",
+        } <= set(stats), set(stats)
         assert stats["object_displacement"] is not None
         assert 0.0 <= m["control"]["arms"][arm]["success_rate"] <= 1.0
     assert m["control"]["calibration"]["validation_tasks"] == p.validation_tasks
@@ -115,10 +140,13 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     n = p.sample_counts[-1]
     arms = m["prediction"]["random"]["arms"]
     c, r = arms["curious"][str(n)]["l2"], arms["random"][str(n)]["l2"]
-    assert m["prediction"]["random"]["improvement_pct"]["curious"][str(n)]["l2"]["mean"] == pytest.approx(100 * (r - c) / r)
+    assert m["prediction"]["random"]["improvement_pct"]["curious"][str(n)]["l2"]["mean"] == pytest.approx(
+        100 * (r - c) / r
+    )
     report = (out / "report.md").read_text()
     assert m["command"] in report and "figures/coverage_heatmaps.png" in report
     assert "2 standard errors" in report and "disjoint" in report
+
 
 def test_every_arm_gets_the_same_budget(experiment):
     out = experiment[0]
@@ -137,8 +165,10 @@ def test_every_arm_gets_the_same_budget(experiment):
     assert len({cfgs[arm]["dataset"]["root"] for arm in ARMS}) == len(ARMS)
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    metas = {arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}",
-                                 root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta for arm in ARMS}
+    metas = {
+        arm: LeRobotDataset(f"local/advcurio_b_{arm}_s{seed}", root=out / f"seed_{seed}" / "datasets" / f"b_{arm}").meta
+        for arm in ARMS
+    }
     assert {m.total_episodes for m in metas.values()} == {p.n_max}
     assert len({m.total_frames for m in metas.values()}) == 1  # the same env steps
 
@@ -156,7 +186,7 @@ def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(prese
     ranges["oracle"] = [ORACLE_SEED, ORACLE_SEED + max(p.oracle_replans, 32) - 1]
     names = sorted(ranges)
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             (lo_a, hi_a), (lo_b, hi_b) = ranges[a], ranges[b]
             assert hi_a < lo_b or hi_b < lo_a, f"{a} {ranges[a]} overlaps {b} {ranges[b]}"
     stages = Experiment(dataclasses.replace(cfg, output_dir=str(Path(tempfile.mkdtemp()) / "x"))).planned_stages()
@@ -189,8 +219,11 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "unknown preset" in proc.stderr
     assert not out.exists()
-    proc = subprocess.run([*CMD, f"--output_dir={out}", "--domain_a_repo_id=local/a", f"--domain_a_root={tmp_path}"],
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [*CMD, f"--output_dir={out}", "--domain_a_repo_id=local/a", f"--domain_a_root={tmp_path}"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 2 and "not a LeRobotDataset" in proc.stderr and not out.exists()
 
 
@@ -232,8 +265,10 @@ def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
 # one experiment per output folder; no training outlives its experiment (no real training here)
 
 # stands in for lerobot-train: writes its pid, then trains "forever"
-_FAKE_TRAIN = "import os, sys, time\nopen(sys.argv[1] + '.tmp', 'w').write(str(os.getpid()))\n" \
-              "os.replace(sys.argv[1] + '.tmp', sys.argv[1])\ntime.sleep(60)\n"
+_FAKE_TRAIN = (
+    "import os, sys, time\nopen(sys.argv[1] + '.tmp', 'w').write(str(os.getpid()))\n"
+    "os.replace(sys.argv[1] + '.tmp', sys.argv[1])\ntime.sleep(60)\n"
+)
 # an experiment-like parent: runs the fake training through run_lerobot_train (torch and LeRobot
 # blocked: not needed, and the parent starts in a second)
 _PARENT = """
@@ -263,8 +298,13 @@ def _start_parent(tmp_path: Path, out: str) -> tuple[subprocess.Popen, int]:
     fake.write_text(_FAKE_TRAIN)
     pid_file = tmp_path / "child.pid"
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    parent = subprocess.Popen([sys.executable, "-c", _PARENT, str(fake), str(pid_file), out], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    parent = subprocess.Popen(
+        [sys.executable, "-c", _PARENT, str(fake), str(pid_file), out],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     deadline = time.time() + 30
     while not pid_file.exists() and parent.poll() is None and time.time() < deadline:
         time.sleep(0.05)
@@ -306,8 +346,9 @@ def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypat
 
     out = tmp_path / "exp"
     out.mkdir()
-    monkeypatch.setattr(Experiment, "stage",
-                        lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment"))
+    monkeypatch.setattr(
+        Experiment, "stage", lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment")
+    )
     fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT)  # what a running experiment holds
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -332,15 +373,18 @@ def test_a_killed_experiment_frees_its_output_dir_and_its_training_holds_it_mean
     out = tmp_path / "exp"
     parent, child = _start_parent(tmp_path, str(out))
     try:
-        monkeypatch.setattr(Experiment, "stage",
-                            lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment"))
+        monkeypatch.setattr(
+            Experiment, "stage", lambda self, name, *a: pytest.fail(f"stage {name} ran beside a running experiment")
+        )
         with pytest.raises(SystemExit) as exited:
             main(["--preset=tiny", "--progress=false", f"--output_dir={out}"])
         assert exited.value.code == 2
         assert f"is running in {out} (pid {parent.pid})" in capsys.readouterr().err
         # the training inherited the lock: it stays taken as long as any of them lives
-        assert any(os.path.realpath(f"/proc/{child}/fd/{fd}") == str((out / ".lock").resolve())
-                   for fd in os.listdir(f"/proc/{child}/fd"))
+        assert any(
+            os.path.realpath(f"/proc/{child}/fd/{fd}") == str((out / ".lock").resolve())
+            for fd in os.listdir(f"/proc/{child}/fd")
+        )
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait(timeout=10)
         assert _wait_gone(child, 5.0)
@@ -373,11 +417,14 @@ def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, 
 
     good = json.loads(json.dumps(dataset_features((48, 64), video=True)))
     no_images = _fake_dataset(tmp_path / "no_images", {k: v for k, v in good.items() if "images" not in k})
-    cfg = dict(preset="tiny", domain_a_repo_id="local/a")
-    with pytest.raises(ExperimentError, match=r"has no 'observation.images.top' \(video or image of shape \[48, 64, 3\]\)"):
+    cfg = {"preset": "tiny", "domain_a_repo_id": "local/a"}
+    with pytest.raises(
+        ExperimentError, match=r"has no 'observation.images.top' \(video or image of shape \[48, 64, 3\]\)"
+    ):
         ExperimentConfig(**cfg, domain_a_root=str(no_images)).resolve()
-    small = _fake_dataset(tmp_path / "small", {**good, "observation.images.top": {**good["observation.images.top"],
-                                                                                  "shape": [32, 32, 3]}})
+    small = _fake_dataset(
+        tmp_path / "small", {**good, "observation.images.top": {**good["observation.images.top"], "shape": [32, 32, 3]}}
+    )
     with pytest.raises(ExperimentError, match=r"'observation.images.top' is video of shape \[32, 32, 3\]"):
         ExperimentConfig(**cfg, domain_a_root=str(small)).resolve()
     no_action = _fake_dataset(tmp_path / "no_action", {k: v for k, v in good.items() if k != "action"})
@@ -388,18 +435,29 @@ def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, 
     monkeypatch.setattr(Experiment, "stage", lambda self, name, *a: pytest.fail(f"stage {name} ran"))
     out = tmp_path / "exp"
     with pytest.raises(SystemExit) as exited:
-        main(["--preset=tiny", "--progress=false", f"--output_dir={out}", "--domain_a_repo_id=local/a",
-              f"--domain_a_root={no_images}"])
+        main(
+            [
+                "--preset=tiny",
+                "--progress=false",
+                f"--output_dir={out}",
+                "--domain_a_repo_id=local/a",
+                f"--domain_a_root={no_images}",
+            ]
+        )
     err = capsys.readouterr().err
     assert exited.value.code == 2 and err.count("\n") == 1 and "observation.images.top" in err, err
     assert not out.exists()
 
 
-@pytest.mark.parametrize("error, code, words", [
-    ("collection", 2, "refuses to touch"),
-    ("enospc", 1, "no space left on device writing"),
-    ("erofs", 1, "cannot write"),
-], ids=["CollectionError", "ENOSPC", "EROFS"])
+@pytest.mark.parametrize(
+    "error, code, words",
+    [
+        ("collection", 2, "refuses to touch"),
+        ("enospc", 1, "no space left on device writing"),
+        ("erofs", 1, "cannot write"),
+    ],
+    ids=["CollectionError", "ENOSPC", "EROFS"],
+)
 def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, words):
     import errno
 
@@ -412,8 +470,9 @@ def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, w
 
     def collect(self, *args, **kwargs):
         if error == "collection":
-            raise CollectionError(f"{where} holds files the collector did not write; it refuses to touch "
-                                  "them: move them away")
+            raise CollectionError(
+                f"{where} holds files the collector did not write; it refuses to touch them: move them away"
+            )
         no = errno.ENOSPC if error == "enospc" else errno.EROFS
         raise OSError(no, os.strerror(no), str(where / "episode_000000.npz"))
 

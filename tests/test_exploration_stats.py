@@ -102,8 +102,12 @@ def test_exploration_stats_coverage_grasp_and_contact_fractions():
 
 
 def test_exploration_stats_of_an_empty_dataset_are_zero():
-    columns = {"state": np.zeros((0, 5)), "gripper_force": np.zeros(0), "grasped": np.zeros(0, dtype=bool),
-               "episode_index": np.zeros(0, dtype=np.int64)}
+    columns = {
+        "state": np.zeros((0, 5)),
+        "gripper_force": np.zeros(0),
+        "grasped": np.zeros(0, dtype=bool),
+        "episode_index": np.zeros(0, dtype=np.int64),
+    }
     stats = exploration_stats(columns)
     assert stats["frames"] == 0 and stats["cells_visited"] == 0
     assert stats["grasp_fraction"] == stats["contact_fraction"] == stats["mean_nonzero_force"] == 0.0
@@ -348,18 +352,27 @@ class ScriptedPolicy:
         return np.asarray(self.actions[len(self.observations) - 1], dtype=np.float64)
 
 
-@pytest.mark.parametrize(("final", "success"), [
-    ((0.0299, 0.0), True),
-    ((0.03, 0.0), False),  # the radius itself is a miss: strictly within
-    ((0.0301, 0.0), False),
-    ((0.021, 0.021), True),  # Euclidean: sqrt(2) * 0.021 = 0.0297
-    ((0.0213, 0.0213), False),  # sqrt(2) * 0.0213 = 0.0301, though each axis is within 3 cm
-])
+@pytest.mark.parametrize(
+    ("final", "success"),
+    [
+        ((0.0299, 0.0), True),
+        ((0.03, 0.0), False),  # the radius itself is a miss: strictly within
+        ((0.0301, 0.0), False),
+        ((0.021, 0.021), True),  # Euclidean: sqrt(2) * 0.021 = 0.0297
+        ((0.0213, 0.0213), False),  # sqrt(2) * 0.0213 = 0.0301, though each axis is within 3 cm
+    ],
+)
 def test_run_push_task_success_is_strictly_within_the_radius(final, success):
     assert SUCCESS_RADIUS == 0.03
     env = ScriptedEnv([(-0.05, 0.05), (0.07, 0.0)])
-    task = PushTask(seed=11, object_index=1, start_xy=(0.07, 0.0), goal_xy=(0.0, 0.0),
-                    ee_start=(0.1, 0.0, 0.02, 0.0), ee_goal=(0.03, 0.0, 0.02, 0.0))
+    task = PushTask(
+        seed=11,
+        object_index=1,
+        start_xy=(0.07, 0.0),
+        goal_xy=(0.0, 0.0),
+        ee_start=(0.1, 0.0, 0.02, 0.0),
+        ee_goal=(0.03, 0.0, 0.02, 0.0),
+    )
     # first move the other object onto the goal (must not count), then object 1 to ``final``
     policy = ScriptedPolicy([(0, 0.0, 0.0), (1, *final)])
     result = run_push_task(env, policy, task, steps=2)
@@ -367,8 +380,10 @@ def test_run_push_task_success_is_strictly_within_the_radius(final, success):
     assert result["initial_distance"] == pytest.approx(0.07)
     assert result["final_distance"] == pytest.approx(math.hypot(*final))
     assert result["seed"] == 11 and result["object_index"] == 1 and result["goal_xy"] == (0.0, 0.0)
-    assert env.calls == [("reset", 11, {"ee_start": (0.1, 0.0, 0.02, 0.0)}),
-                         ("render", {1: (0.0, 0.0)}, (0.03, 0.0, 0.02, 0.0))]
+    assert env.calls == [
+        ("reset", 11, {"ee_start": (0.1, 0.0, 0.02, 0.0)}),
+        ("render", {1: (0.0, 0.0)}, (0.03, 0.0, 0.02, 0.0)),
+    ]
     assert policy.seeds == [11] and policy.observations == [0, 1]
     (goal,) = policy.policy.goals  # the rendered goal image as the predictor's frame: (1, 3, h, w) in [0, 1]
     assert goal.shape == (1, 3, 4, 6) and goal.dtype == torch.float32
@@ -407,11 +422,24 @@ def test_run_push_task_stops_when_the_episode_terminates_and_control_aggregates(
 
 
 def goal_policy() -> AdvCurioPolicy:
-    cfg = AdvCurioConfig(preset="tiny", device="cpu", planning_objective="goal_distance", horizon=1,
-                         action_repeat=1, replan_interval=1, cem_samples=8, cem_elites=2, cem_iterations=1,
-                         cem_workers=1, cem_bf16=False, channels_last=False)
-    cfg.input_features = {"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
-                          "observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    cfg = AdvCurioConfig(
+        preset="tiny",
+        device="cpu",
+        planning_objective="goal_distance",
+        horizon=1,
+        action_repeat=1,
+        replan_interval=1,
+        cem_samples=8,
+        cem_elites=2,
+        cem_iterations=1,
+        cem_workers=1,
+        cem_bf16=False,
+        channels_last=False,
+    )
+    cfg.input_features = {
+        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
+    }
     cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
     torch.manual_seed(0)
     return AdvCurioPolicy(cfg).eval()
@@ -422,8 +450,12 @@ def test_goal_distance_needs_a_goal_and_scores_the_pixel_distance_to_it():
     g = torch.Generator().manual_seed(0)
     context = torch.rand(1, 2, 3, 48, 64, generator=g).expand(2, -1, -1, -1, -1).contiguous()  # C = 2
     states = torch.randn(1, 2, 5, generator=g).expand(2, -1, -1).contiguous()
-    actions = torch.tensor([[[0.0] * 5, [1.0, 1.0, -1.0, 0.5, 1.0]],  # 1 past action + H = 1 future action
-                            [[0.0] * 5, [-1.0, -1.0, 1.0, -0.5, -1.0]]])
+    actions = torch.tensor(
+        [
+            [[0.0] * 5, [1.0, 1.0, -1.0, 0.5, 1.0]],  # 1 past action + H = 1 future action
+            [[0.0] * 5, [-1.0, -1.0, 1.0, -0.5, -1.0]],
+        ]
+    )
     with pytest.raises(RuntimeError, match=r"goal_distance needs policy\.set_goal"):
         policy.score(context, actions, states)
     with pytest.raises(RuntimeError, match=r"set_goal"):  # also through the planner
@@ -477,8 +509,12 @@ def test_visit_entropy_measures_how_evenly_visits_spread_and_does_not_saturate()
         assert (visit_counts(xy) > 0).sum() == CELLS * CELLS
     fine = [visit_entropy(visit_counts(xy, ENTROPY_CELLS)) for xy in (lumped, even)]
     assert fine[1] > 0.95 and fine[0] < 0.6, fine
-    cols = {"state": np.column_stack([even, np.zeros((len(even), 3))]), "gripper_force": np.zeros(len(even)),
-            "grasped": np.zeros(len(even), dtype=bool), "episode_index": np.zeros(len(even), dtype=np.int64)}
+    cols = {
+        "state": np.column_stack([even, np.zeros((len(even), 3))]),
+        "gripper_force": np.zeros(len(even)),
+        "grasped": np.zeros(len(even), dtype=bool),
+        "episode_index": np.zeros(len(even), dtype=np.int64),
+    }
     assert exploration_stats(cols)["visit_entropy"] == pytest.approx(fine[1])
     cols["action"] = np.ones((len(even), 5))
     cols["applied_action"] = np.ones((len(even), 5))
@@ -515,6 +551,6 @@ def test_collected_object_positions_measure_how_far_the_arm_moved_things(tmp_pat
     pos = columns["still"]["object_positions"]
     assert pos.shape == (steps, 3 * width)
     np.testing.assert_allclose(pos[0, : len(first)], first, atol=1e-6)
-    assert not pos[:, len(first):].any()  # no object past the episode's last
+    assert not pos[:, len(first) :].any()  # no object past the episode's last
     still, push = object_displacement(columns["still"])[0], object_displacement(columns["push"])[0]
     assert still < 0.005 and push > 0.03, (still, push)

@@ -77,8 +77,15 @@ def test_cem_scores_and_returns_only_feasible_candidates():
         return (candidates[..., 0] - 0.4).square().sum(1)
 
     cfg = CEMConfig(samples=32, iterations=3, elites=4, init_std=1.0)
-    plan, info = cem_plan(objective, batch_size=2, horizon=4, action_dim=2, config=cfg, feasible=complete,
-                          generator=torch.Generator().manual_seed(0))
+    plan, info = cem_plan(
+        objective,
+        batch_size=2,
+        horizon=4,
+        action_dim=2,
+        config=cfg,
+        feasible=complete,
+        generator=torch.Generator().manual_seed(0),
+    )
     assert plan.shape == (2, 4, 3) and info["first_candidates"].shape == (2, 32, 4, 3)
     for c in [*seen, plan]:
         assert c.shape[-1] == 3 and c[..., :2].abs().max() <= 0.5
@@ -98,25 +105,31 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
     from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
     from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
-    cfg = AdvCurioConfig(preset="tiny", device="cpu", cem_samples=32, cem_elites=4, cem_iterations=2,
-                         cem_bf16=False)
-    cfg.input_features = {"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
-                          "observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    cfg = AdvCurioConfig(preset="tiny", device="cpu", cem_samples=32, cem_elites=4, cem_iterations=2, cem_bf16=False)
+    cfg.input_features = {
+        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
+    }
     cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
     low, high = np.array([*WORKSPACE_LOW, -1.5, 0.0]), np.array([*WORKSPACE_HIGH, 1.5, 0.1])
-    stats = {"observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
-             "action": {"min": -np.ones(5), "max": np.ones(5)}}
+    stats = {
+        "observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
+        "action": {"min": -np.ones(5), "max": np.ones(5)},
+    }
     torch.manual_seed(0)
     policy = AdvCurioPolicy(cfg, dataset_stats=stats).eval()
     raw = torch.tensor([[*corner, 0.0, 0.08]], dtype=torch.float32)
     state = (raw - torch.tensor(stats["observation.state"]["mean"]).float()) / torch.tensor(
-        stats["observation.state"]["std"]).float()
+        stats["observation.state"]["std"]
+    ).float()
     with torch.inference_mode():
         policy.predict_action_chunk({"observation.images.top": torch.rand(1, 3, 48, 64), "observation.state": state})
     candidates = policy.last_plan_info["first_candidates"][0]  # (n, H, A), normalised = raw here
     targets = raw[0, :3] + (candidates[..., :3] * feasible.XYZ_PER_UNIT).cumsum(1)
     eps = 1e-6
-    assert (targets >= torch.tensor(WORKSPACE_LOW) - eps).all() and (targets <= torch.tensor(WORKSPACE_HIGH) + eps).all()
+    assert (targets >= torch.tensor(WORKSPACE_LOW) - eps).all() and (
+        targets <= torch.tensor(WORKSPACE_HIGH) + eps
+    ).all()
     # the gripper column is the autograsp rule of each candidate's target height (nothing held)
     rule = torch.where(targets[..., 2] < feasible.AUTOGRASP_Z, 1.0, -1.0)
     clear = (targets[..., 2] - feasible.AUTOGRASP_Z).abs() > 1e-5  # not at the threshold up to rounding
@@ -129,7 +142,9 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
         policy.predict_action_chunk({"observation.images.top": torch.rand(1, 3, 48, 64), "observation.state": state})
     free = policy.last_plan_info["first_candidates"][0]
     free_targets = raw[0, :3] + (free[..., :3] * feasible.XYZ_PER_UNIT).cumsum(1)
-    assert ((free_targets < torch.tensor(WORKSPACE_LOW) - eps) | (free_targets > torch.tensor(WORKSPACE_HIGH) + eps)).any()
+    assert (
+        (free_targets < torch.tensor(WORKSPACE_LOW) - eps) | (free_targets > torch.tensor(WORKSPACE_HIGH) + eps)
+    ).any()
 
 
 def test_d_auc_is_one_on_separable_scores_and_half_on_identical():

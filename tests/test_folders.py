@@ -60,12 +60,15 @@ def keep(folder: Path) -> Path:
 # folders the tool did not make are never deleted
 
 
-@pytest.mark.parametrize("suffix,dataset_at_root,resume", [
-    (".old", True, False),       # the run refuses (dataset exists), but used to delete .old first
-    (".old", True, True),
-    (".partial", False, True),   # a .partial without episodes used to be dropped on resume
-    (".building", False, False),
-])
+@pytest.mark.parametrize(
+    "suffix,dataset_at_root,resume",
+    [
+        (".old", True, False),  # the run refuses (dataset exists), but used to delete .old first
+        (".old", True, True),
+        (".partial", False, True),  # a .partial without episodes used to be dropped on resume
+        (".building", False, False),
+    ],
+)
 def test_collect_never_deletes_a_folder_it_did_not_make(tmp_path, suffix, dataset_at_root, resume):
     root = tmp_path / "ds"
     if dataset_at_root:
@@ -78,8 +81,7 @@ def test_collect_never_deletes_a_folder_it_did_not_make(tmp_path, suffix, datase
 
 @pytest.mark.parametrize("suffix", [".old", ".building"])
 def test_convert_never_deletes_a_folder_it_did_not_make(tmp_path, suffix):
-    from lerobot_advcurio.data.robonet import ConversionError, ConvertSpec
-    from lerobot_advcurio.data.robonet import prepare as convert_prepare
+    from lerobot_advcurio.data.robonet import ConversionError, ConvertSpec, prepare as convert_prepare
 
     src = tmp_path / "src"
     src.mkdir()

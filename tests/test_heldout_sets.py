@@ -35,7 +35,7 @@ def test_object_mask_covers_exactly_the_object_pixels(seed):
         for _ in range(3):  # the arm moves into the picture too
             env.step(np.array([0.5, -0.3, -0.8, 0.0, 0.0], dtype=np.float32))
         before = env.render()
-        away = env.render_with_objects({i: (5.0, 5.0) for i in range(len(env.objects))})
+        away = env.render_with_objects(dict.fromkeys(range(len(env.objects)), (5.0, 5.0)))
         assert np.array_equal(env.render(), before)  # rendering a what-if leaves the episode as it was
         mujoco.mj_forward(env.model, env.data)  # the arm's drawn pose from this qpos, as in the what-if
         mask = env.object_mask()
@@ -78,7 +78,7 @@ def test_scripted_episodes_grasp_and_push_objects_where_random_ones_rarely_touch
     push_contact, rand_contact = sum(c for _, c, _ in push), sum(c for _, c, _ in rand)
     assert push_contact >= 3 * max(rand_contact, 1), (push_contact, rand_contact)
     again = run(env, InteractionPolicy(env, modes=("grasp_lift",)), seeds[:2])
-    assert all(np.array_equal(a[2], b[2]) for a, b in zip(grasp, again))  # same seed, same episode
+    assert all(np.array_equal(a[2], b[2]) for a, b in zip(grasp, again, strict=True))  # same seed, same episode
 
 
 def test_scripted_policy_modes_are_checked():
@@ -93,8 +93,15 @@ def test_scripted_policy_modes_are_checked():
 ROOT = Path(__file__).resolve().parents[1]
 SEED = 7
 EPISODE_LENGTH = 14  # the tiny preset's 2 context + 10 future frames fit 3 windows per episode
-SCRIPTED = ["--domain=B", "--policy=scripted", "--repo_id=local/test", f"--seed={SEED}", "--video=false",
-            f"--episode_length={EPISODE_LENGTH}", "--heldout_annotations=true"]
+SCRIPTED = [
+    "--domain=B",
+    "--policy=scripted",
+    "--repo_id=local/test",
+    f"--seed={SEED}",
+    "--video=false",
+    f"--episode_length={EPISODE_LENGTH}",
+    "--heldout_annotations=true",
+]
 
 
 def collect_cli(*args, check=True, timeout=300):
@@ -159,8 +166,9 @@ def test_scripted_collection_stores_the_replayed_episodes_masks_and_contacts(scr
         images, actions, masks, contact = replay(SEED + e, EPISODE_LENGTH)
         rows = np.flatnonzero(table["episode_index"] == e)
         assert np.array_equal(table["action"][rows], actions)  # the same episode
-        stored = np.stack([(ds[int(r)]["observation.images.top"] * 255).round().byte().permute(1, 2, 0).numpy()
-                           for r in rows])
+        stored = np.stack(
+            [(ds[int(r)]["observation.images.top"] * 255).round().byte().permute(1, 2, 0).numpy() for r in rows]
+        )
         assert np.array_equal(stored, images)  # PNG frames are exact: the masks belong to these images
         assert np.array_equal(ann.masks(table["index"][rows]), masks)
         assert np.array_equal(ann.contacts(table["index"][rows]), contact)
@@ -173,12 +181,14 @@ def test_same_seed_gives_the_same_annotation_bytes(scripted, tmp_path):
     again = tmp_path / "again"
     collect_cli(*SCRIPTED, "--episodes=3", f"--root={again}", "--num_envs=2")  # side by side: same episodes
     assert (again / annotations.ANNOTATIONS_FILE).read_bytes() == (scripted / annotations.ANNOTATIONS_FILE).read_bytes()
-    assert np.array_equal(columns(load_ds(again))["action"],
-                          columns(load_ds(scripted))["action"])
+    assert np.array_equal(columns(load_ds(again))["action"], columns(load_ds(scripted))["action"])
     other = tmp_path / "other"
-    collect_cli(*[a if a != f"--seed={SEED}" else f"--seed={SEED + 100}" for a in SCRIPTED], "--episodes=1",
-                f"--root={other}")
-    assert not np.array_equal(annotations.load(other).packed_masks, annotations.load(scripted).packed_masks[:EPISODE_LENGTH])
+    collect_cli(
+        *[a if a != f"--seed={SEED}" else f"--seed={SEED + 100}" for a in SCRIPTED], "--episodes=1", f"--root={other}"
+    )
+    assert not np.array_equal(
+        annotations.load(other).packed_masks, annotations.load(scripted).packed_masks[:EPISODE_LENGTH]
+    )
 
 
 def test_sigkill_then_resume_and_extend_give_the_uninterrupted_dataset(scripted, tmp_path):
@@ -195,8 +205,7 @@ def test_sigkill_then_resume_and_extend_give_the_uninterrupted_dataset(scripted,
     collect_cli(*args, "--episodes=2", "--resume=true")
     collect_cli(*args, "--episodes=3", "--resume=true")  # extending appends the new frames' rows
     assert (root / annotations.ANNOTATIONS_FILE).read_bytes() == (scripted / annotations.ANNOTATIONS_FILE).read_bytes()
-    assert np.array_equal(columns(load_ds(root))["action"],
-                          columns(load_ds(scripted))["action"])
+    assert np.array_equal(columns(load_ds(root))["action"], columns(load_ds(scripted))["action"])
 
 
 def test_annotation_flags_are_checked_in_one_line(tmp_path):
@@ -204,11 +213,21 @@ def test_annotation_flags_are_checked_in_one_line(tmp_path):
     assert out.returncode == 2 and "--policy=scripted leaves the gripper to autograsp" in out.stderr
     assert out.stderr.strip().count("\n") == 0 and not (tmp_path / "a").exists()
     plain = tmp_path / "plain"
-    collect_cli("--domain=B", "--episodes=1", "--episode_length=4", "--repo_id=local/test", f"--root={plain}",
-                "--video=false")
+    collect_cli(
+        "--domain=B", "--episodes=1", "--episode_length=4", "--repo_id=local/test", f"--root={plain}", "--video=false"
+    )
     assert annotations.load(plain) is None
-    out = collect_cli("--domain=B", "--episodes=2", "--episode_length=4", "--repo_id=local/test", f"--root={plain}",
-                      "--video=false", "--resume=true", "--heldout_annotations=true", check=False)
+    out = collect_cli(
+        "--domain=B",
+        "--episodes=2",
+        "--episode_length=4",
+        "--repo_id=local/test",
+        f"--root={plain}",
+        "--video=false",
+        "--resume=true",
+        "--heldout_annotations=true",
+        check=False,
+    )
     assert out.returncode == 2 and "heldout_annotations" in out.stderr and out.stderr.strip().count("\n") == 0
     assert load_ds(plain).num_episodes == 1
 
@@ -217,8 +236,13 @@ def test_interaction_recipe_seeds_are_disjoint_from_every_other_recipe_and_the_e
     from lerobot_advcurio.evaluation.experiment import B_SEED_BASE, CONTROL_SEED
 
     root = tmp_path / "interaction"
-    out = collect_cli("--config_path=datasets_cfg/domain_b_interaction.json", "--episodes=1", "--episode_length=4",
-                      f"--root={root}", "--video=false")
+    out = collect_cli(
+        "--config_path=datasets_cfg/domain_b_interaction.json",
+        "--episodes=1",
+        "--episode_length=4",
+        f"--root={root}",
+        "--video=false",
+    )
     assert json.loads(out.stdout.strip().splitlines()[-1])["repo_id"] == "local/advcurio_b_interaction"
     assert len(annotations.load(root)) == 4
 
@@ -280,9 +304,23 @@ def evaluate_tiny(root):
     return cfg, evaluate_prediction(policy, pre, "local/test", root, batch_size=4, progress=False)
 
 
-OLD_KEYS = {"windows", "horizon", "per_step", "l2", "copy_last_frame_l2", "l2_at_h", "copy_last_frame_l2_at_h", "psnr",
-            "ssim", "copy_last_frame_psnr", "copy_last_frame_ssim", "window_l2", "d_auc", "d_real_logit",
-            "d_fake_logit"}
+OLD_KEYS = {
+    "windows",
+    "horizon",
+    "per_step",
+    "l2",
+    "copy_last_frame_l2",
+    "l2_at_h",
+    "copy_last_frame_l2_at_h",
+    "psnr",
+    "ssim",
+    "copy_last_frame_psnr",
+    "copy_last_frame_ssim",
+    "window_l2",
+    "d_auc",
+    "d_real_logit",
+    "d_fake_logit",
+}
 
 
 def test_object_and_contact_l2_equal_a_hand_computation_and_plain_datasets_keep_their_metrics(scripted, tmp_path):
@@ -321,7 +359,8 @@ def test_object_and_contact_l2_equal_a_hand_computation_and_plain_datasets_keep_
     (plain / annotations.ANNOTATIONS_FILE).unlink()
     _, base = evaluate_tiny(plain)
     assert set(base) == OLD_KEYS and set(base["per_step"]) == {
-        f"{m}_{k}" for m in ("model", "copy") for k in ("l2", "psnr", "ssim")}
+        f"{m}_{k}" for m in ("model", "copy") for k in ("l2", "psnr", "ssim")
+    }
     assert {k: got[k] for k in OLD_KEYS if k != "per_step"} == {k: base[k] for k in OLD_KEYS if k != "per_step"}
     assert {k: got["per_step"][k] for k in base["per_step"]} == base["per_step"]
 
@@ -340,8 +379,15 @@ def test_advcurio_evaluate_reports_the_annotated_metrics(scripted, tmp_path, cap
     for processor in make_pre_post_processors(cfg, dataset_stats=meta.stats):
         processor.save_pretrained(ckpt)
     out = tmp_path / "metrics.json"
-    main([f"--policy_path={ckpt}", "--dataset.repo_id=local/test", f"--dataset.root={scripted}", f"--output={out}",
-          "--progress=false"])
+    main(
+        [
+            f"--policy_path={ckpt}",
+            "--dataset.repo_id=local/test",
+            f"--dataset.root={scripted}",
+            f"--output={out}",
+            "--progress=false",
+        ]
+    )
     printed = capsys.readouterr().out
     assert "object pixels: L2 " in printed and "contact windows: L2 " in printed
     metrics = json.loads(out.read_text())

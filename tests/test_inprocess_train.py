@@ -45,10 +45,21 @@ def data(tmp_path_factory):
 
 
 def _common(repo_id, root, out: Path, steps: int, seed: int, episodes=None) -> list[str]:
-    args = ["--policy.device=cpu", "--policy.push_to_hub=false", f"--dataset.repo_id={repo_id}",
-            f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}", f"--steps={steps}",
-            "--batch_size=4", "--save_freq=2", "--log_freq=1", "--num_workers=0", "--wandb.enable=false",
-            f"--seed={seed}", f"--output_dir={out}"]
+    args = [
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        f"--dataset.repo_id={repo_id}",
+        f"--dataset.root={root}",
+        f"--dataset.video_backend={video_backend()}",
+        f"--steps={steps}",
+        "--batch_size=4",
+        "--save_freq=2",
+        "--log_freq=1",
+        "--num_workers=0",
+        "--wandb.enable=false",
+        f"--seed={seed}",
+        f"--output_dir={out}",
+    ]
     if episodes is not None:
         args.append(f"--dataset.episodes=[{','.join(map(str, episodes))}]")
     return args
@@ -60,8 +71,15 @@ def pretrained(data, tmp_path_factory):
     from lerobot_advcurio.policy.training import train
 
     out = tmp_path_factory.mktemp("pre") / "train"
-    train(["--policy.type=advcurio", "--policy.preset=tiny", f"--policy.horizon={HORIZON}",
-           *_common(*data, out, steps=2, seed=1000)], progress=False)
+    train(
+        [
+            "--policy.type=advcurio",
+            "--policy.preset=tiny",
+            f"--policy.horizon={HORIZON}",
+            *_common(*data, out, steps=2, seed=1000),
+        ],
+        progress=False,
+    )
     return out / "checkpoints" / "last" / "pretrained_model"
 
 
@@ -73,8 +91,12 @@ def _stock(log: Path, *args) -> subprocess.Popen:
     """Stock ``lerobot-train ARGS`` in a process of its own on one torch thread, output to ``log`` (started,
     not waited for)."""
     with open(log, "w") as f:
-        return subprocess.Popen([sys.executable, "-m", "lerobot.scripts.lerobot_train", *map(str, args)],
-                                stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        return subprocess.Popen(
+            [sys.executable, "-m", "lerobot.scripts.lerobot_train", *map(str, args)],
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "OMP_NUM_THREADS": "1"},
+        )
 
 
 def _weights(run: Path, step: int) -> dict[str, torch.Tensor]:
@@ -92,8 +114,11 @@ def _killed_after_step_2(source: Path, run: Path) -> list[str]:
     shutil.rmtree(run / "checkpoints" / "000004")
     (run / "checkpoints" / "last").unlink()
     (run / "checkpoints" / "last").symlink_to("000002")
-    return [f"--config_path={run / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}",
-            "--resume=true", f"--output_dir={run}"]
+    return [
+        f"--config_path={run / 'checkpoints' / 'last' / 'pretrained_model' / 'train_config.json'}",
+        "--resume=true",
+        f"--output_dir={run}",
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -215,8 +240,9 @@ def test_cached_frames_dataset_yields_lerobot_samples(data, tmp_path, video):
     delta = resolve_delta_timestamps(cfg, meta)
     frames.forget(root)
     for kwargs in ({"return_uint8": True}, {"return_uint8": False, "episodes": [1, 2] if video else [1]}, {}):
-        stock = LeRobotDataset(repo_id, root=root, delta_timestamps=delta if kwargs else None,
-                               video_backend=video_backend(), **kwargs)
+        stock = LeRobotDataset(
+            repo_id, root=root, delta_timestamps=delta if kwargs else None, video_backend=video_backend(), **kwargs
+        )
         ours = frames.cached_frames_dataset(stock)
         assert len(ours) == len(stock) and ours.num_episodes == stock.num_episodes
         n = len(stock)
@@ -225,8 +251,9 @@ def test_cached_frames_dataset_yields_lerobot_samples(data, tmp_path, video):
     held = {k: v[1] for k, v in frames._CACHE.items() if k[0] == str(Path(root).resolve())}
     assert len(held) == meta.total_episodes  # one camera: an entry per episode
     # a second dataset of the same root decodes nothing: it serves the tensors already held
-    frames.cached_frames_dataset(LeRobotDataset(repo_id, root=root, delta_timestamps=delta,
-                                                video_backend=video_backend()))
+    frames.cached_frames_dataset(
+        LeRobotDataset(repo_id, root=root, delta_timestamps=delta, video_backend=video_backend())
+    )
     assert all(frames._CACHE[k][1] is v for k, v in held.items())
     frames.forget(root)
     assert not any(k[0] == str(Path(root).resolve()) for k in frames._CACHE)
@@ -235,8 +262,14 @@ def test_cached_frames_dataset_yields_lerobot_samples(data, tmp_path, video):
 def test_bad_or_unsupported_arguments_are_errors_not_exits(tmp_path):
     from lerobot_advcurio.policy.training import TrainArgsError, parse_train_args, train
 
-    base = ["--policy.type=advcurio", "--policy.preset=tiny", "--policy.push_to_hub=false",
-            "--dataset.repo_id=local/none", f"--dataset.root={tmp_path / 'none'}", f"--output_dir={tmp_path / 'out'}"]
+    base = [
+        "--policy.type=advcurio",
+        "--policy.preset=tiny",
+        "--policy.push_to_hub=false",
+        "--dataset.repo_id=local/none",
+        f"--dataset.root={tmp_path / 'none'}",
+        f"--output_dir={tmp_path / 'out'}",
+    ]
     with pytest.raises(TrainArgsError, match="no_such_flag"):
         parse_train_args([*base, "--no_such_flag=1"])
     with pytest.raises(NotImplementedError, match="--wandb.enable"):

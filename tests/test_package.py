@@ -54,7 +54,7 @@ def test_help_lists_each_flag_once(capsys):
         parse(EvaluateConfig, "advcurio-evaluate", ["--help"])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    options = text[text.index("options:"):]
+    options = text[text.index("options:") :]
     flags = re.findall(r"^  (--[\w.]+)", options, flags=re.MULTILINE)
     assert "--dataset" in flags and "--dataset.repo_id" in flags
     assert len(flags) == len(set(flags)), flags

@@ -134,8 +134,13 @@ def test_correlated_noise_option_correlates_consecutive_blocks():
 
     for rho in (0.0, 0.9):
         seen.clear()
-        cem_plan(objective, batch_size=1, horizon=8, action_dim=1,
-                 config=CEMConfig(samples=4000, iterations=1, elites=10, init_std=0.2, noise_correlation=rho))
+        cem_plan(
+            objective,
+            batch_size=1,
+            horizon=8,
+            action_dim=1,
+            config=CEMConfig(samples=4000, iterations=1, elites=10, init_std=0.2, noise_correlation=rho),
+        )
         x = seen[0][:, :, 0]  # (N, H): actions well inside the bounds, so not clipped
         corr = torch.corrcoef(torch.stack([x[:, 3], x[:, 4]]))[0, 1]
         assert abs(corr - rho) < 0.05, (rho, corr)

@@ -38,7 +38,7 @@ def data_a(tmp_path_factory):
 
 
 def tiny_config(**kw) -> AdvCurioConfig:
-    defaults = dict(preset="tiny", device="cpu", scheduled_sampling_k=50.0)
+    defaults = {"preset": "tiny", "device": "cpu", "scheduled_sampling_k": 50.0}
     return AdvCurioConfig(**{**defaults, **kw})
 
 
@@ -56,8 +56,15 @@ def batch_of(items, pre):
 
 
 def lerobot_train(*args, timeout=600):
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--policy.device=cpu", "--wandb.enable=false",
-           "--num_workers=0", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_train",
+        "--policy.device=cpu",
+        "--wandb.enable=false",
+        "--num_workers=0",
+        *args,
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     return out
@@ -77,7 +84,9 @@ def test_optimizer_groups_partition_every_parameter(data_a):
     _, policy, _, _ = setup(data_a, tiny_config(ensemble_size=2, predictor_lr=3e-4, discriminator_lr=1e-4))
     groups = policy.get_optim_params()
     assert [(g["name"], g["lr"], g["betas"]) for g in groups] == [
-        ("predictor", 3e-4, (0.9, 0.999)), ("discriminator", 1e-4, (0.5, 0.999))]
+        ("predictor", 3e-4, (0.9, 0.999)),
+        ("discriminator", 1e-4, (0.5, 0.999)),
+    ]
     ids = [[id(p) for p in g["params"]] for g in groups]
     # every trainable parameter (both ensemble members and D) in exactly one group
     assert sorted(ids[0] + ids[1]) == sorted(id(p) for p in policy.parameters() if p.requires_grad)
@@ -87,14 +96,25 @@ def test_optimizer_groups_partition_every_parameter(data_a):
 
 def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
     out = tmp_path / "pretrain"
-    lerobot_train("--policy.type=advcurio", "--policy.preset=tiny", "--dataset.repo_id=local/a",
-                  f"--dataset.root={data_a}", "--steps=4", "--batch_size=2", "--policy.push_to_hub=false",
-                  f"--output_dir={out}", "--save_freq=2", "--log_freq=2")
+    lerobot_train(
+        "--policy.type=advcurio",
+        "--policy.preset=tiny",
+        "--dataset.repo_id=local/a",
+        f"--dataset.root={data_a}",
+        "--steps=4",
+        "--batch_size=2",
+        "--policy.push_to_hub=false",
+        f"--output_dir={out}",
+        "--save_freq=2",
+        "--log_freq=2",
+    )
     last = out / "checkpoints" / "last"
     assert (out / "checkpoints" / "000004" / "pretrained_model" / "model.safetensors").is_file()
     groups = json.loads((last / "training_state" / "optimizer_param_groups.json").read_text())
     assert [(g["name"], g["lr"], tuple(g["betas"])) for g in groups] == [
-        ("predictor", 1e-3, (0.9, 0.999)), ("discriminator", 2e-4, (0.5, 0.999))]
+        ("predictor", 1e-3, (0.9, 0.999)),
+        ("discriminator", 2e-4, (0.5, 0.999)),
+    ]
 
     lerobot_train(f"--config_path={last}/pretrained_model/train_config.json", "--resume=true", "--steps=6")
     assert json.loads((last / "training_state" / "training_step.json").read_text())["step"] == 6
@@ -105,18 +125,30 @@ def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
 
     data_b = make_dataset(tmp_path / "b", "B", 2, "local/b", seed=50)
     ft = tmp_path / "finetune"
-    lerobot_train(f"--policy.path={last}/pretrained_model", "--dataset.repo_id=local/b", f"--dataset.root={data_b}",
-                  "--steps=2", "--batch_size=2", "--policy.push_to_hub=false", f"--output_dir={ft}", "--save_freq=2")
+    lerobot_train(
+        f"--policy.path={last}/pretrained_model",
+        "--dataset.repo_id=local/b",
+        f"--dataset.root={data_b}",
+        "--steps=2",
+        "--batch_size=2",
+        "--policy.push_to_hub=false",
+        f"--output_dir={ft}",
+        "--save_freq=2",
+    )
     tuned = AdvCurioPolicy.from_pretrained(ft / "checkpoints" / "last" / "pretrained_model")
     before = dict(resumed.named_parameters())
     assert any(not torch.equal(p, before[k]) for k, p in tuned.named_parameters())
     # the fine-tune normalises with the pretraining data's stats, exactly, not domain B's
     assert_same_pinned_stats(last / "pretrained_model", ft / "checkpoints" / "last" / "pretrained_model")
     b_stats = LeRobotDataset("local/b", root=data_b, video_backend="pyav").meta.stats
-    pre_ft, _ = make_pre_post_processors(tuned.config, pretrained_path=str(ft / "checkpoints" / "last" / "pretrained_model"))
+    pre_ft, _ = make_pre_post_processors(
+        tuned.config, pretrained_path=str(ft / "checkpoints" / "last" / "pretrained_model")
+    )
     pinned = next(st for st in pre_ft.steps if type(st).__name__ == "PinnedNormalizerStep")
-    assert not torch.allclose(pinned._tensor_stats["observation.state"]["mean"].float(),
-                              torch.as_tensor(b_stats["observation.state"]["mean"]).float())
+    assert not torch.allclose(
+        pinned._tensor_stats["observation.state"]["mean"].float(),
+        torch.as_tensor(b_stats["observation.state"]["mean"]).float(),
+    )
     for name in ("stats_state_mean", "stats_action_min", "stats_state_max"):
         assert torch.equal(getattr(tuned, name), getattr(resumed, name))
 
@@ -127,7 +159,9 @@ def assert_same_pinned_stats(pretrained: Path, finetuned: Path) -> None:
 
     for pipeline in ("policy_preprocessor", "policy_postprocessor"):
         config = json.loads((pretrained / f"{pipeline}.json").read_text())
-        files = [st["state_file"] for st in config["steps"] if st.get("registry_name", "").startswith("advcurio_pinned")]
+        files = [
+            st["state_file"] for st in config["steps"] if st.get("registry_name", "").startswith("advcurio_pinned")
+        ]
         assert files, f"no pinned normaliser in {pipeline}"
         for name in files:
             a, b = load_file(pretrained / name), load_file(finetuned / name)
@@ -146,7 +180,9 @@ def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
     policy.eval()
     policy.config.cem_samples, policy.config.cem_elites = 16, 4
     with torch.inference_mode():  # a replan first: its convolution layout must not reach the files
-        policy.predict_action_chunk({k: v[:1, -1] for k, v in batch.items() if k.startswith("observation.") and v.ndim > 2})
+        policy.predict_action_chunk(
+            {k: v[:1, -1] for k, v in batch.items() if k.startswith("observation.") and v.ndim > 2}
+        )
     layout = policy.config.planning_layout("cpu")  # "mixed" in fp32, "default" where bf16 is native
     assert policy._planning_layout == layout and all(p.is_contiguous() for p in policy.parameters())
     policy.save_pretrained(tmp_path / "saved")
@@ -173,8 +209,10 @@ def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a):
         losses = policy.compute_losses(batch, generator=torch.Generator().manual_seed(0))
         total = policy.config.discriminator_weight * losses["d_loss"] + losses["predictor_loss"]
         {"total": total, "d": losses["d_loss"], "m": losses["predictor_loss"]}[which].backward()
-        return ({k: None if p.grad is None else p.grad.clone() for k, p in policy.predictor.named_parameters()},
-                {k: None if p.grad is None else p.grad.clone() for k, p in policy.discriminator.named_parameters()})
+        return (
+            {k: None if p.grad is None else p.grad.clone() for k, p in policy.predictor.named_parameters()},
+            {k: None if p.grad is None else p.grad.clone() for k, p in policy.discriminator.named_parameters()},
+        )
 
     total_m, total_d = grads("total")
     only_d_m, only_d_d = grads("d")
@@ -230,15 +268,21 @@ def test_select_action_batches_bounds_and_lowers_realism(data_a):
     policy.eval()
     for b in (1, 3):
         policy.reset()
-        obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in range(b)]),
-                   "observation.state": torch.stack([ds[i]["observation.state"][1] for i in range(b)])})
+        obs = pre(
+            {
+                "observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in range(b)]),
+                "observation.state": torch.stack([ds[i]["observation.state"][1] for i in range(b)]),
+            }
+        )
         with torch.inference_mode():
             actions = [policy.select_action(obs) for _ in range(3)]
         for a in actions:
             assert a.shape == (b, 5) and torch.all(a.abs() <= 1.0 + 1e-6)
             env_action = post(a)
             low, high = ds.meta.stats["action"]["min"], ds.meta.stats["action"]["max"]
-            assert torch.all(env_action >= torch.as_tensor(low) - 1e-5) and torch.all(env_action <= torch.as_tensor(high) + 1e-5)
+            assert torch.all(env_action >= torch.as_tensor(low) - 1e-5) and torch.all(
+                env_action <= torch.as_tensor(high) + 1e-5
+            )
         info = policy.last_plan_info
         assert torch.all(info["plan_score"] < info["initial_mean_score"]), info
         assert len(policy._queue) == 1  # replan_interval=2: planned at calls 1 and 3, one action left
@@ -267,8 +311,12 @@ def test_chunked_scoring_matches_one_batch(data_a):
     # fp32 scoring: bf16 kernels may round differently for different batch sizes
     ds, policy, pre, _ = setup(data_a, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5, cem_bf16=False))
     policy.eval()
-    obs = pre({"observation.images.top": ds[0]["observation.images.top"][1][None],
-               "observation.state": ds[0]["observation.state"][1][None]})
+    obs = pre(
+        {
+            "observation.images.top": ds[0]["observation.images.top"][1][None],
+            "observation.state": ds[0]["observation.state"][1][None],
+        }
+    )
     torch.manual_seed(3)
     chunked = policy.predict_action_chunk(obs)
     policy.config.cem_chunk_size = 1000
@@ -325,8 +373,10 @@ def test_bad_inputs_give_clear_errors(data_a, tmp_path):
     with pytest.raises(ValueError, match="exactly one camera feature"):
         AdvCurioPolicy(no_image)
     odd = tiny_config()
-    odd.input_features = {"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 45, 64)),
-                          "observation.state": PolicyFeature(FeatureType.STATE, (5,))}
+    odd.input_features = {
+        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 45, 64)),
+        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
+    }
     odd.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
     with pytest.raises(ValueError, match="divisible by 8"):
         AdvCurioPolicy(odd)
@@ -352,16 +402,22 @@ def test_non_finite_loss_raises_before_any_step(data_a):
 
 
 def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config(ensemble_size=2, planning_objective="disagreement",
-                                                  cem_samples=8, cem_elites=2, cem_iterations=1))
+    ds, policy, pre, _ = setup(
+        data_a,
+        tiny_config(ensemble_size=2, planning_objective="disagreement", cem_samples=8, cem_elites=2, cem_iterations=1),
+    )
     batch = batch_of([ds[i] for i in (5, 50)], pre)
     loss, info = policy.forward(batch)
     loss.backward()
     for member in policy.ensemble:
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in member.parameters())
     policy.eval()
-    obs = pre({"observation.images.top": ds[0]["observation.images.top"][1][None],
-               "observation.state": ds[0]["observation.state"][1][None]})
+    obs = pre(
+        {
+            "observation.images.top": ds[0]["observation.images.top"][1][None],
+            "observation.state": ds[0]["observation.state"][1][None],
+        }
+    )
     with torch.inference_mode():
         plan = policy.predict_action_chunk(obs)
         assert plan.shape == (1, 10, 5) and policy.last_plan_info["plan_score"].item() < 0  # members differ
@@ -377,14 +433,25 @@ def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
     the threads draw the random scores from the global generator in a racy order (the xfail below).
     """
     # without the workspace projection, which shortens a held action that meets a wall
-    kw = dict(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=1,
-              motion_per_action=None, autograsp_z=None)
+    kw = {
+        "planning_objective": "random",
+        "cem_samples": 16,
+        "cem_elites": 4,
+        "cem_iterations": 2,
+        "cem_workers": 1,
+        "motion_per_action": None,
+        "autograsp_z": None,
+    }
     ds, policy, pre, _ = setup(data_a, tiny_config(**kw))
     torch.manual_seed(1)
     other = make_policy(tiny_config(**kw), ds_meta=ds.meta)  # other weights: must not matter
-    assert not all(torch.equal(x, y) for x, y in zip(policy.parameters(), other.parameters()))
-    obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
-               "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)])})
+    assert not all(torch.equal(x, y) for x, y in zip(policy.parameters(), other.parameters(), strict=True))
+    obs = pre(
+        {
+            "observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
+            "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)]),
+        }
+    )
 
     def act(p, seed: int) -> torch.Tensor:
         p.eval()
@@ -428,11 +495,16 @@ def test_env_policy_from_checkpoint_rejects_an_unknown_config_field(data_a, tmp_
 
 
 def test_random_objective_is_reproducible_with_scoring_threads(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config(planning_objective="random", cem_samples=16, cem_elites=4,
-                                                   cem_iterations=2, cem_workers=4))
+    ds, policy, pre, _ = setup(
+        data_a, tiny_config(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=4)
+    )
     policy.eval()
-    obs = pre({"observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
-               "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)])})
+    obs = pre(
+        {
+            "observation.images.top": torch.stack([ds[i]["observation.images.top"][1] for i in (0, 60)]),
+            "observation.state": torch.stack([ds[i]["observation.state"][1] for i in (0, 60)]),
+        }
+    )
     plans = set()
     for _ in range(40):  # with 4 scoring threads: 13 different plans in 200 same-seed replans
         policy.reset()

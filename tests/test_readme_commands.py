@@ -44,8 +44,9 @@ NOT_RUN = {
 }
 # what the README's commands read that an earlier README command does not make
 BEFORE = {
-    "advcurio-evaluate --policy_path=": [["advcurio-collect", "--config_path=datasets_cfg/domain_b_control.json",
-                                          "--episodes=2", "--progress=false"]],
+    "advcurio-evaluate --policy_path=": [
+        ["advcurio-collect", "--config_path=datasets_cfg/domain_b_control.json", "--episodes=2", "--progress=false"]
+    ],
 }
 
 
@@ -73,8 +74,15 @@ def test_every_readme_command_is_run_or_has_a_reason_not_to_be():
 
 def _run(argv: list[str], cwd: Path, env: dict) -> None:
     exe = BIN / argv[0]
-    proc = subprocess.run([str(exe) if exe.exists() else argv[0], *argv[1:]], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600, check=False)
+    proc = subprocess.run(
+        [str(exe) if exe.exists() else argv[0], *argv[1:]],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert proc.returncode == 0, f"{shlex.join(argv)} exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     assert "Traceback" not in proc.stderr, f"{shlex.join(argv)} printed a traceback:\n{proc.stderr[-3000:]}"
 
@@ -82,8 +90,12 @@ def _run(argv: list[str], cwd: Path, env: dict) -> None:
 @pytest.mark.timeout(1800)  # a dozen commands, each starting Python, LeRobot and torch
 def test_readme_commands_run_in_order_from_a_fresh_folder(tmp_path):
     shutil.copytree(ROOT / "datasets_cfg", tmp_path / "datasets_cfg")
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_LEROBOT_HOME": str(tmp_path / "lerobot_home"),
-           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env = {
+        **os.environ,
+        "HF_HUB_OFFLINE": "1",
+        "HF_LEROBOT_HOME": str(tmp_path / "lerobot_home"),
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+    }
     ran = []
     for command in readme_commands((ROOT / "README.md").read_text()):
         prefix = _match(command, SMALL_COUNTS)
@@ -93,7 +105,9 @@ def test_readme_commands_run_in_order_from_a_fresh_folder(tmp_path):
             _run(before, tmp_path, env)
         _run([*shlex.split(command), *SMALL_COUNTS[prefix]], tmp_path, env)
         ran.append(prefix)
-    assert set(ran) == set(SMALL_COUNTS), f"README commands this test expects but did not find: {set(SMALL_COUNTS) - set(ran)}"
+    assert set(ran) == set(SMALL_COUNTS), (
+        f"README commands this test expects but did not find: {set(SMALL_COUNTS) - set(ran)}"
+    )
     # what the commands made, where the README says
     assert (tmp_path / "outputs" / "train" / "a_tiny" / "checkpoints" / "last" / "pretrained_model").is_dir()
     assert list((tmp_path / "lerobot_home" / "local").glob("rollout_sim*")), "lerobot-rollout wrote no dataset"

@@ -45,25 +45,46 @@ def _eval(rng, l2: float, annotated: bool, object_l2: float | None = None) -> di
     window_l2 = (l2 * (1 + 0.2 * rng.standard_normal(WINDOWS))).tolist()
     window_l2 = [w - np.mean(window_l2) + l2 for w in window_l2]  # the windows' mean is exactly l2
     ev = {
-        "windows": WINDOWS, "horizon": HORIZON,
-        "per_step": {"model_l2": [l2] * HORIZON, "copy_l2": [0.02] * HORIZON,
-                     "model_psnr": [20.0] * HORIZON, "copy_psnr": [17.0] * HORIZON,
-                     "model_ssim": [0.8] * HORIZON, "copy_ssim": [0.7] * HORIZON},
-        "l2": l2, "copy_last_frame_l2": 0.02, "l2_at_h": l2, "copy_last_frame_l2_at_h": 0.02,
-        "psnr": 20.0, "ssim": 0.8, "copy_last_frame_psnr": 17.0, "copy_last_frame_ssim": 0.7,
-        "window_l2": window_l2, "d_auc": 0.7, "d_real_logit": 1.0, "d_fake_logit": -1.0,
+        "windows": WINDOWS,
+        "horizon": HORIZON,
+        "per_step": {
+            "model_l2": [l2] * HORIZON,
+            "copy_l2": [0.02] * HORIZON,
+            "model_psnr": [20.0] * HORIZON,
+            "copy_psnr": [17.0] * HORIZON,
+            "model_ssim": [0.8] * HORIZON,
+            "copy_ssim": [0.7] * HORIZON,
+        },
+        "l2": l2,
+        "copy_last_frame_l2": 0.02,
+        "l2_at_h": l2,
+        "copy_last_frame_l2_at_h": 0.02,
+        "psnr": 20.0,
+        "ssim": 0.8,
+        "copy_last_frame_psnr": 17.0,
+        "copy_last_frame_ssim": 0.7,
+        "window_l2": window_l2,
+        "d_auc": 0.7,
+        "d_real_logit": 1.0,
+        "d_fake_logit": -1.0,
     }
     if annotated:
         contact = [i % 2 == 0 for i in range(WINDOWS)]
-        ev.update({
-            "object_l2": object_l2, "copy_last_frame_object_l2": 0.05,
-            "object_windows": [WINDOWS] * HORIZON, "object_windows_skipped": [0] * HORIZON,
-            "contact_l2": float(np.mean([w for w, c in zip(window_l2, contact, strict=True) if c])),
-            "copy_last_frame_contact_l2": 0.03, "contact_windows": sum(contact),
-            "window_object_l2": (None if object_l2 is None else
-                                 [object_l2 * (1 + 0.1 * x) for x in rng.standard_normal(WINDOWS)]),
-            "window_contact": contact,
-        })
+        ev.update(
+            {
+                "object_l2": object_l2,
+                "copy_last_frame_object_l2": 0.05,
+                "object_windows": [WINDOWS] * HORIZON,
+                "object_windows_skipped": [0] * HORIZON,
+                "contact_l2": float(np.mean([w for w, c in zip(window_l2, contact, strict=True) if c])),
+                "copy_last_frame_contact_l2": 0.03,
+                "contact_windows": sum(contact),
+                "window_object_l2": (
+                    None if object_l2 is None else [object_l2 * (1 + 0.1 * x) for x in rng.standard_normal(WINDOWS)]
+                ),
+                "window_contact": contact,
+            }
+        )
         ev["per_step"]["model_object_l2"] = [object_l2] * HORIZON
     return ev
 
@@ -79,8 +100,14 @@ def _columns(rng, episodes: int, length: int, grasp_p: float, with_objects: bool
     applied = action.copy()
     applied[::3, :3] *= 0.5
     force = np.where(rng.random(n) < grasp_p, rng.uniform(1, 5, n), 0.0)
-    cols = {"state": state, "gripper_force": force, "grasped": force > 0,
-            "episode_index": np.repeat(np.arange(episodes), length), "action": action, "applied_action": applied}
+    cols = {
+        "state": state,
+        "gripper_force": force,
+        "grasped": force > 0,
+        "episode_index": np.repeat(np.arange(episodes), length),
+        "action": action,
+        "applied_action": applied,
+    }
     if with_objects:  # two objects; object k moves 1 cm per step in x in every episode
         pos = np.zeros((n, 6))
         steps = np.tile(np.arange(length), episodes) * 0.01
@@ -89,8 +116,9 @@ def _columns(rng, episodes: int, length: int, grasp_p: float, with_objects: bool
     return cols
 
 
-def build_output(out: Path, seeds, *, annotate_random_set: bool = False, with_objects: bool = False,
-                 aux: bool = True) -> dict:
+def build_output(
+    out: Path, seeds, *, annotate_random_set: bool = False, with_objects: bool = False, aux: bool = True
+) -> dict:
     """Write a synthetic experiment's result files under ``out``; returns write_results' kwargs."""
     rng = np.random.default_rng(0)
     for h in HELDOUT_SETS:
@@ -99,52 +127,124 @@ def build_output(out: Path, seeds, *, annotate_random_set: bool = False, with_ob
         for s in seeds:
             for arm in ARMS:
                 for n in NS:
-                    l2 = BASE_L2[arm] * (1 + 0.01 * s) * (1 - 0.001 * n) + (rng.normal(0, 2e-4) if arm == "curious_online" else 0.0)
+                    l2 = BASE_L2[arm] * (1 + 0.01 * s) * (1 - 0.001 * n) + (
+                        rng.normal(0, 2e-4) if arm == "curious_online" else 0.0
+                    )
                     # disagreement has no object pixels on `task`: its object L2 is n/a there
                     obj = None if (h == "task" and arm == "disagreement") else 3 * l2
                     _write(layout.arm_eval(out, s, h, arm, n), _eval(rng, l2, annotated, obj if annotated else None))
     for s in seeds:
         for arm in ARMS:
-            tasks = [{"seed": 700_000 + i, "object_index": i % 3, "success": bool((i + ARMS.index(arm)) % 3 == 0),
-                      "initial_distance": 0.06, "final_distance": 0.05 - 0.002 * ARMS.index(arm) + 0.001 * i}
-                     for i in range(6)]
-            _write(layout.control_file(out, s, arm, max(NS)), {
-                "success_rate": float(np.mean([t["success"] for t in tasks])),
-                "mean_final_distance": float(np.mean([t["final_distance"] for t in tasks])),
-                "mean_initial_distance": 0.06, "tasks": tasks})
+            tasks = [
+                {
+                    "seed": 700_000 + i,
+                    "object_index": i % 3,
+                    "success": bool((i + ARMS.index(arm)) % 3 == 0),
+                    "initial_distance": 0.06,
+                    "final_distance": 0.05 - 0.002 * ARMS.index(arm) + 0.001 * i,
+                }
+                for i in range(6)
+            ]
+            _write(
+                layout.control_file(out, s, arm, max(NS)),
+                {
+                    "success_rate": float(np.mean([t["success"] for t in tasks])),
+                    "mean_final_distance": float(np.mean([t["final_distance"] for t in tasks])),
+                    "mean_initial_distance": 0.06,
+                    "tasks": tasks,
+                },
+            )
             if aux:
-                _write(layout.compute_file(out, s, arm), {
-                    "collect_s": 10.0 + ARMS.index(arm), "planning_s": 0.0 if arm == "random" else 8.0 * ARMS.index(arm),
-                    "replans": 0 if arm == "random" else 40,
-                    "flops_per_replan": None if arm == "random" else (4e9 if arm == "disagreement" else 1e9),
-                    "refit_s": 30.0 if arm == "curious_online" else None, "refits": 4 if arm == "curious_online" else None})
-                _write(layout.oracle_file(out, layout.online_last_name(s)),
-                       {"replans": 10, "candidates": 8, "rho": {"mean": 0.3 + 0.1 * s, "se": 0.05, "n": 10},
-                        "plan_minus_random_l2": {"mean": 0.001, "se": 0.0005}, "records": []})
+                _write(
+                    layout.compute_file(out, s, arm),
+                    {
+                        "collect_s": 10.0 + ARMS.index(arm),
+                        "planning_s": 0.0 if arm == "random" else 8.0 * ARMS.index(arm),
+                        "replans": 0 if arm == "random" else 40,
+                        "flops_per_replan": None if arm == "random" else (4e9 if arm == "disagreement" else 1e9),
+                        "refit_s": 30.0 if arm == "curious_online" else None,
+                        "refits": 4 if arm == "curious_online" else None,
+                    },
+                )
+                _write(
+                    layout.oracle_file(out, layout.online_last_name(s)),
+                    {
+                        "replans": 10,
+                        "candidates": 8,
+                        "rho": {"mean": 0.3 + 0.1 * s, "se": 0.05, "n": 10},
+                        "plan_minus_random_l2": {"mean": 0.001, "se": 0.0005},
+                        "records": [],
+                    },
+                )
     if aux:
-        _write(layout.calibration_file(out), {"distance_m": 0.04, "steps": 20, "validation_success_rate": 0.35,
-                                              "validation_tasks": 20, "candidates": []})
-        _write(layout.oracle_file(out, "pretrained"), {"replans": 10, "candidates": 8,
-                                                       "rho": {"mean": 0.05, "se": 0.04, "ci95": [-0.03, 0.13], "n": 10},
-                                                       "plan_minus_random_l2": {"mean": 0.0, "se": 0.001}})
+        _write(
+            layout.calibration_file(out),
+            {
+                "distance_m": 0.04,
+                "steps": 20,
+                "validation_success_rate": 0.35,
+                "validation_tasks": 20,
+                "candidates": [],
+            },
+        )
+        _write(
+            layout.oracle_file(out, "pretrained"),
+            {
+                "replans": 10,
+                "candidates": 8,
+                "rho": {"mean": 0.05, "se": 0.04, "ci95": [-0.03, 0.13], "n": 10},
+                "plan_minus_random_l2": {"mean": 0.0, "se": 0.001},
+            },
+        )
         _write(layout.domain_a_eval(out), {**_eval(rng, 0.009, False), "copy_last_frame_l2": 0.012})
-    columns = {arm: {s: _columns(rng, 4, 10, {"random": 0.05, "curious": 0.3}.get(arm, 0.1), with_objects,
-                                 hug_walls=arm == "curious")
-                     for s in seeds} for arm in ARMS}
-    settings = {"preset": "synthetic", "n_max": max(NS), "episode_length": 10, "finetune_steps": 3,
-                "finetune_batch_size": 2, "model_preset": "tiny", "pretrain_steps": 4, "pretrain_batch_size": 2,
-                "domain_a_episodes": 2, "cem_samples": 8, "cem_iterations": 1, "cem_elites": 2, "replan_interval": 2}
+    columns = {
+        arm: {
+            s: _columns(
+                rng, 4, 10, {"random": 0.05, "curious": 0.3}.get(arm, 0.1), with_objects, hug_walls=arm == "curious"
+            )
+            for s in seeds
+        }
+        for arm in ARMS
+    }
+    settings = {
+        "preset": "synthetic",
+        "n_max": max(NS),
+        "episode_length": 10,
+        "finetune_steps": 3,
+        "finetune_batch_size": 2,
+        "model_preset": "tiny",
+        "pretrain_steps": 4,
+        "pretrain_batch_size": 2,
+        "domain_a_episodes": 2,
+        "cem_samples": 8,
+        "cem_iterations": 1,
+        "cem_elites": 2,
+        "replan_interval": 2,
+    }
     budget = {"episodes_per_seed": max(NS), "finetune_steps": 3}
-    return {"preset": "synthetic", "settings": settings, "seeds": list(seeds), "sample_counts": list(NS),
-            "columns": columns, "budgets": {arm: dict(budget) for arm in ARMS},
-            "timings": {"collect": 1.0, "total_before_report": 120.0}, "command": "advcurio-experiment --preset=synthetic"}
+    return {
+        "preset": "synthetic",
+        "settings": settings,
+        "seeds": list(seeds),
+        "sample_counts": list(NS),
+        "columns": columns,
+        "budgets": {arm: dict(budget) for arm in ARMS},
+        "timings": {"collect": 1.0, "total_before_report": 120.0},
+        "command": "advcurio-experiment --preset=synthetic",
+    }
 
 
 def _examples():
     rng = np.random.default_rng(1)
     frames = lambda k: rng.random((k, 12, 16, 3))  # noqa: E731
-    return {h: {"context": frames(2), "ground truth": frames(HORIZON),
-                **{f"{arm} N=10": frames(HORIZON) for arm in ("pretrained", *ARMS)}} for h in HELDOUT_SETS}
+    return {
+        h: {
+            "context": frames(2),
+            "ground truth": frames(HORIZON),
+            **{f"{arm} N=10": frames(HORIZON) for arm in ("pretrained", *ARMS)},
+        }
+        for h in HELDOUT_SETS
+    }
 
 
 @pytest.fixture(scope="module")
@@ -197,7 +297,8 @@ def test_improvements_are_computed_from_the_files(two_seeds):
                 assert c["verdict"] == verdict(c["mean"], c["se"])
                 if len(per_seed_obj) == 2:
                     assert m["prediction"][h]["improvement_pct"][arm][str(n)]["object_l2"]["mean"] == pytest.approx(
-                        np.mean(per_seed_obj))
+                        np.mean(per_seed_obj)
+                    )
     # the fixture's arms: curious 20 % better than random, disagreement 20 % worse, in every seed
     imp = m["prediction"]["random"]["improvement_pct"]
     assert imp["curious"]["10"]["l2"]["mean"] == pytest.approx(20.0)
@@ -253,11 +354,15 @@ def test_control_oracle_compute_and_domain_a_come_from_the_files(two_seeds):
     n = max(NS)
     runs = {arm: [json.loads(layout.control_file(out, s, arm, n).read_text()) for s in (0, 1)] for arm in ARMS}
     for arm in PLANNING_ARMS:
-        dist = [100 * (r["mean_final_distance"] - a["mean_final_distance"]) / r["mean_final_distance"]
-                for r, a in zip(runs["random"], runs[arm], strict=True)]
+        dist = [
+            100 * (r["mean_final_distance"] - a["mean_final_distance"]) / r["mean_final_distance"]
+            for r, a in zip(runs["random"], runs[arm], strict=True)
+        ]
         c = m["control"]["vs_random"][arm]["final_distance_pct"]
         assert c["mean"] == pytest.approx(np.mean(dist))
-        success = [100 * (a["success_rate"] - r["success_rate"]) for r, a in zip(runs["random"], runs[arm], strict=True)]
+        success = [
+            100 * (a["success_rate"] - r["success_rate"]) for r, a in zip(runs["random"], runs[arm], strict=True)
+        ]
         assert m["control"]["vs_random"][arm]["success_pp"]["mean"] == pytest.approx(np.mean(success))
     assert m["control"]["calibration"]["distance_m"] == 0.04
     assert m["oracle"]["online_last_pooled"]["mean"] == pytest.approx(0.35)
@@ -293,8 +398,15 @@ def test_report_header_states_the_rules(two_seeds):
     report = (out / "report.md").read_text()
     head = report.split("## Setup")[0]
     assert "## Rules fixed before the run" in head
-    for phrase in ("disjoint from every arm", "before any arm collected", "never used to choose a setting",
-                   "validation seed range", "exceeds 2 standard errors", "inconclusive", "across the 2 seeds"):
+    for phrase in (
+        "disjoint from every arm",
+        "before any arm collected",
+        "never used to choose a setting",
+        "validation seed range",
+        "exceeds 2 standard errors",
+        "inconclusive",
+        "across the 2 seeds",
+    ):
         assert phrase in head, phrase
     assert "this run: 2 seeds instead of 5; no N = 20, 40." in report
     for h in HELDOUT_SETS:
@@ -305,8 +417,12 @@ def test_report_header_states_the_rules(two_seeds):
 
 def test_figures_are_pngs(two_seeds):
     out, m = two_seeds
-    paths = [m["figures"]["l2_improvement"], m["figures"]["coverage"], m["figures"]["gripper_force"],
-             *m["figures"]["predictions"].values()]
+    paths = [
+        m["figures"]["l2_improvement"],
+        m["figures"]["coverage"],
+        m["figures"]["gripper_force"],
+        *m["figures"]["predictions"].values(),
+    ]
     assert len(m["figures"]["predictions"]) == len(HELDOUT_SETS)
     for rel in paths:
         data = (out / rel).read_bytes()

@@ -21,7 +21,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_advcurio.data.robonet import (
     ConversionError,
     ConvertSpec,
-    NothingConverted,
+    NothingConvertedError,
     convert,
     impute_autograsp,
 )
@@ -72,8 +72,19 @@ def mp4_bytes(frames: np.ndarray) -> np.ndarray:
     return np.frombuffer(buf.getvalue(), dtype=np.uint8)
 
 
-def write_robonet(path: Path, *, T: int, encoding: str, image_format: str, adim: int, robot="sawyer",
-                  primitives="autograsp", seed=0, cams=(QUADS,), gripper=None) -> dict:
+def write_robonet(
+    path: Path,
+    *,
+    T: int,
+    encoding: str,
+    image_format: str,
+    adim: int,
+    robot="sawyer",
+    primitives="autograsp",
+    seed=0,
+    cams=(QUADS,),
+    gripper=None,
+) -> dict:
     """One RoboNet-layout trajectory: T images and states, T-1 actions. Returns the source arrays."""
     rng = np.random.default_rng(seed)
     state = rng.uniform(LOW, HIGH, size=(T, 5)).astype(np.float32)
@@ -125,14 +136,31 @@ def robonet(tmp_path_factory):
     """A folder of RoboNet files: 3 sawyer files that convert, 1 baxter file, 4 broken ones."""
     src = tmp_path_factory.mktemp("robonet")
     files = {
-        "sawyer_mp4_rgb_4d.hdf5": write_robonet(src / "sawyer_mp4_rgb_4d.hdf5", T=9, encoding="mp4", image_format="RGB",
-                                                adim=4, gripper=GRIPPER, seed=1),
-        "sawyer_jpg_bgr_5d.hdf5": write_robonet(src / "sawyer_jpg_bgr_5d.hdf5", T=6, encoding="jpg", image_format="BGR",
-                                                adim=5, seed=2, cams=(QUADS, QUADS[::-1])),
-        "sawyer_mp4_bgr_5d.hdf5": write_robonet(src / "sawyer_mp4_bgr_5d.hdf5", T=7, encoding="mp4", image_format="BGR",
-                                                adim=5, seed=3),
-        "baxter_jpg_rgb_4d.hdf5": write_robonet(src / "baxter_jpg_rgb_4d.hdf5", T=5, encoding="jpg", image_format="RGB",
-                                                adim=4, robot="baxter", gripper=GRIPPER[::-1], seed=4),
+        "sawyer_mp4_rgb_4d.hdf5": write_robonet(
+            src / "sawyer_mp4_rgb_4d.hdf5", T=9, encoding="mp4", image_format="RGB", adim=4, gripper=GRIPPER, seed=1
+        ),
+        "sawyer_jpg_bgr_5d.hdf5": write_robonet(
+            src / "sawyer_jpg_bgr_5d.hdf5",
+            T=6,
+            encoding="jpg",
+            image_format="BGR",
+            adim=5,
+            seed=2,
+            cams=(QUADS, QUADS[::-1]),
+        ),
+        "sawyer_mp4_bgr_5d.hdf5": write_robonet(
+            src / "sawyer_mp4_bgr_5d.hdf5", T=7, encoding="mp4", image_format="BGR", adim=5, seed=3
+        ),
+        "baxter_jpg_rgb_4d.hdf5": write_robonet(
+            src / "baxter_jpg_rgb_4d.hdf5",
+            T=5,
+            encoding="jpg",
+            image_format="RGB",
+            adim=4,
+            robot="baxter",
+            gripper=GRIPPER[::-1],
+            seed=4,
+        ),
     }
     good = (src / "sawyer_mp4_rgb_4d.hdf5").read_bytes()
     (src / "truncated.hdf5").write_bytes(good[: len(good) // 2])
@@ -153,8 +181,18 @@ def converted(robonet, tmp_path_factory):
     """The CLI run on the folder: sawyer only, PNG frames (lossless), so pixel checks see only decode + resize."""
     src, _ = robonet
     root = tmp_path_factory.mktemp("out") / "sawyer"
-    cmd = [sys.executable, "-m", "lerobot_advcurio.scripts.convert_robonet", f"--src={src}", "--repo_id=local/robonet",
-           f"--root={root}", "--robot=sawyer", "--image_size=48,64", "--video=false", "--progress=false"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "lerobot_advcurio.scripts.convert_robonet",
+        f"--src={src}",
+        "--repo_id=local/robonet",
+        f"--root={root}",
+        "--robot=sawyer",
+        "--image_size=48,64",
+        "--video=false",
+        "--progress=false",
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert out.returncode == 0, out.stderr[-3000:]
     return root, out
@@ -275,7 +313,7 @@ def test_video_all_robots_other_camera_single_file_and_overwrite(robonet, tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["good", "mixed"]
 
     lines = []
-    with pytest.raises(NothingConverted, match="nothing was converted"):
+    with pytest.raises(NothingConvertedError, match="nothing was converted"):
         convert(one, tmp_path / "cam5", "local/x", ConvertSpec(camera=5), progress=False, report=lines.append)
     assert lines == ["skipped sawyer_jpg_bgr_5d.hdf5: --camera=5 but the file has 2 camera(s) (cam0..cam1)"]
     assert not (tmp_path / "cam5").exists()
@@ -290,8 +328,9 @@ def run_main(capsys, *args):
 
 def test_strict_and_nothing_converted_exit_1_and_write_nothing(robonet, tmp_path, capsys):
     src, _ = robonet
-    code, err = run_main(capsys, f"--src={src}", "--repo_id=local/s", f"--root={tmp_path / 's'}", "--strict=true",
-                         "--video=false")
+    code, err = run_main(
+        capsys, f"--src={src}", "--repo_id=local/s", f"--root={tmp_path / 's'}", "--strict=true", "--video=false"
+    )
     assert code == 1 and "--strict and 4 file(s) could not be converted" in err and "nothing was written" in err
     code, err = run_main(capsys, f"--src={src / 'truncated.hdf5'}", "--repo_id=local/s", f"--root={tmp_path / 's'}")
     assert code == 1 and "skipped truncated.hdf5: not a readable HDF5 file" in err
@@ -334,8 +373,14 @@ def test_root_that_is_not_a_dataset_is_refused(robonet, tmp_path, capsys):
 
 def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(robonet, tmp_path, capsys):
     root = tmp_path / "ds"
-    code, err = run_main(capsys, f"--src={robonet[0] / 'sawyer_jpg_bgr_5d.hdf5'}", "--repo_id=someone/robonet_test",
-                         f"--root={root}", "--video=false", "--push_to_hub=true")
+    code, err = run_main(
+        capsys,
+        f"--src={robonet[0] / 'sawyer_jpg_bgr_5d.hdf5'}",
+        "--repo_id=someone/robonet_test",
+        f"--root={root}",
+        "--video=false",
+        "--push_to_hub=true",
+    )
     assert code == 3 and "push to the hub failed" in err and "nothing was uploaded" in err
     assert err.strip().count("\n") == 0, err
     assert load(root, "someone/robonet_test").num_episodes == 1
@@ -343,10 +388,23 @@ def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(robon
 
 def test_converted_dataset_trains_with_lerobot_train(converted, tmp_path):
     out_dir = tmp_path / "train"
-    cmd = [sys.executable, "-m", "lerobot.scripts.lerobot_train", "--policy.type=advcurio", "--policy.preset=tiny",
-           "--policy.device=cpu", "--wandb.enable=false", "--num_workers=0", "--policy.push_to_hub=false",
-           "--dataset.repo_id=local/robonet", f"--dataset.root={converted[0]}", "--steps=2", "--batch_size=2",
-           f"--output_dir={out_dir}", "--save_freq=2"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_train",
+        "--policy.type=advcurio",
+        "--policy.preset=tiny",
+        "--policy.device=cpu",
+        "--wandb.enable=false",
+        "--num_workers=0",
+        "--policy.push_to_hub=false",
+        "--dataset.repo_id=local/robonet",
+        f"--dataset.root={converted[0]}",
+        "--steps=2",
+        "--batch_size=2",
+        f"--output_dir={out_dir}",
+        "--save_freq=2",
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     assert (out_dir / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
@@ -359,8 +417,16 @@ def test_target_adim_4_keeps_the_4d_actions_as_stored(robonet, tmp_path, capsys)
     for name in ("sawyer_mp4_rgb_4d.hdf5", "baxter_jpg_rgb_4d.hdf5", "sawyer_jpg_bgr_5d.hdf5"):
         (folder / name).write_bytes((src / name).read_bytes())
     root = tmp_path / "ds4"
-    main(["--progress=false", f"--src={folder}", "--repo_id=local/robonet4", f"--root={root}", "--target_adim=4",
-          "--video=false"])  # returns (exit 0): at least one file converted
+    main(
+        [
+            "--progress=false",
+            f"--src={folder}",
+            "--repo_id=local/robonet4",
+            f"--root={root}",
+            "--target_adim=4",
+            "--video=false",
+        ]
+    )  # returns (exit 0): at least one file converted
     out = capsys.readouterr()
     summary = json.loads(out.out.strip().splitlines()[-1])
     assert (summary["files"], summary["converted"], summary["imputed_gripper"]) == (3, 2, 0)
@@ -378,7 +444,9 @@ def test_target_adim_4_keeps_the_4d_actions_as_stored(robonet, tmp_path, capsys)
         np.testing.assert_array_equal(states, source["state"][: source["T"] - 1])
     sources = json.loads((root / "meta" / "robonet_sources.json").read_text())
     assert {s["file"]: (s["imputed_gripper"], s["source_action_dim"]) for s in sources} == {
-        "baxter_jpg_rgb_4d.hdf5": (False, 4), "sawyer_mp4_rgb_4d.hdf5": (False, 4)}
+        "baxter_jpg_rgb_4d.hdf5": (False, 4),
+        "sawyer_mp4_rgb_4d.hdf5": (False, 4),
+    }
 
 
 def test_file_with_another_state_size_is_skipped_naming_the_dimension(robonet, tmp_path, capsys):
@@ -403,14 +471,24 @@ def test_file_with_another_state_size_is_skipped_naming_the_dimension(robonet, t
     assert "converted 2 of 3 RoboNet file(s) (1 skipped, 0 filtered)" in out.out
     ds = load(root, "local/sdim")
     assert tuple(ds.meta.features["observation.state"]["shape"]) == (5,)
-    assert sorted(ds.meta.tasks.index) == ["robonet baxter: baxter_jpg_rgb_4d.hdf5",
-                                           "robonet sawyer: sawyer_jpg_bgr_5d.hdf5"]
+    assert sorted(ds.meta.tasks.index) == [
+        "robonet baxter: baxter_jpg_rgb_4d.hdf5",
+        "robonet sawyer: sawyer_jpg_bgr_5d.hdf5",
+    ]
     assert ds.num_frames == (files["sawyer_jpg_bgr_5d.hdf5"]["T"] - 1) + (files["baxter_jpg_rgb_4d.hdf5"]["T"] - 1)
 
     # the same folder with --target_sdim=7: now the 7-D file is the one kept, its state stored as is
     root7 = tmp_path / "ds7"
-    main(["--progress=false", f"--src={folder}", "--repo_id=local/sdim7", f"--root={root7}", "--target_sdim=7",
-          "--video=false"])
+    main(
+        [
+            "--progress=false",
+            f"--src={folder}",
+            "--repo_id=local/sdim7",
+            f"--root={root7}",
+            "--target_sdim=7",
+            "--video=false",
+        ]
+    )
     out = capsys.readouterr()
     for name in ("sawyer_jpg_bgr_5d.hdf5", "baxter_jpg_rgb_4d.hdf5"):
         reason = "state is 5-D but --target_sdim=7 (a dataset has one state size)"
@@ -438,8 +516,15 @@ def test_a_file_without_states_is_skipped_and_video_needs_a_wide_enough_frame(ro
     assert load(tmp_path / "ds", "local/empty").num_episodes == 1
 
     with pytest.raises(SystemExit) as e:
-        main(["--progress=false", f"--src={folder}", "--repo_id=local/narrow", f"--root={tmp_path / 'narrow'}",
-              "--image_size=48,24"])
+        main(
+            [
+                "--progress=false",
+                f"--src={folder}",
+                "--repo_id=local/narrow",
+                f"--root={tmp_path / 'narrow'}",
+                "--image_size=48,24",
+            ]
+        )
     assert e.value.code == 2
     assert "video encoding needs frames at least 32 pixels wide, got width 24" in capsys.readouterr().err
     assert not (tmp_path / "narrow").exists()
@@ -484,20 +569,33 @@ def four_d_with_huge_low_bound(f):  # the imputed gripper would be low_bound[-1]
 
 JPG = "sawyer_jpg_bgr_5d.hdf5"
 BAD_VALUES = {  # name: (source, edit, reason)
-    "actions_1e300.hdf5": (JPG, lambda f: replace(f, "policy/actions", data=np.full((5, 5), 1e300)),
-                           "policy/actions holds values beyond ±1e6 (max 1e300): not physical units"),
-    "complex_states.hdf5": (JPG, lambda f: replace(f, "env/state", data=f["env/state"][()] + 0.5j),
-                            "env/state is complex-valued"),
-    "states_1e7.hdf5": (JPG, lambda f: f["env/state"].__setitem__((2, 1), 1e7),
-                        "env/state holds values beyond ±1e6 (max 1e7)"),
-    "gripper_bound_1e300.hdf5": (JPG, four_d_with_huge_low_bound,
-                                 "metadata attr low_bound holds values beyond ±1e6 (max 1e300)"),
+    "actions_1e300.hdf5": (
+        JPG,
+        lambda f: replace(f, "policy/actions", data=np.full((5, 5), 1e300)),
+        "policy/actions holds values beyond ±1e6 (max 1e300): not physical units",
+    ),
+    "complex_states.hdf5": (
+        JPG,
+        lambda f: replace(f, "env/state", data=f["env/state"][()] + 0.5j),
+        "env/state is complex-valued",
+    ),
+    "states_1e7.hdf5": (
+        JPG,
+        lambda f: f["env/state"].__setitem__((2, 1), 1e7),
+        "env/state holds values beyond ±1e6 (max 1e7)",
+    ),
+    "gripper_bound_1e300.hdf5": (
+        JPG,
+        four_d_with_huge_low_bound,
+        "metadata attr low_bound holds values beyond ±1e6 (max 1e300)",
+    ),
 }
 
 
 def test_values_that_are_not_physical_float32_numbers_skip_the_file_and_stats_stay_finite(robonet, tmp_path):
     summary, lines, root, states = convert_with_crafted(
-        robonet, tmp_path, {name: case[:2] for name, case in BAD_VALUES.items()})
+        robonet, tmp_path, {name: case[:2] for name, case in BAD_VALUES.items()}
+    )
     reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
     assert set(reasons) == set(BAD_VALUES) and summary["converted"] == 1, reasons
     for name, (_, _, reason) in BAD_VALUES.items():
@@ -550,7 +648,8 @@ def test_data_stored_outside_the_file_is_refused_and_never_lands_in_the_dataset(
     private.mkdir()
     cases = outside_data_cases(private)
     summary, lines, _, states = convert_with_crafted(
-        robonet, tmp_path, {name: (JPG, edit) for name, (edit, _) in cases.items()})
+        robonet, tmp_path, {name: (JPG, edit) for name, (edit, _) in cases.items()}
+    )
     reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
     assert set(reasons) == set(cases) and summary["converted"] == 1, reasons
     for name, (_, reason) in cases.items():
@@ -564,18 +663,26 @@ def declare(key, shape, dtype):
 
 
 HUGE = {  # name: (source, edit, reason)
-    "state_2e9_frames.hdf5": (JPG, declare("env/state", (2_000_000_000, 5), "f4"),
-                              "env/state declares shape (2000000000, 5)"),
-    "jpg_frame_1tib.hdf5": (JPG, declare("env/cam0_video/frame0", (2**40,), "u1"),
-                            "env/cam0_video/frame0 declares shape (1099511627776,)"),
-    "mp4_1tib.hdf5": ("sawyer_mp4_bgr_5d.hdf5", declare("env/cam0_video/frames", (2**40,), "u1"),
-                      "env/cam0_video/frames declares shape (1099511627776,)"),
+    "state_2e9_frames.hdf5": (
+        JPG,
+        declare("env/state", (2_000_000_000, 5), "f4"),
+        "env/state declares shape (2000000000, 5)",
+    ),
+    "jpg_frame_1tib.hdf5": (
+        JPG,
+        declare("env/cam0_video/frame0", (2**40,), "u1"),
+        "env/cam0_video/frame0 declares shape (1099511627776,)",
+    ),
+    "mp4_1tib.hdf5": (
+        "sawyer_mp4_bgr_5d.hdf5",
+        declare("env/cam0_video/frames", (2**40,), "u1"),
+        "env/cam0_video/frames declares shape (1099511627776,)",
+    ),
 }
 
 
 def test_a_small_file_declaring_huge_datasets_is_skipped_and_the_rest_converts(robonet, tmp_path, monkeypatch):
-    summary, lines, _, states = convert_with_crafted(
-        robonet, tmp_path, {name: case[:2] for name, case in HUGE.items()})
+    summary, lines, _, states = convert_with_crafted(robonet, tmp_path, {name: case[:2] for name, case in HUGE.items()})
     assert all((tmp_path / "src" / name).stat().st_size < 200_000 for name in HUGE)
     reasons = {s["file"]: s["reason"] for s in summary["skipped"]}
     assert set(reasons) == set(HUGE) and summary["converted"] == 1, reasons
@@ -588,6 +695,7 @@ def test_a_small_file_declaring_huge_datasets_is_skipped_and_the_rest_converts(r
         raise MemoryError("Unable to allocate 37.3 GiB")
 
     from lerobot_advcurio.data import robonet as module  # any allocation failure is that file's problem only
+
     monkeypatch.setattr(module, "_read_images", out_of_memory)
     with pytest.raises(module.RoboNetFileError, match="MemoryError: Unable to allocate"):
         module.load_trajectory(tmp_path / "src" / JPG, ConvertSpec())

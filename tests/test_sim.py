@@ -53,7 +53,9 @@ def test_observation_and_600_random_steps(envs, domain):
     while steps < 600:  # >= 200 asked; more episodes catch rare contact blow-ups
         obs, info = env.reset(seed=steps)
         for _ in range(env.episode_length):
-            obs, reward, terminated, truncated, info = env.step(env.action_space.sample() if steps % 2 else rng.normal(size=5))
+            obs, reward, terminated, truncated, info = env.step(
+                env.action_space.sample() if steps % 2 else rng.normal(size=5)
+            )
             steps += 1
             assert env.observation_space.contains(obs)
             assert np.all(obs["agent_pos"][:3] > low - 0.02) and np.all(obs["agent_pos"][:3] < high + 0.02)
@@ -217,7 +219,9 @@ def test_a_new_domain_is_one_spec(monkeypatch):
     from lerobot_advcurio.sim import domains
 
     spec_c = dataclasses.replace(
-        get_domain("A"), name="C", robot_type="advcurio_c_sim",
+        get_domain("A"),
+        name="C",
+        robot_type="advcurio_c_sim",
         camera=dataclasses.replace(get_domain("A").camera, azimuth_deg=-30.0),
         bin_rgba=(0.8, 0.2, 0.2, 1.0),
     )
@@ -308,14 +312,19 @@ def test_async_vector_env_works_after_a_sync_one_in_the_same_process():
     # forked workers must not inherit this process's EGL state: before the fix, the async reset
     # waited forever on a futex (the driver's render threads do not survive fork)
     import os
+    import signal
     import subprocess
     import sys
 
-    import signal
-
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
-    proc = subprocess.Popen([sys.executable, "-c", _SYNC_THEN_ASYNC], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SYNC_THEN_ASYNC],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     try:
         out, err = proc.communicate(timeout=120)
     except subprocess.TimeoutExpired:

@@ -23,12 +23,35 @@ from lerobot_advcurio.state.envs import U_MAZE_CELLS, AntMazeEnv, make_env, maze
 from lerobot_advcurio.state.explore import Explorer, ExploreSettings
 from lerobot_advcurio.state.models import DynamicsEnsemble, WorldModel, discriminator_metrics
 from lerobot_advcurio.state.sac import SAC
-from lerobot_advcurio.state.utilities import (adversarial_utility, imagined_reward, jensen_renyi_divergence,
-                                              prediction_error, reactive_reward, trajectory_variance)
+from lerobot_advcurio.state.utilities import (
+    adversarial_utility,
+    imagined_reward,
+    jensen_renyi_divergence,
+    prediction_error,
+    reactive_reward,
+    trajectory_variance,
+)
 
-TINY = dict(steps=60, warmup_steps=20, train_every=20, model_iters=5, model_batch=16, hidden=16, layers=2,
-            disc_hidden=16, n_actors=4, horizon=4, plan_rounds=1, sac_updates=3, sac_batch=16, sac_hidden=16,
-            task_plan_rounds=1, eval_steps=5, episode_length=100, coverage_every=10)
+TINY = {
+    "steps": 60,
+    "warmup_steps": 20,
+    "train_every": 20,
+    "model_iters": 5,
+    "model_batch": 16,
+    "hidden": 16,
+    "layers": 2,
+    "disc_hidden": 16,
+    "n_actors": 4,
+    "horizon": 4,
+    "plan_rounds": 1,
+    "sac_updates": 3,
+    "sac_batch": 16,
+    "sac_hidden": 16,
+    "task_plan_rounds": 1,
+    "eval_steps": 5,
+    "episode_length": 100,
+    "coverage_every": 10,
+}
 
 
 # -- utilities -----------------------------------------------------------------------------------
@@ -40,7 +63,7 @@ def _numerical_jrd_1d(mu: np.ndarray, var: np.ndarray) -> float:
     dx = x[1] - x[0]
     pdf = np.exp(-0.5 * (x[None] - mu[:, None]) ** 2 / var[:, None]) / np.sqrt(2 * np.pi * var[:, None])
     h_mix = -np.log((pdf.mean(0) ** 2).sum() * dx)
-    h_members = -np.log((pdf ** 2).sum(1) * dx)
+    h_members = -np.log((pdf**2).sum(1) * dx)
     return float(h_mix - h_members.mean())
 
 
@@ -204,10 +227,12 @@ def test_gradients_separate_between_model_and_discriminator():
         world = copy.deepcopy(base)
         world.adv_weight = w
         world.train_step(member, disc)  # lr 0: the step leaves the grads to inspect
-        grads[w] = ([p.grad.clone() for p in world.discriminator.parameters()],
-                    [p.grad.clone() for p in world.ensemble.hidden.parameters()])
-    assert all(torch.allclose(x, y) for x, y in zip(grads[0.0][0], grads[0.5][0]))  # D: only its own loss
-    assert not all(torch.allclose(x, y) for x, y in zip(grads[0.0][1], grads[0.5][1]))  # M feels D
+        grads[w] = (
+            [p.grad.clone() for p in world.discriminator.parameters()],
+            [p.grad.clone() for p in world.ensemble.hidden.parameters()],
+        )
+    assert all(torch.allclose(x, y) for x, y in zip(grads[0.0][0], grads[0.5][0], strict=True))  # D: only its own loss
+    assert not all(torch.allclose(x, y) for x, y in zip(grads[0.0][1], grads[0.5][1], strict=True))  # M feels D
 
 
 def test_threshold_metrics_are_fractions():
@@ -249,8 +274,9 @@ def test_reactive_rewards():
     with torch.no_grad():
         mu, var = world.ensemble(s, a)
         assert torch.allclose(reactive_reward("jdrx", world, s, a, s2), jensen_renyi_divergence(mu, var))
-        assert torch.allclose(reactive_reward("perx", world, s, a, s2),
-                              prediction_error(mu, world.ensemble.delta_norm(s2 - s)))
+        assert torch.allclose(
+            reactive_reward("perx", world, s, a, s2), prediction_error(mu, world.ensemble.delta_norm(s2 - s))
+        )
 
 
 def test_sac_learns_a_bandit():
@@ -271,7 +297,7 @@ def test_half_cheetah_env_and_action_noise():
     env = make_env("half_cheetah", max_episode_steps=5)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (17,) and env.action_space.shape == (6,)
-    for t in range(5):
+    for _ in range(5):
         obs, r, term, trunc, _ = env.step(np.zeros(6))
     assert trunc and not term and np.isfinite(r)
     noisy = env.action(np.zeros(6))
@@ -328,8 +354,17 @@ def test_state_explore_cli(tmp_path, capsys):
 
     out = tmp_path / "run.json"
     args = [f"--{k}={v}" for k, v in TINY.items()]
-    main(["--env=half_cheetah", "--method=adversarial", "--ensemble_size=1", "--seed=1", "--progress=false",
-          f"--output={out}", *args])
+    main(
+        [
+            "--env=half_cheetah",
+            "--method=adversarial",
+            "--ensemble_size=1",
+            "--seed=1",
+            "--progress=false",
+            f"--output={out}",
+            *args,
+        ]
+    )
     r = json.loads(out.read_text())
     assert set(r["tasks"]) == {"running", "flipping"} and r["settings"]["seed"] == 1
     with pytest.raises(SystemExit) as e:
@@ -338,15 +373,18 @@ def test_state_explore_cli(tmp_path, capsys):
     assert "unknown method 'nope'" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("flag,message", [
-    ("--coverage_every=0", "--coverage_every must be >= 1, got 0"),
-    ("--hidden=0", "--hidden must be >= 1, got 0"),
-    ("--eval_steps=-1", "--eval_steps must be >= 1, got -1"),
-    ("--seed=-1", "--seed must be >= 0, got -1"),
-    ("--cell_size=0", "--cell_size must be > 0, got 0"),
-    ("--steps=abc", "bad flag value"),
-    ("--output={tmp}", "is a folder; give a file path"),
-])
+@pytest.mark.parametrize(
+    "flag,message",
+    [
+        ("--coverage_every=0", "--coverage_every must be >= 1, got 0"),
+        ("--hidden=0", "--hidden must be >= 1, got 0"),
+        ("--eval_steps=-1", "--eval_steps must be >= 1, got -1"),
+        ("--seed=-1", "--seed must be >= 0, got -1"),
+        ("--cell_size=0", "--cell_size must be > 0, got 0"),
+        ("--steps=abc", "bad flag value"),
+        ("--output={tmp}", "is a folder; give a file path"),
+    ],
+)
 def test_state_cli_bad_input_is_one_line_before_any_run(tmp_path, capsys, flag, message):
     from lerobot_advcurio.scripts.state_explore import main
 
@@ -424,6 +462,7 @@ def test_same_seed_gives_the_same_run_and_another_seed_another(env, method, one_
     function of its settings. HalfCheetah + adversarial covers the seeded action noise, SAC's sampling,
     the imagined rollouts and the model's bootstrap batches; the ant maze + jdrx the reactive SAC
     updates and the coverage curve. One torch thread for speed (tiny models, see the fixture)."""
+
     def run(seed: int):
         ex = Explorer(ExploreSettings(env=env, method=method, ensemble_size=2, seed=seed, **TINY))
         result = ex.run()
@@ -432,11 +471,11 @@ def test_same_seed_gives_the_same_run_and_another_seed_another(env, method, one_
 
     first, data = run(3)
     again, data_again = run(3)
-    assert all(torch.equal(x, y) for x, y in zip(data, data_again))  # the same real transitions, exactly
+    assert all(torch.equal(x, y) for x, y in zip(data, data_again, strict=True))  # the same real transitions, exactly
     assert again == first  # every metric exactly: model losses, returns / coverage curve, D's change, FLOPs
     assert math.isfinite(first["model"]["nll"]) and first["discriminator_param_change"] > 0  # D was trained
     other, data_other = run(4)
-    assert all(not torch.equal(x, y) for x, y in zip(data, data_other))
+    assert all(not torch.equal(x, y) for x, y in zip(data, data_other, strict=True))
     assert other["model"]["nll"] != first["model"]["nll"]
     assert other["discriminator_param_change"] != first["discriminator_param_change"]
     assert all(other["tasks"][k]["return"] != first["tasks"][k]["return"] for k in first["tasks"])

@@ -25,6 +25,7 @@ atomically, when the dataset is built; extending a dataset appends the new frame
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -94,17 +95,21 @@ def write(path: str | Path, ann: Annotations) -> None:
     tmp = path.with_name(path.name + ".tmp")
     try:
         with open(tmp, "wb") as f:
-            np.savez(f, index=ann.index, episode_index=ann.episode_index, frame_index=ann.frame_index,
-                     object_mask=ann.packed_masks, mask_shape=np.asarray(ann.mask_shape, dtype=np.int64),
-                     contact=ann.contact)
+            np.savez(
+                f,
+                index=ann.index,
+                episode_index=ann.episode_index,
+                frame_index=ann.frame_index,
+                object_mask=ann.packed_masks,
+                mask_shape=np.asarray(ann.mask_shape, dtype=np.int64),
+                contact=ann.contact,
+            )
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
         raise
 
 
@@ -141,9 +146,17 @@ def load(root: str | Path) -> Annotations | None:
         raise AnnotationError(f"{path} is not a readable annotations file ({e}); collect the dataset again") from None
     h, w = (int(v) for v in arrays["mask_shape"])
     n = len(arrays["index"])
-    if (arrays["object_mask"].shape != (n, (h * w + 7) // 8) or len(arrays["contact"]) != n
-            or np.any(np.diff(arrays["index"]) <= 0)):
+    if (
+        arrays["object_mask"].shape != (n, (h * w + 7) // 8)
+        or len(arrays["contact"]) != n
+        or np.any(np.diff(arrays["index"]) <= 0)
+    ):
         raise AnnotationError(f"{path} is inconsistent (row counts or frame order); collect the dataset again")
-    return Annotations(arrays["index"].astype(np.int64), arrays["episode_index"].astype(np.int64),
-                       arrays["frame_index"].astype(np.int64), arrays["object_mask"], (h, w),
-                       arrays["contact"].astype(bool))
+    return Annotations(
+        arrays["index"].astype(np.int64),
+        arrays["episode_index"].astype(np.int64),
+        arrays["frame_index"].astype(np.int64),
+        arrays["object_mask"],
+        (h, w),
+        arrays["contact"].astype(bool),
+    )

@@ -26,6 +26,7 @@ reads it); they are staged with the episode and written when the dataset is buil
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import os
@@ -68,8 +69,10 @@ def image_size_problem(h: int, w: int) -> str | None:
         return f"image_size must be at most {MAX_IMAGE_SIDE} pixels per side, got {h}x{w}; {example}"
     if h % 8 or w % 8:
         near = f"{max(8, round(h / 8) * 8)},{max(8, round(w / 8) * 8)}"
-        return (f"image_size {h}x{w} cannot be used by the predictor: both sides must be multiples of 8 "
-                f"(it halves a frame three times); e.g. --image_size={near}")
+        return (
+            f"image_size {h}x{w} cannot be used by the predictor: both sides must be multiples of 8 "
+            f"(it halves a frame three times); e.g. --image_size={near}"
+        )
     return None
 
 
@@ -77,8 +80,10 @@ def video_width_problem(width: int) -> str | None:
     """Why frames ``width`` pixels wide cannot be stored as video (None: they can)."""
     if width >= MIN_VIDEO_WIDTH:
         return None
-    return (f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {width}; use a wider "
-            "--image_size or --video=false (PNG frames)")
+    return (
+        f"video encoding needs frames at least {MIN_VIDEO_WIDTH} pixels wide, got width {width}; use a wider "
+        "--image_size or --video=false (PNG frames)"
+    )
 
 
 def checkpoint_id(path: str | Path) -> str:
@@ -137,7 +142,11 @@ class CollectionSpec:
 
 
 def dataset_features(
-    image_size: tuple[int, int], video: bool, state_dim: int = 5, action_dim: int = 5, interaction: bool = True,
+    image_size: tuple[int, int],
+    video: bool,
+    state_dim: int = 5,
+    action_dim: int = 5,
+    interaction: bool = True,
     objects: int = 0,
 ) -> dict:
     """The dataset schema: camera, state, action and (``interaction``, sim data) the applied action and
@@ -158,11 +167,13 @@ def dataset_features(
             "names": ["height", "width", "channels"],
         },
         "observation.state": {
-            "dtype": "float32", "shape": (state_dim,),
+            "dtype": "float32",
+            "shape": (state_dim,),
             "names": STATE_NAMES if state_dim == len(STATE_NAMES) else [f"state_{i}" for i in range(state_dim)],
         },
         "action": {
-            "dtype": "float32", "shape": (action_dim,),
+            "dtype": "float32",
+            "shape": (action_dim,),
             "names": ACTION_NAMES if action_dim == len(ACTION_NAMES) else [f"action_{i}" for i in range(action_dim)],
         },
     }
@@ -171,8 +182,11 @@ def dataset_features(
         features["gripper_force"] = {"dtype": "float32", "shape": (1,), "names": ["newton"]}
         features["grasped"] = {"dtype": "bool", "shape": (1,), "names": ["grasped"]}
     if objects:
-        features["object_positions"] = {"dtype": "float32", "shape": (3 * objects,),
-                                        "names": [f"obj{i}_{c}" for i in range(objects) for c in "xyz"]}
+        features["object_positions"] = {
+            "dtype": "float32",
+            "shape": (3 * objects,),
+            "names": [f"obj{i}_{c}" for i in range(objects) for c in "xyz"],
+        }
     return features
 
 
@@ -186,8 +200,10 @@ def _sim(env):
     for candidate in (env, getattr(env, "unwrapped", None), getattr(env, "env", None)):
         if hasattr(candidate, "object_positions") and isinstance(getattr(candidate, "domain", None), str):
             return candidate
-    raise TypeError(f"{type(env).__name__} is not a bin-arm sim (no object_positions() and domain): the collector "
-                    "records where the objects are")
+    raise TypeError(
+        f"{type(env).__name__} is not a bin-arm sim (no object_positions() and domain): the collector "
+        "records where the objects are"
+    )
 
 
 def _object_positions(env, width: int) -> np.ndarray:
@@ -206,8 +222,9 @@ def rollout_episode(env, policy: Callable, seed: int, steps: int, annotations: b
     The observation after the last action is not stored (LeRobot pairs every frame with an action).
     """
     out: dict[str, np.ndarray] = {}
-    rollout_side_by_side([env], policy, [(0, seed)], steps, on_done=lambda _, arrays: out.update(arrays),
-                         annotations=annotations)
+    rollout_side_by_side(
+        [env], policy, [(0, seed)], steps, on_done=lambda _, arrays: out.update(arrays), annotations=annotations
+    )
     return out
 
 
@@ -293,8 +310,7 @@ def rollout_side_by_side(
     while True:
         for k, env in enumerate(envs):
             running = [ep.index for ep in slots if ep is not None]
-            if slots[k] is None and pending and (may_start is None or not running
-                                                 or may_start(pending[0][0], running)):
+            if slots[k] is None and pending and (may_start is None or not running or may_start(pending[0][0], running)):
                 index, seed = pending.pop(0)
                 if on_start is not None:
                     on_start(index)
@@ -345,10 +361,8 @@ def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException as e:
-        try:
+        with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
         if isinstance(e, OSError) and e.errno is not None and e.filename is None:
             raise OSError(e.errno, e.strerror, str(path)) from e  # the same subclass, naming the file
         raise
@@ -367,8 +381,11 @@ def _spec_diff(recorded: dict, spec: CollectionSpec) -> dict:
     """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one
     (a field a record predates counts as its default)."""
     defaults = {f.name: f.default for f in fields(CollectionSpec) if f.default is not MISSING}
-    return {k: (recorded.get(k, defaults.get(k)), v) for k, v in _jsonable(spec).items()
-            if recorded.get(k, defaults.get(k)) != v}
+    return {
+        k: (recorded.get(k, defaults.get(k)), v)
+        for k, v in _jsonable(spec).items()
+        if recorded.get(k, defaults.get(k)) != v
+    }
 
 
 def _check_existing(root: Path, spec: CollectionSpec) -> int:
@@ -448,8 +465,7 @@ def _prepare(lay: Layout, spec: CollectionSpec, resume: bool) -> int:
         done = _check_existing(root, spec)
     elif own_entries(root):
         raise CollectionError(
-            f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); "
-            "choose an empty or new folder"
+            f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); choose an empty or new folder"
         )
     if staging.exists():
         if not resume:
@@ -482,10 +498,7 @@ def _drop_stale_staging(lay: Layout, total: int) -> None:
         return
     manifest = _read_manifest(staging)
     staged = [int(p.name[3:9]) for p in staging.glob("ep_*.npz*") if p.name[3:9].isdigit()]
-    if manifest is not None:
-        stale = manifest["start_episode"] < total
-    else:
-        stale = not staged or max(staged) < total
+    stale = manifest["start_episode"] < total if manifest is not None else not staged or max(staged) < total
     if stale:
         remove_owned(staging, "staged episodes", last=(MANIFEST,))
 
@@ -549,8 +562,13 @@ def collect(
 
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
     steps = spec.episode_length
-    bar = tqdm(total=(episodes - done) * steps, initial=(episodes - done - len(todo)) * steps,
-               desc=f"collect {spec.domain}", unit="step", disable=not progress)
+    bar = tqdm(
+        total=(episodes - done) * steps,
+        initial=(episodes - done - len(todo)) * steps,
+        desc=f"collect {spec.domain}",
+        unit="step",
+        disable=not progress,
+    )
     finished = episodes - done - len(todo)
     if progress:
         bar.set_postfix_str(f"{finished}/{episodes - done} episodes")
@@ -570,10 +588,17 @@ def collect(
     # with online refit, episode i waits for every episode its refit trains on (refits after k * every
     # episodes, the same counts as one env; a hook without ``every`` refits before any episode)
     every = max(int(getattr(refit, "every", 1)), 1) if refit is not None else None
-    rollout_side_by_side(envs, policy, [(i, spec.seed + i) for i in todo], steps, starting, staged,
-                         on_step=bar.update, annotations=spec.heldout_annotations,
-                         may_start=None if every is None else (lambda i, running: all(
-                             j >= i // every * every for j in running)))
+    rollout_side_by_side(
+        envs,
+        policy,
+        [(i, spec.seed + i) for i in todo],
+        steps,
+        starting,
+        staged,
+        on_step=bar.update,
+        annotations=spec.heldout_annotations,
+        may_start=None if every is None else (lambda i, running: all(j >= i // every * every for j in running)),
+    )
     bar.close()
     if refit is not None:
         refit.prepare(episodes, staging)  # the refit after the last episodes, if one is due
@@ -582,8 +607,7 @@ def collect(
     remove_owned(staging, "staged episodes", last=(MANIFEST,))
     if refit is not None:
         stats.update(refit.summary())
-    return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False,
-            **stats}
+    return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False, **stats}
 
 
 def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
@@ -598,8 +622,9 @@ def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress
     return stats
 
 
-def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int,
-                   progress: bool) -> dict:
+def _write_dataset(
+    root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int, progress: bool
+) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from .folders import INSIDE_PREFIX
@@ -608,8 +633,11 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
     quiet_writers()
     domain = get_domain(spec.domain)
     if done > 0:
-        shutil.copytree(root, building, ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)]
-                        if Path(d) == root else [])
+        shutil.copytree(
+            root,
+            building,
+            ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)] if Path(d) == root else [],
+        )
         ds = LeRobotDataset.resume(spec.repo_id, root=building, video_backend=video_backend())
     else:
         ds = LeRobotDataset.create(
@@ -653,8 +681,9 @@ def _write_dataset(root: Path, staging: Path, building: Path, spec: CollectionSp
         from . import annotations
 
         old = annotations.load(building) if done > 0 else None  # copied with the dataset it extends
-        annotations.write(building / annotations.ANNOTATIONS_FILE,
-                          annotations.concat(([old] if old is not None else []) + ann_parts))
+        annotations.write(
+            building / annotations.ANNOTATIONS_FILE, annotations.concat(([old] if old is not None else []) + ann_parts)
+        )
     # how the dataset was made, so that a later --resume can refuse other settings
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
     stats = {
@@ -674,12 +703,18 @@ def _episode_annotations(arrays: dict[str, np.ndarray], episode: int, first: int
 
     t = len(arrays["action"])
     if "object_mask" not in arrays or len(arrays["object_mask"]) != t or len(arrays["contact"]) != t:
-        raise CollectionError(f"staged episode {staging / f'ep_{episode:06d}.npz'} has no annotations for its {t} "
-                              "frames; delete the staging folder and collect again")
-    return Annotations(index=np.arange(first, first + t, dtype=np.int64),
-                       episode_index=np.full(t, episode, dtype=np.int64), frame_index=np.arange(t, dtype=np.int64),
-                       packed_masks=arrays["object_mask"], mask_shape=tuple(arrays["images"].shape[1:3]),
-                       contact=arrays["contact"].astype(bool))
+        raise CollectionError(
+            f"staged episode {staging / f'ep_{episode:06d}.npz'} has no annotations for its {t} "
+            "frames; delete the staging folder and collect again"
+        )
+    return Annotations(
+        index=np.arange(first, first + t, dtype=np.int64),
+        episode_index=np.full(t, episode, dtype=np.int64),
+        frame_index=np.arange(t, dtype=np.int64),
+        packed_masks=arrays["object_mask"],
+        mask_shape=tuple(arrays["images"].shape[1:3]),
+        contact=arrays["contact"].astype(bool),
+    )
 
 
 def _env_fps() -> int:

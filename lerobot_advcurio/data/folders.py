@@ -55,10 +55,20 @@ def layout(root: str | Path) -> Layout:
     """The layout for ``root`` (made absolute; ``.`` and ``a/b/..`` resolved to a named folder)."""
     root = Path(root).resolve()
     if os.path.ismount(root):
-        return Layout(root, root / f"{INSIDE_PREFIX}partial", root / f"{INSIDE_PREFIX}building",
-                      root / f"{INSIDE_PREFIX}old", inside=True)
-    return Layout(root, root.with_name(root.name + ".partial"), root.with_name(root.name + ".building"),
-                  root.with_name(root.name + ".old"), inside=False)
+        return Layout(
+            root,
+            root / f"{INSIDE_PREFIX}partial",
+            root / f"{INSIDE_PREFIX}building",
+            root / f"{INSIDE_PREFIX}old",
+            inside=True,
+        )
+    return Layout(
+        root,
+        root.with_name(root.name + ".partial"),
+        root.with_name(root.name + ".building"),
+        root.with_name(root.name + ".old"),
+        inside=False,
+    )
 
 
 def own_entries(root: Path) -> list[Path]:

@@ -82,9 +82,14 @@ class CachedFramesDataset(torch.utils.data.Dataset):
         self._video_keys = list(meta.video_keys)
         self._image_keys = [k for k in meta.image_keys if k not in self._video_keys]
         self._camera_keys = list(meta.camera_keys)
-        self._delta = (None if dataset.delta_timestamps is None else
-                       {k: np.asarray(v, dtype=np.int64)
-                        for k, v in get_delta_indices(dataset.delta_timestamps, meta.fps).items()})
+        self._delta = (
+            None
+            if dataset.delta_timestamps is None
+            else {
+                k: np.asarray(v, dtype=np.int64)
+                for k, v in get_delta_indices(dataset.delta_timestamps, meta.fps).items()
+            }
+        )
 
         hf = dataset.hf_dataset
         raw = hf.with_format(None)
@@ -94,8 +99,9 @@ class CachedFramesDataset(torch.utils.data.Dataset):
         self._columns: dict[str, torch.Tensor | list] = {}
         for name in plain:
             values = converted[name]
-            self._columns[name] = (torch.stack(values) if values and isinstance(values[0], torch.Tensor)
-                                   else list(values))
+            self._columns[name] = (
+                torch.stack(values) if values and isinstance(values[0], torch.Tensor) else list(values)
+            )
         self._order = list(hf.column_names)  # LeRobot's key order: the row's columns as the table has them
         absolute = self._columns["index"].numpy()
         self._n = len(absolute)
@@ -166,8 +172,9 @@ class CachedFramesDataset(torch.utils.data.Dataset):
         if key in self._video_keys:
             from lerobot.datasets.video_utils import decode_video_frames
 
-            frames = decode_video_frames(video, [from_ts + ts for ts in timestamps], self._tolerance_s,
-                                         self._backend, return_uint8=True)
+            frames = decode_video_frames(
+                video, [from_ts + ts for ts in timestamps], self._tolerance_s, self._backend, return_uint8=True
+            )
             if frames.dtype != torch.uint8:
                 raise NotImplementedError(f"{key}: the decoder returned {frames.dtype} frames, not uint8")
         else:
@@ -175,8 +182,9 @@ class CachedFramesDataset(torch.utils.data.Dataset):
             arrays = []
             for img in images:
                 if getattr(img, "mode", None) != "RGB":
-                    raise NotImplementedError(f"{key}: cached frames support RGB images, got mode "
-                                              f"{getattr(img, 'mode', type(img).__name__)}")
+                    raise NotImplementedError(
+                        f"{key}: cached frames support RGB images, got mode {getattr(img, 'mode', type(img).__name__)}"
+                    )
                 arrays.append(np.asarray(img, dtype=np.uint8))
             frames = torch.from_numpy(np.stack(arrays)).permute(0, 3, 1, 2).contiguous()
         with _LOCK:
@@ -250,8 +258,14 @@ _WINDOWS_KEPT = 8
 
 
 def _files_identity(root: Path) -> tuple:
-    return tuple(sorted((str(p.relative_to(root)), st.st_mtime_ns, st.st_size)
-                        for p in root.rglob("*") if p.is_file() for st in (p.stat(),)))
+    return tuple(
+        sorted(
+            (str(p.relative_to(root)), st.st_mtime_ns, st.st_size)
+            for p in root.rglob("*")
+            if p.is_file()
+            for st in (p.stat(),)
+        )
+    )
 
 
 def dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
@@ -262,8 +276,16 @@ def dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
     built once per process while its files stay as they are: every evaluation (and every online
     refit's pretraining batch) of the same dataset reuses them."""
     root = Path(root).resolve()
-    key = (str(root), repo_id, tuple(cfg.observation_delta_indices or ()), tuple(cfg.action_delta_indices or ()),
-           tuple(getattr(cfg, "reward_delta_indices", None) or ()), cfg.context_frames, cfg.horizon, stride)
+    key = (
+        str(root),
+        repo_id,
+        tuple(cfg.observation_delta_indices or ()),
+        tuple(cfg.action_delta_indices or ()),
+        tuple(getattr(cfg, "reward_delta_indices", None) or ()),
+        cfg.context_frames,
+        cfg.horizon,
+        stride,
+    )
     identity = _files_identity(root) if root.is_dir() else ()
     cached = _WINDOWS.get(key)
     if cached is not None and cached[0] == identity:
@@ -284,14 +306,22 @@ def _build_windows(cfg, repo_id: str, root: Path, stride: int):
     from .lerobot_io import video_backend
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    ds = cached_frames_dataset(LeRobotDataset(repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta),
-                                              video_backend=video_backend()))
+    ds = cached_frames_dataset(
+        LeRobotDataset(
+            repo_id, root=root, delta_timestamps=resolve_delta_timestamps(cfg, meta), video_backend=video_backend()
+        )
+    )
     c, h = cfg.context_frames, cfg.horizon
     frame_idx = ds.hf_dataset.with_format("numpy")["frame_index"]
     episode_idx = ds.hf_dataset.with_format("numpy")["episode_index"]
-    lengths = {int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)}
-    windows = [i for i in range(0, len(ds), stride)
-               if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]]
+    lengths = {
+        int(e): int(n) for e, n in zip(*torch.unique(torch.as_tensor(episode_idx), return_counts=True), strict=True)
+    }
+    windows = [
+        i
+        for i in range(0, len(ds), stride)
+        if frame_idx[i] >= c - 1 and frame_idx[i] + h < lengths[int(episode_idx[i])]
+    ]
     if not windows:
         raise ValueError(
             f"no complete {c}+{h}-frame window in {root}: episodes are too short (a window needs "

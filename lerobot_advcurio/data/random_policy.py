@@ -18,9 +18,7 @@ class RandomPolicy:
     """``observation -> action``: independent Gaussian deltas each step, reseeded per episode."""
 
     def __init__(self, seed: int = 0):
-        self.std = np.array(
-            [*(s / XYZ_PER_UNIT for s in ROBONET_STD_M), ROBONET_STD_YAW / YAW_PER_UNIT, 1.0]
-        )
+        self.std = np.array([*(s / XYZ_PER_UNIT for s in ROBONET_STD_M), ROBONET_STD_YAW / YAW_PER_UNIT, 1.0])
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:

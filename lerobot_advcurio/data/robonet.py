@@ -42,9 +42,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import os
 import re
-import shutil
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -54,8 +52,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .collect import IMAGE_KEY, dataset_features, image_size_problem, is_dataset, video_width_problem
-from .folders import (FolderError, check_owned, discard_build, layout, own_entries, recover, start_build,
-                      swap_into_place)
+from .folders import FolderError, check_owned, discard_build, layout, own_entries, recover, start_build, swap_into_place
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
@@ -81,7 +78,7 @@ class ConversionError(ValueError):
     """Bad converter input; the message says what to fix. Nothing has been written."""
 
 
-class NothingConverted(RuntimeError):
+class NothingConvertedError(RuntimeError):
     """No file was converted, or ``strict`` met a file it had to skip. Nothing has been written."""
 
 
@@ -89,7 +86,7 @@ class RoboNetFileError(ValueError):
     """One file cannot be converted (unreadable, missing groups, mismatched dimensions)."""
 
 
-class FilteredOut(Exception):
+class FilteredOutError(Exception):
     """The file is from a robot that the conversion does not keep."""
 
     def __init__(self, robot: str):
@@ -157,7 +154,7 @@ def _text(value) -> str:
 
 
 def _attr(obj, key: str, default=None):
-    return obj.attrs[key] if key in obj.attrs else default
+    return obj.attrs.get(key, default)
 
 
 def _show(x: float) -> str:
@@ -200,8 +197,10 @@ def _refuse_outside_data(f) -> None:
         obj = f[raw]
         if isinstance(obj, h5py.Dataset):
             if obj.is_virtual:
-                return (f"{name} is a virtual dataset (its data is read from other files): "
-                        "the data must be in the file itself")
+                return (
+                    f"{name} is a virtual dataset (its data is read from other files): "
+                    "the data must be in the file itself"
+                )
             if obj.external:
                 files = ", ".join(_text(entry[0]) for entry in obj.external)
                 return f"{name} keeps its data in external file(s) ({files}): the data must be in the file itself"
@@ -297,7 +296,7 @@ def _bounds(f, key: str):
 def _camera_group(env, camera: int):
     n_cams = _attr(env, "n_cams")
     if n_cams is None:
-        n_cams = sum(1 for k in env.keys() if re.fullmatch(r"cam\d+_video", k))
+        n_cams = sum(1 for k in env if re.fullmatch(r"cam\d+_video", k))
     n_cams = int(n_cams)
     if not 0 <= camera < n_cams:
         raise RoboNetFileError(f"--camera={camera} but the file has {n_cams} camera(s) (cam0..cam{n_cams - 1})")
@@ -387,15 +386,14 @@ def _read_images(env, spec: ConvertSpec, n_states: int) -> tuple[np.ndarray, dic
         fmt = _image_format(frames_ds)
         declared = _attr(frames_ds, "T")
         want = n_states if declared is None else min(n_states, int(declared))
-        frames, source_shape = _decode_mp4(np.asarray(frames_ds[()], dtype=np.uint8).tobytes(), want,
-                                           spec.image_size)
+        frames, source_shape = _decode_mp4(np.asarray(frames_ds[()], dtype=np.uint8).tobytes(), want, spec.image_size)
         if len(frames) < want:
             raise RoboNetFileError(f"mp4 video has {len(frames)} frames, expected {want} (truncated?)")
     else:
-        count = sum(1 for k in cam.keys() if re.fullmatch(r"frame\d+", k))
+        count = sum(1 for k in cam if re.fullmatch(r"frame\d+", k))
         if count == 0:
             raise RoboNetFileError(f"no jpg frames in {cam.name} (cam_encoding is jpg)")
-        fmt = _image_format(cam["frame0"] if "frame0" in cam else cam)
+        fmt = _image_format(cam.get("frame0", cam))
         total = 0
         frames, source_shape = [], []
         for t in range(min(n_states, count)):
@@ -470,7 +468,7 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
     """Read one RoboNet file.
 
     Raises :class:`RoboNetFileError` (with the reason) when the file cannot be converted and
-    :class:`FilteredOut` when ``spec.robots`` does not keep its robot.
+    :class:`FilteredOutError` when ``spec.robots`` does not keep its robot.
     """
     import h5py
 
@@ -485,7 +483,7 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
             _refuse_outside_data(f)  # before anything, metadata included, is read
             robot = file_robot(f)
             if spec.robots and robot.lower() not in {r.lower() for r in spec.robots}:
-                raise FilteredOut(robot)
+                raise FilteredOutError(robot)
             states = _array(f, "env/state")
             actions = _array(f, "policy/actions")
             if states.shape[1] != spec.target_sdim:
@@ -498,7 +496,7 @@ def load_trajectory(path: str | Path, spec: ConvertSpec) -> Trajectory:
             if n < 2:
                 raise RoboNetFileError(f"only {n} observation(s): a trajectory needs at least 2")
             actions, imputed = _actions(f, states[:n], actions[: n - 1], spec.target_adim)
-    except (RoboNetFileError, FilteredOut):
+    except (RoboNetFileError, FilteredOutError):
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError, MemoryError) as e:  # damaged data inside
         raise RoboNetFileError(f"cannot read the file ({type(e).__name__}: {e})") from None
@@ -579,7 +577,7 @@ def convert(
     """Convert the RoboNet file(s) at ``src`` into the LeRobotDataset at ``root``; return a summary.
 
     ``report`` receives one line per skipped file (``"skipped NAME: REASON"``). Raises
-    :class:`ConversionError` for bad input and :class:`NothingConverted` when no file was converted
+    :class:`ConversionError` for bad input and :class:`NothingConvertedError` when no file was converted
     (or, with ``strict``, when any file had to be skipped); in both cases nothing is written.
     """
     files = prepare(src, root, repo_id, spec, overwrite)
@@ -607,7 +605,7 @@ def convert(
                 skipped.append({"file": path.name, "reason": reason})
                 report(f"skipped {path.name}: {reason}")
                 continue
-            except FilteredOut as e:
+            except FilteredOutError as e:
                 filtered[e.robot] = filtered.get(e.robot, 0) + 1
                 continue
             if strict and skipped:
@@ -616,8 +614,9 @@ def convert(
                 ds = LeRobotDataset.create(
                     repo_id,
                     fps=spec.fps,
-                    features=dataset_features(spec.image_size, spec.video, spec.target_sdim, spec.target_adim,
-                                             interaction=False),
+                    features=dataset_features(
+                        spec.image_size, spec.video, spec.target_sdim, spec.target_adim, interaction=False
+                    ),
                     root=building,
                     robot_type=traj.robot,
                     use_videos=spec.video,
@@ -633,23 +632,33 @@ def convert(
                     }
                 )
             ds.save_episode()
-            sources.append({"episode_index": len(sources), "file": traj.name, "robot": traj.robot,
-                            "frames": len(traj), **traj.info})
+            sources.append(
+                {
+                    "episode_index": len(sources),
+                    "file": traj.name,
+                    "robot": traj.robot,
+                    "frames": len(traj),
+                    **traj.info,
+                }
+            )
             frames += len(traj)
             bar.set_postfix(converted=len(sources), skipped=len(skipped), refresh=False)
-        counts = (f"{len(files)} file(s): {len(sources)} converted, {len(skipped)} skipped, "
-                  f"{sum(filtered.values())} filtered")
+        counts = (
+            f"{len(files)} file(s): {len(sources)} converted, {len(skipped)} skipped, {sum(filtered.values())} filtered"
+        )
         if strict and skipped:
-            raise NothingConverted(
+            raise NothingConvertedError(
                 f"--strict and {len(skipped)} file(s) could not be converted (first: {skipped[0]['file']}: "
                 f"{skipped[0]['reason']}); nothing was written. {counts}"
             )
         if not sources:
             why = ""
             if filtered and spec.robots:
-                why = (f"; no file is from robot {'/'.join(spec.robots)} (found: "
-                       f"{', '.join(f'{r} x{c}' for r, c in sorted(filtered.items()))})")
-            raise NothingConverted(f"nothing was converted from {src}{why}. {counts}")
+                why = (
+                    f"; no file is from robot {'/'.join(spec.robots)} (found: "
+                    f"{', '.join(f'{r} x{c}' for r, c in sorted(filtered.items()))})"
+                )
+            raise NothingConvertedError(f"nothing was converted from {src}{why}. {counts}")
         ds.finalize()
     except BaseException:
         if ds is not None:
@@ -687,4 +696,3 @@ def convert(
         "frames": frames,
         "imputed_gripper": sum(s["imputed_gripper"] for s in sources),
     }
-

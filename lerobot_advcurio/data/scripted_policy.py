@@ -65,8 +65,13 @@ class InteractionPolicy:
 
         if self.mode == "grasp_lift":  # stay low for the fingers to close
             goal = self.rng.uniform(low[:2] * 0.7, high[:2] * 0.7)
-            self._waypoints = [at(p, HOVER_Z), at(p, PRE_GRASP_Z), at(p, GRASP_Z, hold=GRASP_HOLD_STEPS), at(p, HOVER_Z),
-                               at(goal, HOVER_Z)]
+            self._waypoints = [
+                at(p, HOVER_Z),
+                at(p, PRE_GRASP_Z),
+                at(p, GRASP_Z, hold=GRASP_HOLD_STEPS),
+                at(p, HOVER_Z),
+                at(goal, HOVER_Z),
+            ]
             return
         if self.mode == "push_across":
             angle = self.rng.uniform(-np.pi, np.pi)

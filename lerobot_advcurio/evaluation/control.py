@@ -77,8 +77,12 @@ def make_push_tasks(env, n: int, seed: int, distance: float = 0.06) -> list[Push
                 angle = rng.uniform(0, 2 * math.pi)
                 u = np.array([math.cos(angle), math.sin(angle)])
                 goal, behind = start + distance * u, start - back * u
-                if (np.all(goal >= low) and np.all(goal <= high)
-                        and np.all(behind >= ws_low) and np.all(behind <= ws_high)):
+                if (
+                    np.all(goal >= low)
+                    and np.all(goal <= high)
+                    and np.all(behind >= ws_low)
+                    and np.all(behind <= ws_high)
+                ):
                     break
             else:
                 continue
@@ -94,9 +98,16 @@ def make_push_tasks(env, n: int, seed: int, distance: float = 0.06) -> list[Push
             behind = np.clip(start - back * u, ws_low, ws_high)
         yaw = _push_yaw(angle)
         ee_goal = behind + (goal - start)
-        tasks.append(PushTask(seed + i, k, tuple(map(float, start)), tuple(map(float, goal)),
-                              (float(behind[0]), float(behind[1]), PUSH_HEIGHT, yaw),
-                              (float(ee_goal[0]), float(ee_goal[1]), PUSH_HEIGHT, yaw)))
+        tasks.append(
+            PushTask(
+                seed + i,
+                k,
+                tuple(map(float, start)),
+                tuple(map(float, goal)),
+                (float(behind[0]), float(behind[1]), PUSH_HEIGHT, yaw),
+                (float(ee_goal[0]), float(ee_goal[1]), PUSH_HEIGHT, yaw),
+            )
+        )
     return tasks
 
 
@@ -123,11 +134,12 @@ def run_push_task(env, policy, task: PushTask, steps: int) -> dict:
         if terminated or truncated:
             break
     final = float(np.linalg.norm(env.object_positions()[task.object_index, :2] - goal))
-    return {**asdict(task), "initial_distance": initial, "final_distance": final,
-            "success": final < SUCCESS_RADIUS}
+    return {**asdict(task), "initial_distance": initial, "final_distance": final, "success": final < SUCCESS_RADIUS}
 
 
-def evaluate_control(env, policy, tasks: list[PushTask], steps: int, progress: bool = True, desc: str = "control") -> dict:
+def evaluate_control(
+    env, policy, tasks: list[PushTask], steps: int, progress: bool = True, desc: str = "control"
+) -> dict:
     """Success rate and mean distances over ``tasks``."""
     results = [run_push_task(env, policy, t, steps) for t in tqdm(tasks, desc=desc, unit="task", disable=not progress)]
     return {
@@ -164,4 +176,15 @@ class GoalPerEpisode:
         return self.policy(observation)
 
 
-__all__ = ["PUSH_CLEARANCE", "PUSH_HEIGHT", "SUCCESS_RADIUS", "GoalPerEpisode", "PushTask", "goal_image", "evaluate_control", "goal_tensor", "make_push_tasks", "run_push_task"]
+__all__ = [
+    "PUSH_CLEARANCE",
+    "PUSH_HEIGHT",
+    "SUCCESS_RADIUS",
+    "GoalPerEpisode",
+    "PushTask",
+    "goal_image",
+    "evaluate_control",
+    "goal_tensor",
+    "make_push_tasks",
+    "run_push_task",
+]

@@ -24,23 +24,29 @@ RHO_GOAL = 0.3
 
 def _cpu() -> str:
     out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
-    return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name")),
-                platform.processor())
+    return next(
+        (line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name")),
+        platform.processor(),
+    )
 
 
 def _oracle(path: Path) -> dict:
     o = json.loads(path.read_text())
     summary = {k: v for k, v in o.items() if k != "records"}
-    summary["per_replan"] = [{k: r[k] for k in ("seed", "rho", "plan_l2", "random_l2", "tie_rate", "sigmoid_tie_rate")}
-                             for r in o["records"]]
+    summary["per_replan"] = [
+        {k: r[k] for k in ("seed", "rho", "plan_l2", "random_l2", "tie_rate", "sigmoid_tie_rate")} for r in o["records"]
+    ]
     return summary
 
 
 def _paired(a: list[dict], b: list[dict]) -> dict:
     """Mean and SE of b's rho minus a's over the replans both have (same seeds)."""
     by_seed = {r["seed"]: r["rho"] for r in a}
-    d = [r["rho"] - by_seed[r["seed"]] for r in b
-         if r["seed"] in by_seed and math.isfinite(r["rho"]) and math.isfinite(by_seed[r["seed"]])]
+    d = [
+        r["rho"] - by_seed[r["seed"]]
+        for r in b
+        if r["seed"] in by_seed and math.isfinite(r["rho"]) and math.isfinite(by_seed[r["seed"]])
+    ]
     if len(d) < 2:
         return {"mean": float("nan"), "se": float("nan"), "n": len(d)}
     mean = sum(d) / len(d)
@@ -77,7 +83,8 @@ def summarise(out: Path) -> dict:
         m["online_refit"] = {
             "schedule": "8 curious domain-B episodes, M and D refitted every 2 episodes for 50 steps of batch 8",
             "start_model": m.get("d_regularisation", {}).get("choice", "none"),
-            "oracle_start": start, "oracle_refit": refit,
+            "oracle_start": start,
+            "oracle_refit": refit,
             "rho_refit_minus_start": _paired(start["per_replan"], refit["per_replan"]),
             "d_health_b_control_start": {k: before[k] for k in keys},
             "d_health_b_control_refit": {k: after[k] for k in keys},
@@ -136,15 +143,21 @@ def readme_block(m: dict) -> str:
             f"({d['copy_last_frame_l2']:.5f}) |",
         ]
         if wr:
-            lines.append(f"| curious episodes with online refit: motion lost to the walls / frames near a wall | "
-                         f"{100 * wr['lost_motion']:.1f}% / {100 * wr['near_wall']:.1f}% |")
+            lines.append(
+                f"| curious episodes with online refit: motion lost to the walls / frames near a wall | "
+                f"{100 * wr['lost_motion']:.1f}% / {100 * wr['near_wall']:.1f}% |"
+            )
     if "d_regularisation" in m:
         reg = m["d_regularisation"]
-        lines += ["", "D's regularisation, chosen on domain A only (held-out domain-A episodes and oracle contexts; "
-                  "200 more pretraining steps per variant):", "",
-                  "| variant | oracle ρ (domain A) | D's ROC-AUC (domain A) |", "|---|---|---|"]
-        labels = {"none": "none", "smooth": "label smoothing 0.1", "noise": "instance noise 0.05",
-                  "both": "both"}
+        lines += [
+            "",
+            "D's regularisation, chosen on domain A only (held-out domain-A episodes and oracle contexts; "
+            "200 more pretraining steps per variant):",
+            "",
+            "| variant | oracle ρ (domain A) | D's ROC-AUC (domain A) |",
+            "|---|---|---|",
+        ]
+        labels = {"none": "none", "smooth": "label smoothing 0.1", "noise": "instance noise 0.05", "both": "both"}
         for name in VARIANTS:
             row = reg["variants"][name]
             lines.append(f"| {labels[name]} | {_ci(row['rho'])} | {row['d_auc']:.3f} |")
@@ -160,8 +173,10 @@ if __name__ == "__main__":
     import sys
 
     if len(sys.argv) != 4 or sys.argv[1] not in ("summarise", "readme"):
-        sys.exit("usage: python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON | "
-                 "readme docs/results.md METRICS_JSON")
+        sys.exit(
+            "usage: python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON | "
+            "readme docs/results.md METRICS_JSON"
+        )
     if sys.argv[1] == "summarise":
         Path(sys.argv[3]).write_text(json.dumps(summarise(Path(sys.argv[2])), indent=2))
     else:

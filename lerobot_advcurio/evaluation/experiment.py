@@ -45,7 +45,7 @@ from pathlib import Path
 
 from ..results_io import jsonable, mean_se, write_json
 from . import layout
-from .layout import ARMS, HELDOUT_SETS, PLANNING_ARMS
+from .layout import ARMS, HELDOUT_SETS
 
 B_SEED_BASE = 100_000  # domain-B arm collection seeds: B_SEED_BASE + 1000 * seed + episode
 # held-out domain-B sets: disjoint from every arm's seeds and from each other (< 10_000 episodes each)
@@ -110,42 +110,127 @@ class ExperimentPreset:
 PRESETS: dict[str, ExperimentPreset] = {
     # A test runs this: every stage, minutes on 2 cores; the numbers mean nothing.
     "tiny": ExperimentPreset(
-        model_preset="tiny", domain_a_episodes=6, pretrain_steps=40, pretrain_batch_size=4,
-        scheduled_sampling_k=20.0, n_max=2, sample_counts=(1, 2), control_episodes=2,
-        finetune_steps=10, finetune_batch_size=4, seeds=(0,), episode_length=14,
-        cem_samples=16, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=False,
-        control_tasks=2, control_steps=4, heldout_episodes=2, ensemble_size=2, online_every=1, online_steps=2,
-        control_distances=(0.04, 0.06), validation_tasks=2, oracle_replans=2, oracle_candidates=4,
+        model_preset="tiny",
+        domain_a_episodes=6,
+        pretrain_steps=40,
+        pretrain_batch_size=4,
+        scheduled_sampling_k=20.0,
+        n_max=2,
+        sample_counts=(1, 2),
+        control_episodes=2,
+        finetune_steps=10,
+        finetune_batch_size=4,
+        seeds=(0,),
+        episode_length=14,
+        cem_samples=16,
+        cem_iterations=2,
+        cem_elites=4,
+        replan_interval=4,
+        cem_bf16=False,
+        control_tasks=2,
+        control_steps=4,
+        heldout_episodes=2,
+        ensemble_size=2,
+        online_every=1,
+        online_steps=2,
+        control_distances=(0.04, 0.06),
+        validation_tasks=2,
+        oracle_replans=2,
+        oracle_candidates=4,
     ),
     # The committed results: every stage at a scale 2 CPU cores finish in about 100 minutes.
     "small": ExperimentPreset(
-        model_preset="small", domain_a_episodes=150, pretrain_steps=600, pretrain_batch_size=8,
-        scheduled_sampling_k=90.0, n_max=10, sample_counts=(5, 10), control_episodes=8,
-        finetune_steps=25, finetune_batch_size=8, seeds=(0, 1, 2, 3, 4), episode_length=30,
-        cem_samples=32, cem_iterations=2, cem_elites=6, replan_interval=4, cem_bf16=None,
-        control_tasks=20, control_steps=8, heldout_episodes=8, ensemble_size=4, online_every=3,
-        online_steps=20, control_distances=(0.04, 0.06, 0.08), validation_tasks=10, oracle_replans=4,
-        oracle_candidates=12, ensemble_steps=100, eval_stride=2,
+        model_preset="small",
+        domain_a_episodes=150,
+        pretrain_steps=600,
+        pretrain_batch_size=8,
+        scheduled_sampling_k=90.0,
+        n_max=10,
+        sample_counts=(5, 10),
+        control_episodes=8,
+        finetune_steps=25,
+        finetune_batch_size=8,
+        seeds=(0, 1, 2, 3, 4),
+        episode_length=30,
+        cem_samples=32,
+        cem_iterations=2,
+        cem_elites=6,
+        replan_interval=4,
+        cem_bf16=None,
+        control_tasks=20,
+        control_steps=8,
+        heldout_episodes=8,
+        ensemble_size=4,
+        online_every=3,
+        online_steps=20,
+        control_distances=(0.04, 0.06, 0.08),
+        validation_tasks=10,
+        oracle_replans=4,
+        oracle_candidates=12,
+        ensemble_steps=100,
+        eval_stride=2,
     ),
     # ./run.sh main: a first run of every stage on 2 CPU cores in minutes (7 on a fast VM); its numbers
     # are a preview (one seed, one N), the committed results come from `small`.
     "quick": ExperimentPreset(
-        model_preset="small", domain_a_episodes=60, pretrain_steps=150, pretrain_batch_size=8,
-        scheduled_sampling_k=22.5, n_max=4, sample_counts=(4,), control_episodes=4,
-        finetune_steps=20, finetune_batch_size=8, seeds=(0,), episode_length=30,
-        cem_samples=24, cem_iterations=2, cem_elites=4, replan_interval=4, cem_bf16=None,
-        control_tasks=8, control_steps=8, heldout_episodes=4, ensemble_size=2, online_every=2,
-        online_steps=10, control_distances=(0.04, 0.06, 0.08), validation_tasks=6, oracle_replans=4,
-        oracle_candidates=8, ensemble_steps=50, eval_stride=2,
+        model_preset="small",
+        domain_a_episodes=60,
+        pretrain_steps=150,
+        pretrain_batch_size=8,
+        scheduled_sampling_k=22.5,
+        n_max=4,
+        sample_counts=(4,),
+        control_episodes=4,
+        finetune_steps=20,
+        finetune_batch_size=8,
+        seeds=(0,),
+        episode_length=30,
+        cem_samples=24,
+        cem_iterations=2,
+        cem_elites=4,
+        replan_interval=4,
+        cem_bf16=None,
+        control_tasks=8,
+        control_steps=8,
+        heldout_episodes=4,
+        ensemble_size=2,
+        online_every=2,
+        online_steps=10,
+        control_distances=(0.04, 0.06, 0.08),
+        validation_tasks=6,
+        oracle_replans=4,
+        oracle_candidates=8,
+        ensemble_steps=50,
+        eval_stride=2,
     ),
     # The paper's scale (650 trajectories x 30 steps per policy, RoboNet-size model): for a GPU.
     "paper": ExperimentPreset(
-        model_preset="paper", domain_a_episodes=2000, pretrain_steps=20000, pretrain_batch_size=16,
-        scheduled_sampling_k=900.0, n_max=650, sample_counts=(50, 100, 200, 400, 650), control_episodes=100,
-        finetune_steps=2000, finetune_batch_size=16, seeds=(0, 1, 2), episode_length=30,
-        cem_samples=200, cem_iterations=3, cem_elites=10, replan_interval=2, cem_bf16=False,
-        control_tasks=50, control_steps=20, heldout_episodes=100, ensemble_size=4, online_every=50,
-        online_steps=500, control_distances=(0.04, 0.05, 0.06, 0.08), validation_tasks=20, oracle_replans=32,
+        model_preset="paper",
+        domain_a_episodes=2000,
+        pretrain_steps=20000,
+        pretrain_batch_size=16,
+        scheduled_sampling_k=900.0,
+        n_max=650,
+        sample_counts=(50, 100, 200, 400, 650),
+        control_episodes=100,
+        finetune_steps=2000,
+        finetune_batch_size=16,
+        seeds=(0, 1, 2),
+        episode_length=30,
+        cem_samples=200,
+        cem_iterations=3,
+        cem_elites=10,
+        replan_interval=2,
+        cem_bf16=False,
+        control_tasks=50,
+        control_steps=20,
+        heldout_episodes=100,
+        ensemble_size=4,
+        online_every=50,
+        online_steps=500,
+        control_distances=(0.04, 0.05, 0.06, 0.08),
+        validation_tasks=20,
+        oracle_replans=32,
         oracle_candidates=16,
     ),
 }
@@ -211,9 +296,7 @@ class ExperimentConfig:
         if (self.domain_a_repo_id is None) != (self.domain_a_root is None):
             raise ExperimentError("give both --domain_a_repo_id and --domain_a_root (an existing dataset), or neither")
         if self.domain_a_root is not None and not (Path(self.domain_a_root) / "meta" / "info.json").is_file():
-            raise ExperimentError(
-                f"--domain_a_root {self.domain_a_root} is not a LeRobotDataset (no meta/info.json)"
-            )
+            raise ExperimentError(f"--domain_a_root {self.domain_a_root} is not a LeRobotDataset (no meta/info.json)")
         if self.domain_a_root is not None:
             check_domain_a_features(Path(self.domain_a_root))
         return p
@@ -227,8 +310,9 @@ def check_domain_a_features(root: Path) -> None:
         if not isinstance(features, dict):
             raise TypeError("features is not a mapping")
     except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ExperimentError(f"--domain_a_root {root}: cannot read the features of {info} ({e}); "
-                              "point it at a LeRobotDataset") from None
+        raise ExperimentError(
+            f"--domain_a_root {root}: cannot read the features of {info} ({e}); point it at a LeRobotDataset"
+        ) from None
     for key, (dtypes, shape) in DOMAIN_A_FEATURES.items():
         want = f"{' or '.join(dtypes)} of shape {list(shape)}"
         ft = features.get(key)
@@ -267,11 +351,16 @@ def arm_budgets(p: ExperimentPreset) -> dict[str, dict]:
 def heldout_seed_ranges(p: ExperimentPreset) -> dict[str, list[int]]:
     """First and last episode seed of every held-out set, arm collection and task range (for the
     report, and for the test that they are disjoint)."""
-    ranges = {f"heldout_{name}": [seed, seed + (p.control_episodes if name == "random" else p.heldout_episodes) - 1]
-              for name, seed in HELDOUT_SEEDS.items()}
+    ranges = {
+        f"heldout_{name}": [seed, seed + (p.control_episodes if name == "random" else p.heldout_episodes) - 1]
+        for name, seed in HELDOUT_SEEDS.items()
+    }
     for s in p.seeds:
         ranges[f"arms_seed{s}"] = [B_SEED_BASE + 1000 * s, B_SEED_BASE + 1000 * s + p.n_max - 1]
-        ranges[f"control_tasks_seed{s}"] = [CONTROL_TASK_SEED + 1000 * s, CONTROL_TASK_SEED + 1000 * s + p.control_tasks - 1]
+        ranges[f"control_tasks_seed{s}"] = [
+            CONTROL_TASK_SEED + 1000 * s,
+            CONTROL_TASK_SEED + 1000 * s + p.control_tasks - 1,
+        ]
     ranges["validation_tasks"] = [VALIDATION_TASK_SEED, VALIDATION_TASK_SEED + p.validation_tasks - 1]
     return ranges
 
@@ -294,8 +383,12 @@ class Experiment:
     # -- bookkeeping --------------------------------------------------------------------------
     def _check_settings(self) -> None:
         """A resumed experiment must use the settings it started with."""
-        settings = {"preset": self.cfg.preset, **jsonable(dataclasses.asdict(self.p)),
-                    "domain_a_repo_id": self.cfg.domain_a_repo_id, "domain_a_root": self.cfg.domain_a_root}
+        settings = {
+            "preset": self.cfg.preset,
+            **jsonable(dataclasses.asdict(self.p)),
+            "domain_a_repo_id": self.cfg.domain_a_repo_id,
+            "domain_a_root": self.cfg.domain_a_root,
+        }
         path = self.out / "settings.json"
         if path.exists():
             old = json.loads(path.read_text())
@@ -365,8 +458,16 @@ class Experiment:
         return self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
 
     # -- stage bodies -------------------------------------------------------------------------
-    def collect(self, name: str, domain: str, policy: str, episodes: int, seed: int, data_seed: int | None = None,
-                annotations: bool = False) -> dict:
+    def collect(
+        self,
+        name: str,
+        domain: str,
+        policy: str,
+        episodes: int,
+        seed: int,
+        data_seed: int | None = None,
+        annotations: bool = False,
+    ) -> dict:
         """``episodes`` episodes of ``policy`` (``random``, ``scripted``, ``task``, or an arm) from
         episode seeds ``seed + i`` into dataset ``name``; planning time and replans are recorded."""
         from ..data.collect import CollectionSpec, checkpoint_id, collect
@@ -394,36 +495,58 @@ class Experiment:
                     overrides["planning_objective"] = "disagreement"
                 if policy == "task":
                     overrides["planning_objective"] = "goal_distance"
-                actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain(domain).task,
-                                                  **overrides)
+                actor = EnvPolicy.from_checkpoint(
+                    checkpoint, device=self.cfg.device, task=get_domain(domain).task, **overrides
+                )
                 planner = actor.policy
                 policy_id = f"{policy}:{checkpoint_id(checkpoint)}"
                 if policy == "curious_online":
                     from ..policy.online import OnlineRefit
 
-                    refit = OnlineRefit(actor, every=self.p.online_every, steps=self.p.online_steps,
-                                        batch_size=self.p.finetune_batch_size, seed=seed, source=checkpoint,
-                                        progress=self.cfg.progress)
+                    refit = OnlineRefit(
+                        actor,
+                        every=self.p.online_every,
+                        steps=self.p.online_steps,
+                        batch_size=self.p.finetune_batch_size,
+                        seed=seed,
+                        source=checkpoint,
+                        progress=self.cfg.progress,
+                    )
                 if policy == "task":
                     from .control import GoalPerEpisode
 
                     calibration = json.loads(layout.calibration_file(self.out).read_text())
                     actor = GoalPerEpisode(actor, env, calibration["distance_m"])
                     policy_id += f":push{calibration['distance_m']}"
-            spec = CollectionSpec(domain=domain, policy=policy_id, seed=seed, image_size=(48, 64), video=True,
-                                  episode_length=self.p.episode_length, autograsp=True, repo_id=repo_id,
-                                  online_update_every=self.p.online_every if refit is not None else 0,
-                                  online_update_steps=self.p.online_steps if refit is not None else 0,
-                                  heldout_annotations=annotations)
+            spec = CollectionSpec(
+                domain=domain,
+                policy=policy_id,
+                seed=seed,
+                image_size=(48, 64),
+                video=True,
+                episode_length=self.p.episode_length,
+                autograsp=True,
+                repo_id=repo_id,
+                online_update_every=self.p.online_every if refit is not None else 0,
+                online_update_steps=self.p.online_steps if refit is not None else 0,
+                heldout_annotations=annotations,
+            )
             timer = _PlanTimer(planner)
             with timer:
-                summary = collect(env, actor, spec, root, episodes, resume=True, progress=self.cfg.progress,
-                                  refit=refit)
+                summary = collect(
+                    env, actor, spec, root, episodes, resume=True, progress=self.cfg.progress, refit=refit
+                )
         finally:
             env.close()
-        out = {"root": str(root), "repo_id": repo_id, "episodes": episodes, "seed": seed,
-               "grasp_fraction": summary.get("grasp_fraction"), "planning_s": timer.seconds,
-               "replans": timer.calls}
+        out = {
+            "root": str(root),
+            "repo_id": repo_id,
+            "episodes": episodes,
+            "seed": seed,
+            "grasp_fraction": summary.get("grasp_fraction"),
+            "planning_s": timer.seconds,
+            "replans": timer.calls,
+        }
         for key in ("refits", "refit_steps", "refit_seconds"):
             if key in summary:
                 out[key] = summary[key]
@@ -438,9 +561,14 @@ class Experiment:
         flops = self.replan_flops(arm) if arm != "random" else None
         t0 = time.perf_counter()
         result = self.collect(f"b_{arm}", "B", arm, self.p.n_max, seed=B_SEED_BASE + 1000 * seed, data_seed=seed)
-        compute = {"collect_s": time.perf_counter() - t0, "planning_s": result["planning_s"],
-                   "replans": result["replans"], "flops_per_replan": flops,
-                   "refit_s": result.get("refit_seconds"), "refits": result.get("refits")}
+        compute = {
+            "collect_s": time.perf_counter() - t0,
+            "planning_s": result["planning_s"],
+            "replans": result["replans"],
+            "flops_per_replan": flops,
+            "refit_s": result.get("refit_seconds"),
+            "refits": result.get("refits"),
+        }
         write_json(layout.compute_file(self.out, seed, arm), compute)
         return {**result, "compute": str(layout.compute_file(self.out, seed, arm))}
 
@@ -475,9 +603,15 @@ class Experiment:
         # The planner's sampling settings are the policy defaults (visual_foresight's: start from the
         # random-collection spread, execute the best candidate), set here so a checkpoint trained with
         # other values plans the same way.
-        return {"cem_samples": p.cem_samples, "cem_iterations": p.cem_iterations, "cem_elites": p.cem_elites,
-                "replan_interval": p.replan_interval, "cem_bf16": p.cem_bf16,
-                "cem_init_std": CEM_INIT_STD, "cem_execute": CEM_EXECUTE}
+        return {
+            "cem_samples": p.cem_samples,
+            "cem_iterations": p.cem_iterations,
+            "cem_elites": p.cem_elites,
+            "replan_interval": p.replan_interval,
+            "cem_bf16": p.cem_bf16,
+            "cem_init_std": CEM_INIT_STD,
+            "cem_execute": CEM_EXECUTE,
+        }
 
     def train(self, output_dir: Path, args: list[str], steps: int, name: str = "train") -> dict:
         """One ``lerobot-train ARGS`` run, resumed from its last checkpoint (a run killed before its
@@ -520,9 +654,12 @@ class Experiment:
         ``ensemble_steps`` steps (with its scheduled-sampling decay scaled to them, so that its
         rollouts are trained closed-loop by the end like M's)."""
         steps = self.p.ensemble_steps or self.p.pretrain_steps
-        return self.train(self.out / "train" / "pretrain_ensemble",
-                          self.pretrain_args(steps) + [f"--policy.ensemble_size={self.p.ensemble_size}"],
-                          steps, "pretrain_ensemble")
+        return self.train(
+            self.out / "train" / "pretrain_ensemble",
+            self.pretrain_args(steps) + [f"--policy.ensemble_size={self.p.ensemble_size}"],
+            steps,
+            "pretrain_ensemble",
+        )
 
     def pretrain_args(self, steps: int | None = None) -> list[str]:
         from ..data.lerobot_io import video_backend
@@ -532,13 +669,22 @@ class Experiment:
         schedule_k = p.scheduled_sampling_k * steps / p.pretrain_steps
         repo_id, root = self.dataset("a_random")
         return [
-            "--policy.type=advcurio", f"--policy.preset={p.model_preset}", f"--policy.device={self.cfg.device}",
-            "--policy.push_to_hub=false", f"--policy.scheduled_sampling_k={schedule_k}",
+            "--policy.type=advcurio",
+            f"--policy.preset={p.model_preset}",
+            f"--policy.device={self.cfg.device}",
+            "--policy.push_to_hub=false",
+            f"--policy.scheduled_sampling_k={schedule_k}",
             *[f"--policy.{k}={str(v).lower()}" for k, v in self._cem_overrides().items() if v is not None],
-            f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
-            f"--steps={steps}", f"--batch_size={p.pretrain_batch_size}",
-            f"--save_freq={max(1, steps // 4)}", f"--log_freq={max(1, steps // 10)}",
-            "--num_workers=0", "--wandb.enable=false", "--seed=1000",
+            f"--dataset.repo_id={repo_id}",
+            f"--dataset.root={root}",
+            f"--dataset.video_backend={video_backend()}",
+            f"--steps={steps}",
+            f"--batch_size={p.pretrain_batch_size}",
+            f"--save_freq={max(1, steps // 4)}",
+            f"--log_freq={max(1, steps // 10)}",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            "--seed=1000",
         ]
 
     def finetune_args(self, seed: int, arm: str, n: int) -> list[str]:
@@ -547,12 +693,20 @@ class Experiment:
         p = self.p
         repo_id, root = self.dataset(f"b_{arm}", seed)
         return [
-            f"--policy.path={self.pretrained()}", f"--policy.device={self.cfg.device}", "--policy.push_to_hub=false",
-            f"--dataset.repo_id={repo_id}", f"--dataset.root={root}", f"--dataset.video_backend={video_backend()}",
+            f"--policy.path={self.pretrained()}",
+            f"--policy.device={self.cfg.device}",
+            "--policy.push_to_hub=false",
+            f"--dataset.repo_id={repo_id}",
+            f"--dataset.root={root}",
+            f"--dataset.video_backend={video_backend()}",
             f"--dataset.episodes=[{','.join(str(i) for i in range(n))}]",
-            f"--steps={p.finetune_steps}", f"--batch_size={p.finetune_batch_size}",
-            f"--save_freq={p.finetune_steps}", f"--log_freq={max(1, p.finetune_steps // 5)}",
-            "--num_workers=0", "--wandb.enable=false", f"--seed={seed}",
+            f"--steps={p.finetune_steps}",
+            f"--batch_size={p.finetune_batch_size}",
+            f"--save_freq={p.finetune_steps}",
+            f"--log_freq={max(1, p.finetune_steps // 5)}",
+            "--num_workers=0",
+            "--wandb.enable=false",
+            f"--seed={seed}",
         ]
 
     def evaluate(self, checkpoint: Path, paths: dict[str, Path]) -> dict:
@@ -563,31 +717,47 @@ class Experiment:
         out = {}
         for heldout, path in paths.items():
             repo_id, root = self.dataset(f"heldout_{heldout}")
-            metrics = evaluate_prediction(policy, pre, repo_id, root, stride=self.p.eval_stride,
-                                          progress=self.cfg.progress)
+            metrics = evaluate_prediction(
+                policy, pre, repo_id, root, stride=self.p.eval_stride, progress=self.cfg.progress
+            )
             write_json(path, metrics)
-            out[heldout] = {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],
-                            "object_l2": metrics.get("object_l2"), "file": str(path)}
+            out[heldout] = {
+                "l2": metrics["l2"],
+                "copy_last_frame_l2": metrics["copy_last_frame_l2"],
+                "object_l2": metrics.get("object_l2"),
+                "file": str(path),
+            }
         return out
 
     def evaluate_domain_a(self) -> dict:
         from .prediction import evaluate_prediction, load_policy
 
         policy, pre, _ = load_policy(self.pretrained(), device=self.cfg.device)
-        metrics = evaluate_prediction(policy, pre, *self.dataset("a_heldout"), stride=self.p.eval_stride,
-                                      progress=self.cfg.progress)
+        metrics = evaluate_prediction(
+            policy, pre, *self.dataset("a_heldout"), stride=self.p.eval_stride, progress=self.cfg.progress
+        )
         path = layout.domain_a_eval(self.out)
         write_json(path, metrics)
-        return {"l2": metrics["l2"], "copy_last_frame_l2": metrics["copy_last_frame_l2"],
-                "ratio_to_copy_last": metrics["l2"] / metrics["copy_last_frame_l2"]
-                if metrics["copy_last_frame_l2"] > 0 else None, "file": str(path)}
+        return {
+            "l2": metrics["l2"],
+            "copy_last_frame_l2": metrics["copy_last_frame_l2"],
+            "ratio_to_copy_last": metrics["l2"] / metrics["copy_last_frame_l2"]
+            if metrics["copy_last_frame_l2"] > 0
+            else None,
+            "file": str(path),
+        }
 
     def _push_actor(self, checkpoint: Path):
         from ..policy.runner import EnvPolicy
         from ..sim.domains import get_domain
 
-        return EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, task=get_domain("B").task,
-                                         planning_objective="goal_distance", **self._cem_overrides())
+        return EnvPolicy.from_checkpoint(
+            checkpoint,
+            device=self.cfg.device,
+            task=get_domain("B").task,
+            planning_objective="goal_distance",
+            **self._cem_overrides(),
+        )
 
     def calibrate_control(self) -> dict:
         """Pick the push task's distance and step count on validation scenes: the easiest setting
@@ -598,28 +768,44 @@ class Experiment:
 
         p = self.p
         low, high = CALIBRATION_BAND
-        candidates = [(d, steps) for d in sorted(p.control_distances)
-                      for steps in sorted({p.control_steps, max(p.control_steps // 2, 1)}, reverse=True)]
+        candidates = [
+            (d, steps)
+            for d in sorted(p.control_distances)
+            for steps in sorted({p.control_steps, max(p.control_steps // 2, 1)}, reverse=True)
+        ]
         actor = self._push_actor(self.pretrained())
         env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(p.control_steps, 1))
         tried = []
         try:
             for distance, steps in candidates:
                 tasks = make_push_tasks(env, p.validation_tasks, seed=VALIDATION_TASK_SEED, distance=distance)
-                result = evaluate_control(env, actor, tasks, steps, progress=self.cfg.progress,
-                                          desc=f"calibrate {distance} m / {steps} steps")
-                tried.append({"distance_m": distance, "steps": steps, "success_rate": result["success_rate"],
-                              "mean_final_distance": result["mean_final_distance"]})
+                result = evaluate_control(
+                    env, actor, tasks, steps, progress=self.cfg.progress, desc=f"calibrate {distance} m / {steps} steps"
+                )
+                tried.append(
+                    {
+                        "distance_m": distance,
+                        "steps": steps,
+                        "success_rate": result["success_rate"],
+                        "mean_final_distance": result["mean_final_distance"],
+                    }
+                )
                 if low <= result["success_rate"] <= high:
                     break
         finally:
             env.close()
         in_band = [c for c in tried if low <= c["success_rate"] <= high]
         best = in_band[0] if in_band else min(tried, key=lambda c: abs(c["success_rate"] - (low + high) / 2))
-        calibration = {"distance_m": best["distance_m"], "steps": best["steps"],
-                       "validation_success_rate": best["success_rate"], "validation_tasks": p.validation_tasks,
-                       "validation_seed": VALIDATION_TASK_SEED, "band": list(CALIBRATION_BAND),
-                       "in_band": bool(in_band), "candidates": tried}
+        calibration = {
+            "distance_m": best["distance_m"],
+            "steps": best["steps"],
+            "validation_success_rate": best["success_rate"],
+            "validation_tasks": p.validation_tasks,
+            "validation_seed": VALIDATION_TASK_SEED,
+            "band": list(CALIBRATION_BAND),
+            "in_band": bool(in_band),
+            "candidates": tried,
+        }
         write_json(layout.calibration_file(self.out), calibration)
         return {k: calibration[k] for k in ("distance_m", "steps", "validation_success_rate", "in_band")}
 
@@ -631,16 +817,24 @@ class Experiment:
         steps = int(calibration["steps"])
         env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(steps, 1))
         try:
-            tasks = make_push_tasks(env, self.p.control_tasks, seed=CONTROL_TASK_SEED + 1000 * seed,
-                                    distance=float(calibration["distance_m"]))
-            result = evaluate_control(env, self._push_actor(checkpoint), tasks, steps, progress=self.cfg.progress,
-                                      desc=desc)
+            tasks = make_push_tasks(
+                env,
+                self.p.control_tasks,
+                seed=CONTROL_TASK_SEED + 1000 * seed,
+                distance=float(calibration["distance_m"]),
+            )
+            result = evaluate_control(
+                env, self._push_actor(checkpoint), tasks, steps, progress=self.cfg.progress, desc=desc
+            )
         finally:
             env.close()
         result["distance_m"], result["steps"] = float(calibration["distance_m"]), steps
         write_json(path, result)
-        return {"success_rate": result["success_rate"], "mean_final_distance": result["mean_final_distance"],
-                "file": str(path)}
+        return {
+            "success_rate": result["success_rate"],
+            "mean_final_distance": result["mean_final_distance"],
+            "file": str(path),
+        }
 
     def oracle(self, checkpoint: Path, name: str) -> dict:
         from .oracle import oracle_check
@@ -650,15 +844,23 @@ class Experiment:
         for key, value in self._cem_overrides().items():
             setattr(policy.config, key, value)
         p = self.p
-        result = oracle_check(policy, pre, post, domain="B", replans=p.oracle_replans,
-                              candidates=min(p.oracle_candidates, p.cem_samples),
-                              episode_length=max(p.episode_length, policy.config.context_frames + policy.config.horizon),
-                              progress=self.cfg.progress)
+        result = oracle_check(
+            policy,
+            pre,
+            post,
+            domain="B",
+            replans=p.oracle_replans,
+            candidates=min(p.oracle_candidates, p.cem_samples),
+            episode_length=max(p.episode_length, policy.config.context_frames + policy.config.horizon),
+            progress=self.cfg.progress,
+        )
         write_json(layout.oracle_file(self.out, name), result)
         return {"rho": result["rho"]["mean"], "file": str(layout.oracle_file(self.out, name))}
 
     def last_refit(self, seed: int) -> Path:
-        refits = sorted(p for p in self.refits_folder(seed).glob("refit_*") if p.is_dir() and not p.name.endswith(".tmp"))
+        refits = sorted(
+            p for p in self.refits_folder(seed).glob("refit_*") if p.is_dir() and not p.name.endswith(".tmp")
+        )
         if not refits:
             raise RuntimeError(f"the online arm of seed {seed} has no refit in {self.refits_folder(seed)}")
         return refits[-1]
@@ -672,8 +874,9 @@ class Experiment:
         lock = lock_output_dir(self.out)
         try:
             names = self.planned_stages()
-            self._bar = tqdm(total=len(names), desc="experiment", unit="stage", disable=not self.cfg.progress,
-                             dynamic_ncols=True)
+            self._bar = tqdm(
+                total=len(names), desc="experiment", unit="stage", disable=not self.cfg.progress, dynamic_ncols=True
+            )
             try:
                 return self._run()
             finally:
@@ -698,70 +901,135 @@ class Experiment:
 
         # 1. domain A and pretraining
         if sim_a:
-            stage("collect_a", lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
-                  lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}")
-        stage("pretrain", self.pretrain, lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}")
-        stage("pretrain_ensemble", self.pretrain_ensemble,
-              lambda r: f"pretrained a {p.ensemble_size}-predictor ensemble for the disagreement arm")
+            stage(
+                "collect_a",
+                lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
+                lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}",
+            )
+        stage(
+            "pretrain", self.pretrain, lambda r: f"pretrained M + D for {p.pretrain_steps} steps -> {r['checkpoint']}"
+        )
+        stage(
+            "pretrain_ensemble",
+            self.pretrain_ensemble,
+            lambda r: f"pretrained a {p.ensemble_size}-predictor ensemble for the disagreement arm",
+        )
         # 2. held-out sets and settings, before any arm collects
-        stage("heldout_random", lambda: self.collect("heldout_random", "B", "random", p.control_episodes,
-                                                     seed=HELDOUT_SEEDS["random"], annotations=True),
-              lambda r: f"held-out random: {r['episodes']} episodes (seeds from {HELDOUT_SEEDS['random']})")
-        stage("heldout_interaction", lambda: self.collect("heldout_interaction", "B", "scripted", p.heldout_episodes,
-                                                          seed=HELDOUT_SEEDS["interaction"], annotations=True),
-              lambda r: f"held-out interaction: {r['episodes']} scripted episodes (seeds from {HELDOUT_SEEDS['interaction']})")
-        stage("calibrate_control", self.calibrate_control,
-              lambda r: f"push task: {r['distance_m']} m in {r['steps']} steps, pretrained-only success "
-                        f"{100 * r['validation_success_rate']:.0f}% on validation scenes"
-                        f"{'' if r['in_band'] else ' (no candidate in the band: closest taken)'}")
-        stage("heldout_task", lambda: self.collect("heldout_task", "B", "task", p.heldout_episodes,
-                                                   seed=HELDOUT_SEEDS["task"], annotations=True),
-              lambda r: f"held-out task: {r['episodes']} push-to-goal rollouts (seeds from {HELDOUT_SEEDS['task']})")
-        stage("evaluate_pretrained",
-              lambda: self.evaluate(self.pretrained(), {h: layout.pretrained_eval(self.out, h) for h in HELDOUT_SETS}),
-              lambda r: "pretrained only: L2 " + ", ".join(f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS))
+        stage(
+            "heldout_random",
+            lambda: self.collect(
+                "heldout_random", "B", "random", p.control_episodes, seed=HELDOUT_SEEDS["random"], annotations=True
+            ),
+            lambda r: f"held-out random: {r['episodes']} episodes (seeds from {HELDOUT_SEEDS['random']})",
+        )
+        stage(
+            "heldout_interaction",
+            lambda: self.collect(
+                "heldout_interaction",
+                "B",
+                "scripted",
+                p.heldout_episodes,
+                seed=HELDOUT_SEEDS["interaction"],
+                annotations=True,
+            ),
+            lambda r: (
+                f"held-out interaction: {r['episodes']} scripted episodes (seeds from {HELDOUT_SEEDS['interaction']})"
+            ),
+        )
+        stage(
+            "calibrate_control",
+            self.calibrate_control,
+            lambda r: (
+                f"push task: {r['distance_m']} m in {r['steps']} steps, pretrained-only success "
+                f"{100 * r['validation_success_rate']:.0f}% on validation scenes"
+                f"{'' if r['in_band'] else ' (no candidate in the band: closest taken)'}"
+            ),
+        )
+        stage(
+            "heldout_task",
+            lambda: self.collect(
+                "heldout_task", "B", "task", p.heldout_episodes, seed=HELDOUT_SEEDS["task"], annotations=True
+            ),
+            lambda r: f"held-out task: {r['episodes']} push-to-goal rollouts (seeds from {HELDOUT_SEEDS['task']})",
+        )
+        stage(
+            "evaluate_pretrained",
+            lambda: self.evaluate(self.pretrained(), {h: layout.pretrained_eval(self.out, h) for h in HELDOUT_SETS}),
+            lambda r: "pretrained only: L2 " + ", ".join(f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS),
+        )
         if sim_a:
-            stage("heldout_a", lambda: self.collect("a_heldout", "A", "random", p.control_episodes,
-                                                    seed=DOMAIN_A_HELDOUT_SEED),
-                  lambda r: f"held-out domain A: {r['episodes']} random episodes")
-            stage("evaluate_domain_a", self.evaluate_domain_a,
-                  lambda r: f"pretrained on held-out domain A: L2 {r['l2']:.5f} vs copy-last-frame "
-                            f"{r['copy_last_frame_l2']:.5f}")
-        stage("oracle_pretrained", lambda: self.oracle(self.pretrained(), "pretrained"),
-              lambda r: f"oracle on the pretrained model: Spearman rho {r['rho']:+.2f}")
+            stage(
+                "heldout_a",
+                lambda: self.collect("a_heldout", "A", "random", p.control_episodes, seed=DOMAIN_A_HELDOUT_SEED),
+                lambda r: f"held-out domain A: {r['episodes']} random episodes",
+            )
+            stage(
+                "evaluate_domain_a",
+                self.evaluate_domain_a,
+                lambda r: (
+                    f"pretrained on held-out domain A: L2 {r['l2']:.5f} vs copy-last-frame "
+                    f"{r['copy_last_frame_l2']:.5f}"
+                ),
+            )
+        stage(
+            "oracle_pretrained",
+            lambda: self.oracle(self.pretrained(), "pretrained"),
+            lambda r: f"oracle on the pretrained model: Spearman rho {r['rho']:+.2f}",
+        )
         # 3-4. per seed: the arms, the fine-tunes, the evaluations, the control
         for seed in p.seeds:
             for arm in ARMS:  # same episode seeds for every arm: the same initial scenes
-                stage(f"seed{seed}_collect_{arm}", lambda arm=arm, seed=seed: self.collect_arm(seed, arm),
-                      lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}")
-            stage(f"seed{seed}_oracle_online", lambda seed=seed: self.oracle(self.last_refit(seed),
-                                                                             layout.online_last_name(seed)),
-                  lambda r: f"oracle on the online arm's last refit: Spearman rho {r['rho']:+.2f}")
+                stage(
+                    f"seed{seed}_collect_{arm}",
+                    lambda arm=arm, seed=seed: self.collect_arm(seed, arm),
+                    lambda r, arm=arm: f"domain B: {r['episodes']} {arm} episodes -> {r['root']}",
+                )
+            stage(
+                f"seed{seed}_oracle_online",
+                lambda seed=seed: self.oracle(self.last_refit(seed), layout.online_last_name(seed)),
+                lambda r: f"oracle on the online arm's last refit: Spearman rho {r['rho']:+.2f}",
+            )
             for n in p.sample_counts:
                 for arm in ARMS:
                     tag = f"seed{seed}_{arm}_n{n}"
-                    stage(f"{tag}_finetune",
-                          lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
-                              self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}", self.finetune_args(seed, arm, n),
-                              p.finetune_steps, f"{tag}_finetune"),
-                          lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes")
-                    stage(f"{tag}_evaluate",
-                          lambda seed=seed, arm=arm, n=n: self.evaluate(
-                              self.finetuned(seed, arm, n),
-                              {h: layout.arm_eval(self.out, seed, h, arm, n) for h in HELDOUT_SETS}),
-                          lambda r, arm=arm, n=n: f"{arm} N={n}: L2 " + ", ".join(
-                              f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS))
+                    stage(
+                        f"{tag}_finetune",
+                        lambda seed=seed, arm=arm, n=n, tag=tag: self.train(
+                            self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}",
+                            self.finetune_args(seed, arm, n),
+                            p.finetune_steps,
+                            f"{tag}_finetune",
+                        ),
+                        lambda r, arm=arm, n=n: f"fine-tuned on {n} {arm} episodes",
+                    )
+                    stage(
+                        f"{tag}_evaluate",
+                        lambda seed=seed, arm=arm, n=n: self.evaluate(
+                            self.finetuned(seed, arm, n),
+                            {h: layout.arm_eval(self.out, seed, h, arm, n) for h in HELDOUT_SETS},
+                        ),
+                        lambda r, arm=arm, n=n: (
+                            f"{arm} N={n}: L2 " + ", ".join(f"{h} {r[h]['l2']:.5f}" for h in HELDOUT_SETS)
+                        ),
+                    )
             n = max(p.sample_counts)
             for arm in ARMS:
-                stage(f"seed{seed}_control_{arm}",
-                      lambda seed=seed, arm=arm: self.control(
-                          self.finetuned(seed, arm, n), seed, layout.control_file(self.out, seed, arm, n),
-                          desc=f"control {arm}"),
-                      lambda r, arm=arm: f"push-to-goal with the {arm} N={n} model: "
-                                         f"success {100 * r['success_rate']:.0f}%")
+                stage(
+                    f"seed{seed}_control_{arm}",
+                    lambda seed=seed, arm=arm, n=n: self.control(
+                        self.finetuned(seed, arm, n),
+                        seed,
+                        layout.control_file(self.out, seed, arm, n),
+                        desc=f"control {arm}",
+                    ),
+                    lambda r, arm=arm, n=n: (
+                        f"push-to-goal with the {arm} N={n} model: success {100 * r['success_rate']:.0f}%"
+                    ),
+                )
         # wall time = the stages' own times, so a resumed experiment reports its full cost
-        metrics = stage("report", lambda: self.report(budgets, sum(self.timings.values())),
-                        lambda r: f"report -> {r['report']}")
+        metrics = stage(
+            "report", lambda: self.report(budgets, sum(self.timings.values())), lambda r: f"report -> {r['report']}"
+        )
         return metrics
 
     # -- results ------------------------------------------------------------------------------
@@ -852,8 +1120,9 @@ def _run_child(cmd: list[str], env: dict) -> int:
     if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread
         handlers = {sig: signal.signal(sig, forward) for sig in _FORWARDED}
     try:
-        proc = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, process_group=0,
-                                pass_fds=tuple(sorted(_HELD_LOCKS)))
+        proc = subprocess.Popen(
+            cmd, env=env, stdin=subprocess.DEVNULL, process_group=0, pass_fds=tuple(sorted(_HELD_LOCKS))
+        )
         for sig in received:  # arrived while the child was being started
             proc.send_signal(sig)
         returncode = proc.wait()
@@ -936,11 +1205,13 @@ def unlock_output_dir(fd: int | None) -> None:
         os.close(fd)  # releases the flock (the file stays: deleting it would race a new run)
 
 
-
-
-
-
-
-
-__all__ = ["ARMS", "PRESETS", "Experiment", "ExperimentConfig", "ExperimentError", "ExperimentPreset",
-           "arm_budgets", "mean_se"]
+__all__ = [
+    "ARMS",
+    "PRESETS",
+    "Experiment",
+    "ExperimentConfig",
+    "ExperimentError",
+    "ExperimentPreset",
+    "arm_budgets",
+    "mean_se",
+]

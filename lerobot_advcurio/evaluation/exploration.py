@@ -77,8 +77,11 @@ def wall_stats(state: np.ndarray, action: np.ndarray, applied: np.ndarray, margi
     xy = state[:, :2]
     low, high = np.asarray(WORKSPACE_LOW[:2]), np.asarray(WORKSPACE_HIGH[:2])
     near = ((xy - low < margin) | (high - xy < margin)).any(axis=1)
-    return {"lost_motion": float(lost / commanded) if commanded > 0 else 0.0, "near_wall": float(near.mean()),
-            "frames": int(len(state))}
+    return {
+        "lost_motion": float(lost / commanded) if commanded > 0 else 0.0,
+        "near_wall": float(near.mean()),
+        "frames": int(len(state)),
+    }
 
 
 def visit_counts(xy: np.ndarray, cells: int = CELLS) -> np.ndarray:
@@ -128,5 +131,13 @@ def exploration_stats(columns: dict[str, np.ndarray], cells: int = CELLS) -> dic
     }
 
 
-__all__ = ["CELLS", "ENTROPY_CELLS", "dataset_columns", "exploration_stats", "object_displacement", "visit_counts",
-           "visit_entropy", "wall_stats"]
+__all__ = [
+    "CELLS",
+    "ENTROPY_CELLS",
+    "dataset_columns",
+    "exploration_stats",
+    "object_displacement",
+    "visit_counts",
+    "visit_entropy",
+    "wall_stats",
+]

@@ -38,13 +38,15 @@ def coverage_heatmaps(visits: dict[str, np.ndarray], path: Path) -> Path:
 
     names = list(visits)
     vmax = max(1, max(int(np.max(v)) for v in visits.values()))
-    fig, axes = plt.subplots(1, len(names), figsize=(4.4 * len(names) + 1.0, 3.8), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(names), figsize=(4.4 * len(names) + 1.0, 3.8), squeeze=False, constrained_layout=True
+    )
     extent = (WORKSPACE_LOW[0], WORKSPACE_HIGH[0], WORKSPACE_LOW[1], WORKSPACE_HIGH[1])
     for ax, name in zip(axes[0], names, strict=True):
         v = np.asarray(visits[name], dtype=float)
-        im = ax.imshow(np.where(v > 0, v, np.nan), origin="lower", extent=extent, cmap="viridis",
-                       norm=LogNorm(vmin=1, vmax=vmax))
+        im = ax.imshow(
+            np.where(v > 0, v, np.nan), origin="lower", extent=extent, cmap="viridis", norm=LogNorm(vmin=1, vmax=vmax)
+        )
         ax.set_title(f"{name}: {int((v > 0).sum())}/{v.size} cells visited")
         ax.set_xlabel("end-effector x (m)")
         ax.set_ylabel("end-effector y (m)")
@@ -61,8 +63,9 @@ def gripper_force_hist(forces: dict[str, np.ndarray], path: Path) -> Path:
     bins = np.linspace(0, top, 25)
     for name, v in nonzero.items():
         if len(v):
-            ax.hist(v, bins=bins, histtype="step", lw=1.6, color=ARM_COLOURS.get(name),
-                    label=f"{name} ({len(v)} frames)")
+            ax.hist(
+                v, bins=bins, histtype="step", lw=1.6, color=ARM_COLOURS.get(name), label=f"{name} ({len(v)} frames)"
+            )
         else:  # an empty histogram draws nothing useful (and a negative y range): say it instead
             ax.plot([], [], color=ARM_COLOURS.get(name), lw=1.6, label=f"{name} (no contact)")
     if not any(len(v) for v in nonzero.values()):
@@ -83,8 +86,9 @@ def l2_improvement_by_set(sample_counts: list[int], curves: dict[str, dict[str, 
     """
     plt = _pyplot()
     sets = list(curves)
-    fig, axes = plt.subplots(1, len(sets), figsize=(4.6 * len(sets), 3.9), squeeze=False, sharey=True,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(sets), figsize=(4.6 * len(sets), 3.9), squeeze=False, sharey=True, constrained_layout=True
+    )
     arms = list(next(iter(curves.values())))
     offsets = np.linspace(-0.06, 0.06, len(arms)) if len(arms) > 1 else [0.0]
     for ax, name in zip(axes[0], sets, strict=True):
@@ -95,8 +99,15 @@ def l2_improvement_by_set(sample_counts: list[int], curves: dict[str, dict[str, 
                 continue
             ns, ms, ss = zip(*pts, strict=True)
             x = np.asarray(ns, dtype=float) * (1.0 + off)  # nudged apart so the error bars stay readable
-            ax.errorbar(x, ms, yerr=[s if s is not None else 0.0 for s in ss], marker="o", capsize=4,
-                        label=arm, color=ARM_COLOURS.get(arm))
+            ax.errorbar(
+                x,
+                ms,
+                yerr=[s if s is not None else 0.0 for s in ss],
+                marker="o",
+                capsize=4,
+                label=arm,
+                color=ARM_COLOURS.get(arm),
+            )
         ax.axhline(0.0, color="grey", lw=0.8)
         ax.set_xscale("log")
         ax.set_xticks(sample_counts)
@@ -123,10 +134,13 @@ def prediction_panel(rows: dict[str, np.ndarray], path: Path, title: str = "") -
     cols = max(len(context), len(truth))
     n_rows = 2 + 2 * len(models)
     cell = 1.5  # inches per frame: 48 x 64 frames at 120 dpi are drawn about 3x
-    fig, axes = plt.subplots(n_rows, cols, figsize=(cell * 1.33 * cols + 2.4, cell * n_rows + 0.6), squeeze=False,
-                             constrained_layout=True)
-    labelled = [("context", context, None, [f"t{t - len(context) + 1}" for t in range(len(context))]),
-                ("truth", truth, None, [f"t+{t + 1}" for t in range(len(truth))])]
+    fig, axes = plt.subplots(
+        n_rows, cols, figsize=(cell * 1.33 * cols + 2.4, cell * n_rows + 0.6), squeeze=False, constrained_layout=True
+    )
+    labelled = [
+        ("context", context, None, [f"t{t - len(context) + 1}" for t in range(len(context))]),
+        ("truth", truth, None, [f"t+{t + 1}" for t in range(len(truth))]),
+    ]
     for name, pred in models.items():
         l2 = float(np.square(pred - truth).mean())
         labelled.append((f"{name}\nprediction", pred, None, None))
@@ -175,4 +189,11 @@ def domain_pictures(path: Path, image_size: tuple[int, int] = (240, 320), seed: 
     return _save(fig, path)
 
 
-__all__ = ["ARM_COLOURS", "coverage_heatmaps", "domain_pictures", "gripper_force_hist", "l2_improvement_by_set", "prediction_panel"]
+__all__ = [
+    "ARM_COLOURS",
+    "coverage_heatmaps",
+    "domain_pictures",
+    "gripper_force_hist",
+    "l2_improvement_by_set",
+    "prediction_panel",
+]

@@ -77,6 +77,21 @@ def heldout_repo_id(heldout: str) -> str:
     return f"local/advcurio_heldout_{heldout}"
 
 
-__all__ = ["ARMS", "BASELINE", "HELDOUT_SETS", "PLANNING_ARMS", "arm_dataset", "arm_eval", "arm_repo_id",
-           "calibration_file", "compute_file", "control_file", "domain_a_eval", "heldout_dataset",
-           "heldout_repo_id", "online_last_name", "oracle_file", "pretrained_eval"]
+__all__ = [
+    "ARMS",
+    "BASELINE",
+    "HELDOUT_SETS",
+    "PLANNING_ARMS",
+    "arm_dataset",
+    "arm_eval",
+    "arm_repo_id",
+    "calibration_file",
+    "compute_file",
+    "control_file",
+    "domain_a_eval",
+    "heldout_dataset",
+    "heldout_repo_id",
+    "online_last_name",
+    "oracle_file",
+    "pretrained_eval",
+]

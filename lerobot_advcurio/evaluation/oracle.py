@@ -110,12 +110,17 @@ def oracle_check(
                 frames.insert(0, frames[0])
                 states.insert(0, states[0])
                 actions.insert(0, np.zeros(cfg.action_dim, dtype=np.float32))
-            batch = preprocessor({
-                cfg.image_key: torch.stack(frames[-c:])[None],
-                "observation.state": torch.from_numpy(np.stack(states[-c:]))[None],
-                "action": torch.from_numpy(np.stack(actions[len(actions) - (c - 1):] if c > 1 else
-                                                    np.zeros((0, cfg.action_dim), np.float32)))[None],
-            })
+            batch = preprocessor(
+                {
+                    cfg.image_key: torch.stack(frames[-c:])[None],
+                    "observation.state": torch.from_numpy(np.stack(states[-c:]))[None],
+                    "action": torch.from_numpy(
+                        np.stack(
+                            actions[len(actions) - (c - 1) :] if c > 1 else np.zeros((0, cfg.action_dim), np.float32)
+                        )
+                    )[None],
+                }
+            )
             context = batch[cfg.image_key].to(device)
             state = batch["observation.state"].to(device)
             past = batch["action"].to(device).reshape(1, c - 1, cfg.action_dim)
@@ -146,10 +151,13 @@ def oracle_check(
             errors_arr = np.asarray(errors)
             picked_scores = scores[picks].double().cpu().numpy()
             record = {
-                "seed": seed + r, "prefix_actions": np.stack(prefix).tolist() if prefix else [],
-                "scores": picked_scores.tolist(), "true_l2": errors_arr[:candidates].tolist(),
+                "seed": seed + r,
+                "prefix_actions": np.stack(prefix).tolist() if prefix else [],
+                "scores": picked_scores.tolist(),
+                "true_l2": errors_arr[:candidates].tolist(),
                 "rho": spearman(-picked_scores, errors_arr[:candidates]),
-                "plan_l2": float(errors_arr[candidates]), "random_l2": float(errors_arr[candidates + 1]),
+                "plan_l2": float(errors_arr[candidates]),
+                "random_l2": float(errors_arr[candidates + 1]),
                 "tie_rate": float(info_plan["tie_rate"][0]),
                 # the same candidates ranked by D's realism sigmoid(logit) instead (the old ranking)
                 "sigmoid_tie_rate": float(tie_rate(torch.sigmoid(scores.double()).float()[None])[0]),
@@ -162,7 +170,10 @@ def oracle_check(
         env.close()
     gaps = [rec["plan_l2"] - rec["random_l2"] for rec in records]
     return {
-        "replans": replans, "candidates": candidates, "domain": domain, "seed": seed,
+        "replans": replans,
+        "candidates": candidates,
+        "domain": domain,
+        "seed": seed,
         "rho": _mean_ci([rec["rho"] for rec in records]),
         "plan_l2": _mean_ci([rec["plan_l2"] for rec in records]),
         "random_candidate_l2": _mean_ci([rec["random_l2"] for rec in records]),

@@ -80,8 +80,12 @@ def _annotated_sums(pred: torch.Tensor, target: torch.Tensor, masks: torch.Tenso
     steps = has.sum(dim=1)
     window_obj = torch.where(steps > 0, (obj * has).sum(dim=1) / steps.clamp_min(1), torch.nan)
     full = (pred - target).square().mean(dim=(2, 3, 4))  # (B, H)
-    return {"object": (obj * has).sum(0), "object_n": has.sum(0), "window_object": window_obj,
-            "contact": (full * contact[:, None].to(full.dtype)).sum(0)}
+    return {
+        "object": (obj * has).sum(0),
+        "object_n": has.sum(0),
+        "window_object": window_obj,
+        "contact": (full * contact[:, None].to(full.dtype)).sum(0),
+    }
 
 
 def _none_if_nan(values: list[float]) -> list[float | None]:
@@ -100,8 +104,9 @@ def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
 
 
 @torch.no_grad()
-def example_predictions(models: dict, repo_id: str, root: str | Path, which: int = 0,
-                        include_context: bool = False) -> dict[str, np.ndarray]:
+def example_predictions(
+    models: dict, repo_id: str, root: str | Path, which: int = 0, include_context: bool = False
+) -> dict[str, np.ndarray]:
     """Ground truth and each model's open-loop prediction of one held-out window.
 
     ``models``: name -> ``(policy, preprocessor)`` (same context and horizon). Returns name ->
@@ -187,8 +192,9 @@ def evaluate_prediction(
     if ann is not None:
         for name in ("model", "copy"):
             per_step[f"{name}_object_l2"] = _none_if_nan((ann_sums[f"{name}_object"] / object_n).tolist())
-            per_step[f"{name}_contact_l2"] = ([None] * h if contact_n == 0
-                                              else (ann_sums[f"{name}_contact"] / contact_n).tolist())
+            per_step[f"{name}_contact_l2"] = (
+                [None] * h if contact_n == 0 else (ann_sums[f"{name}_contact"] / contact_n).tolist()
+            )
         extra = {
             "object_l2": _mean_or_none(per_step["model_object_l2"]),
             "copy_last_frame_object_l2": _mean_or_none(per_step["copy_object_l2"]),
@@ -227,10 +233,14 @@ def _checked_masks(ann, frames: list[int], image_hw, root) -> np.ndarray:
     """The object masks of global frame indices ``frames``; a one-line ValueError where the
     annotations do not fit the dataset (other frames or another image size)."""
     if tuple(ann.mask_shape) != tuple(int(v) for v in image_hw):
-        raise ValueError(f"{Path(root) / annotations_io.ANNOTATIONS_FILE} has masks of {ann.mask_shape} but the "
-                         f"frames are {tuple(int(v) for v in image_hw)}; collect the dataset again")
+        raise ValueError(
+            f"{Path(root) / annotations_io.ANNOTATIONS_FILE} has masks of {ann.mask_shape} but the "
+            f"frames are {tuple(int(v) for v in image_hw)}; collect the dataset again"
+        )
     try:
         return ann.masks(frames)
     except KeyError as e:
-        raise ValueError(f"{Path(root) / annotations_io.ANNOTATIONS_FILE} does not cover the dataset: {e.args[0]}; "
-                         "collect the dataset again") from None
+        raise ValueError(
+            f"{Path(root) / annotations_io.ANNOTATIONS_FILE} does not cover the dataset: {e.args[0]}; "
+            "collect the dataset again"
+        ) from None

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import figures, layout
 from ..results_io import mean_se, replace_block, write_json
+from . import figures, layout
 from .exploration import NONZERO_FORCE_N, exploration_stats, object_displacement, wall_stats
 from .layout import ARMS, BASELINE, HELDOUT_SETS, PLANNING_ARMS
 from .prediction import psnr_from_mse
@@ -36,8 +36,8 @@ RULES = (
     "arm's, and written before any arm collected; they were never used to choose a setting.",
     "Settings (the push task's distance and step count, D's regularisation) were chosen only on a "
     "separate domain-B validation seed range or on domain A.",
-    "Verdict rule: \"yes\" only where the difference exceeds 2 standard errors, \"no\" where it exceeds "
-    "2 SE the other way, otherwise \"inconclusive\"; \"n/a\" where the metric does not exist.",
+    'Verdict rule: "yes" only where the difference exceeds 2 standard errors, "no" where it exceeds '
+    '2 SE the other way, otherwise "inconclusive"; "n/a" where the metric does not exist.',
     "Every arm gets the same domain-B episode seeds, episode count and fine-tuning budget.",
 )
 
@@ -180,10 +180,14 @@ def _model_summary(runs: list[dict]) -> dict:
     over = "seeds"
     if len(runs) == 1:
         se, over = _se_of_mean(runs[0].get("window_l2") or []), "windows"
-    per_step = {k: _mean_curves([r.get("per_step", {}).get(k) for r in runs])
-                for k in ("model_l2", "model_object_l2", "model_contact_l2")}
+    per_step = {
+        k: _mean_curves([r.get("per_step", {}).get(k) for r in runs])
+        for k in ("model_l2", "model_object_l2", "model_contact_l2")
+    }
     return {
-        "l2": l2, "l2_se": se, "l2_se_over": over,
+        "l2": l2,
+        "l2_se": se,
+        "l2_se_over": over,
         "object_l2": _mean_all([r.get("object_l2") for r in runs]),
         "contact_l2": _mean_all([r.get("contact_l2") for r in runs]),
         "l2_at_h": _mean_all([r.get("l2_at_h") for r in runs]),
@@ -216,8 +220,12 @@ def prediction_section(out: Path, seeds, sample_counts) -> dict:
     section = {}
     for heldout in HELDOUT_SETS:
         pre = _load(layout.pretrained_eval(out, heldout))
-        evals = {(s, arm, n): _load(layout.arm_eval(out, s, heldout, arm, n))
-                 for s in seeds for arm in ARMS for n in sample_counts}
+        evals = {
+            (s, arm, n): _load(layout.arm_eval(out, s, heldout, arm, n))
+            for s in seeds
+            for arm in ARMS
+            for n in sample_counts
+        }
         runs = {(arm, n): [evals[(s, arm, n)] for s in seeds] for arm in ARMS for n in sample_counts}
         section[heldout] = {
             "windows": pre["windows"],
@@ -227,8 +235,10 @@ def prediction_section(out: Path, seeds, sample_counts) -> dict:
             "copy_last_frame": _reference(pre, "copy"),
             "arms": {arm: {str(n): _model_summary(runs[(arm, n)]) for n in sample_counts} for arm in ARMS},
             "improvement_pct": {
-                arm: {str(n): {m: improvement(runs[(BASELINE, n)], runs[(arm, n)], m) for m in PREDICTION_METRICS}
-                      for n in sample_counts}
+                arm: {
+                    str(n): {m: improvement(runs[(BASELINE, n)], runs[(arm, n)], m) for m in PREDICTION_METRICS}
+                    for n in sample_counts
+                }
                 for arm in PLANNING_ARMS
             },
         }
@@ -276,14 +286,21 @@ def exploration_section(columns: dict[str, dict[int, dict]]) -> tuple[dict, dict
             vals = [_num(st.get(key)) for st in per_seed]
             row[key] = _mean_all(vals)
             row[f"{key}_se"] = _se_of_mean(vals) if row[key] is not None else None
-        row.update(cells_visited_pooled=int((pooled > 0).sum()), cells_total=per_seed[0]["cells_total"],
-                   frames_per_seed=[st["frames"] for st in per_seed])
+        row.update(
+            cells_visited_pooled=int((pooled > 0).sum()),
+            cells_total=per_seed[0]["cells_total"],
+            frames_per_seed=[st["frames"] for st in per_seed],
+        )
         section["arms"][arm] = row
     for arm in PLANNING_ARMS:
         section["vs_random"][arm] = {}
         for key in EXPLORATION_METRICS:
-            per_seed = [None if _num(stats[arm][s].get(key)) is None or _num(stats[BASELINE][s].get(key)) is None
-                        else stats[arm][s][key] - stats[BASELINE][s][key] for s in seeds]
+            per_seed = [
+                None
+                if _num(stats[arm][s].get(key)) is None or _num(stats[BASELINE][s].get(key)) is None
+                else stats[arm][s][key] - stats[BASELINE][s][key]
+                for s in seeds
+            ]
             diffs = None
             if len(seeds) == 1 and key in PER_EPISODE:
                 a, b = _per_episode(columns[arm][seeds[0]], key), _per_episode(columns[BASELINE][seeds[0]], key)
@@ -294,7 +311,8 @@ def exploration_section(columns: dict[str, dict[int, dict]]) -> tuple[dict, dict
                 c["verdict"] = {"yes": "higher", "no": "lower"}.get(c["verdict"], c["verdict"])
             section["vs_random"][arm][key] = c
     section["object_displacement_recorded"] = all(
-        columns[arm][s].get("object_positions") is not None for arm in ARMS for s in seeds)
+        columns[arm][s].get("object_positions") is not None for arm in ARMS for s in seeds
+    )
     return section, visits, forces
 
 
@@ -319,7 +337,9 @@ def control_section(out: Path, seeds, n: int) -> dict:
         if len(seeds) == 1:
             se, over = _se_of_mean([float(t["success"]) for t in runs[arm][0].get("tasks") or []]), "tasks"
         section["arms"][arm] = {
-            "success_rate": rate, "success_rate_se": se, "se_over": over,
+            "success_rate": rate,
+            "success_rate_se": se,
+            "se_over": over,
             "mean_final_distance": float(np.mean([r["mean_final_distance"] for r in runs[arm]])),
             "mean_initial_distance": float(np.mean([r["mean_initial_distance"] for r in runs[arm]])),
             "tasks_per_seed": [len(r.get("tasks") or []) for r in runs[arm]],
@@ -327,9 +347,12 @@ def control_section(out: Path, seeds, n: int) -> dict:
     for arm in PLANNING_ARMS:
         base, mine = runs[BASELINE], runs[arm]
         success = [100.0 * (a["success_rate"] - b["success_rate"]) for a, b in zip(mine, base, strict=True)]
-        distance = [None if b["mean_final_distance"] <= 0 else
-                    100.0 * (b["mean_final_distance"] - a["mean_final_distance"]) / b["mean_final_distance"]
-                    for a, b in zip(mine, base, strict=True)]
+        distance = [
+            None
+            if b["mean_final_distance"] <= 0
+            else 100.0 * (b["mean_final_distance"] - a["mean_final_distance"]) / b["mean_final_distance"]
+            for a, b in zip(mine, base, strict=True)
+        ]
         s_diffs = d_diffs = None
         d_scale = 1.0
         if len(seeds) == 1:
@@ -339,8 +362,10 @@ def control_section(out: Path, seeds, n: int) -> dict:
                 s_diffs = [100.0 * (float(ta[k]["success"]) - float(tb[k]["success"])) for k in common]
                 d_diffs = [tb[k]["final_distance"] - ta[k]["final_distance"] for k in common]
                 d_scale = 100.0 / base[0]["mean_final_distance"] if base[0]["mean_final_distance"] > 0 else math.nan
-        section["vs_random"][arm] = {"success_pp": _compare(success, s_diffs, 1.0, "tasks"),
-                                     "final_distance_pct": _compare(distance, d_diffs, d_scale, "tasks")}
+        section["vs_random"][arm] = {
+            "success_pp": _compare(success, s_diffs, 1.0, "tasks"),
+            "final_distance_pct": _compare(distance, d_diffs, d_scale, "tasks"),
+        }
     cal = _load_optional(layout.calibration_file(out))
     if cal is not None:
         section["calibration"] = cal
@@ -359,8 +384,9 @@ def oracle_section(out: Path, seeds) -> dict:
     ``curious_online`` refit; ``online_last`` pools the seeds (mean ± SE across seeds with two or
     more, else that seed's ρ ± its SE over replans)."""
     pretrained = _oracle_summary(_load_optional(layout.oracle_file(out, "pretrained")))
-    online = {str(s): _oracle_summary(_load_optional(layout.oracle_file(out, layout.online_last_name(s))))
-              for s in seeds}
+    online = {
+        str(s): _oracle_summary(_load_optional(layout.oracle_file(out, layout.online_last_name(s)))) for s in seeds
+    }
     rhos = [None if o is None else _num(o["rho"]["mean"]) for o in online.values()]
     pooled = None
     if rhos and all(r is not None for r in rhos):
@@ -400,8 +426,10 @@ def compute_section(out: Path, seeds) -> dict:
             return None
         return d[key] / c[key]
 
-    section["disagreement_over_curious"] = {"flops_per_replan": ratio("flops_per_replan"),
-                                            "planning_s_per_replan": ratio("planning_s_per_replan")}
+    section["disagreement_over_curious"] = {
+        "flops_per_replan": ratio("flops_per_replan"),
+        "planning_s_per_replan": ratio("planning_s_per_replan"),
+    }
     return section
 
 
@@ -410,8 +438,13 @@ def domain_a_section(out: Path) -> dict | None:
     if ev is None:
         return None
     ratio = ev["l2"] / ev["copy_last_frame_l2"] if ev["copy_last_frame_l2"] > 0 else None
-    return {"windows": ev["windows"], "l2": ev["l2"], "copy_last_frame_l2": ev["copy_last_frame_l2"],
-            "model_over_copy_last": ratio, "beats_copy_last": None if ratio is None else ratio < 1.0}
+    return {
+        "windows": ev["windows"],
+        "l2": ev["l2"],
+        "copy_last_frame_l2": ev["copy_last_frame_l2"],
+        "model_over_copy_last": ratio,
+        "beats_copy_last": None if ratio is None else ratio < 1.0,
+    }
 
 
 def budgets_equal(budgets: dict) -> bool:
@@ -437,8 +470,18 @@ def reproduce_command(cfg) -> str:
     return " ".join(shlex.quote(a) for a in args)
 
 
-def build_metrics(out: Path, *, preset: str, settings: dict, seeds, sample_counts, columns: dict, budgets: dict,
-                  timings: dict, command: str) -> tuple[dict, dict, dict]:
+def build_metrics(
+    out: Path,
+    *,
+    preset: str,
+    settings: dict,
+    seeds,
+    sample_counts,
+    columns: dict,
+    budgets: dict,
+    timings: dict,
+    command: str,
+) -> tuple[dict, dict, dict]:
     """metrics.json's content from the files under ``out`` and the arms' dataset ``columns``;
     also the pooled visits and the forces per arm (for the figures)."""
     seeds, ns = list(seeds), list(sample_counts)
@@ -466,21 +509,49 @@ def build_metrics(out: Path, *, preset: str, settings: dict, seeds, sample_count
     return metrics, visits, forces
 
 
-def write_results(out: Path, *, preset: str, settings: dict, seeds, sample_counts, columns: dict, budgets: dict,
-                  timings: dict, command: str, examples: dict | None = None) -> dict:
+def write_results(
+    out: Path,
+    *,
+    preset: str,
+    settings: dict,
+    seeds,
+    sample_counts,
+    columns: dict,
+    budgets: dict,
+    timings: dict,
+    command: str,
+    examples: dict | None = None,
+) -> dict:
     """Write metrics.json, figures/ and report.md under ``out`` from plain data (see
     :func:`build_metrics`); ``examples[set]`` = ``prediction.example_predictions(...,
     include_context=True)`` rows for the predictions figures (none drawn without)."""
     out = Path(out)
-    m, visits, forces = build_metrics(out, preset=preset, settings=settings, seeds=seeds, sample_counts=sample_counts,
-                                      columns=columns, budgets=budgets, timings=timings, command=command)
+    m, visits, forces = build_metrics(
+        out,
+        preset=preset,
+        settings=settings,
+        seeds=seeds,
+        sample_counts=sample_counts,
+        columns=columns,
+        budgets=budgets,
+        timings=timings,
+        command=command,
+    )
     fig_dir = out / "figures"
     ns = m["sample_counts"]
-    curves = {h: {arm: {k: [m["prediction"][h]["improvement_pct"][arm][str(n)]["l2"][k] for n in ns]
-                        for k in ("mean", "se")} for arm in PLANNING_ARMS} for h in HELDOUT_SETS}
-    m["figures"] = {"l2_improvement": "figures/l2_improvement.png",
-                    "coverage": "figures/coverage_heatmaps.png", "gripper_force": "figures/gripper_force_hist.png",
-                    "predictions": {}}
+    curves = {
+        h: {
+            arm: {k: [m["prediction"][h]["improvement_pct"][arm][str(n)]["l2"][k] for n in ns] for k in ("mean", "se")}
+            for arm in PLANNING_ARMS
+        }
+        for h in HELDOUT_SETS
+    }
+    m["figures"] = {
+        "l2_improvement": "figures/l2_improvement.png",
+        "coverage": "figures/coverage_heatmaps.png",
+        "gripper_force": "figures/gripper_force_hist.png",
+        "predictions": {},
+    }
     figures.l2_improvement_by_set(ns, curves, fig_dir / "l2_improvement.png")
     figures.coverage_heatmaps(visits, fig_dir / "coverage_heatmaps.png")
     figures.gripper_force_hist(forces, fig_dir / "gripper_force_hist.png")
@@ -500,8 +571,10 @@ def write_report(exp, budgets: dict, wall_s: float) -> dict:
     from .prediction import example_predictions, load_policy
 
     p, out = exp.p, Path(exp.out)
-    columns = {arm: {s: dataset_columns(layout.arm_repo_id(s, arm), layout.arm_dataset(out, s, arm)) for s in p.seeds}
-               for arm in ARMS}
+    columns = {
+        arm: {s: dataset_columns(layout.arm_repo_id(s, arm), layout.arm_dataset(out, s, arm)) for s in p.seeds}
+        for arm in ARMS
+    }
     seed, n = p.seeds[0], max(p.sample_counts)
     models = {"pretrained": exp.pretrained(), **{f"{arm} N={n}": exp.finetuned(seed, arm, n) for arm in ARMS}}
     loaded = {}
@@ -511,13 +584,25 @@ def write_report(exp, budgets: dict, wall_s: float) -> dict:
     examples = {}
     for heldout in HELDOUT_SETS:
         windows = _load(layout.pretrained_eval(out, heldout))["windows"]
-        examples[heldout] = example_predictions(loaded, layout.heldout_repo_id(heldout),
-                                                layout.heldout_dataset(out, heldout), which=windows // 2,
-                                                include_context=True)
-    return write_results(out, preset=exp.cfg.preset, settings=exp.settings, seeds=p.seeds,
-                         sample_counts=p.sample_counts, columns=columns, budgets=budgets,
-                         timings={**exp.timings, "total_before_report": wall_s},
-                         command=reproduce_command(exp.cfg), examples=examples)
+        examples[heldout] = example_predictions(
+            loaded,
+            layout.heldout_repo_id(heldout),
+            layout.heldout_dataset(out, heldout),
+            which=windows // 2,
+            include_context=True,
+        )
+    return write_results(
+        out,
+        preset=exp.cfg.preset,
+        settings=exp.settings,
+        seeds=p.seeds,
+        sample_counts=p.sample_counts,
+        columns=columns,
+        budgets=budgets,
+        timings={**exp.timings, "total_before_report": wall_s},
+        command=reproduce_command(exp.cfg),
+        examples=examples,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -562,8 +647,10 @@ def _cut_line(seeds, ns, settings: dict | None = None) -> str:
         cut.append(f"a K = {g('ensemble_size')} ensemble instead of {AIM_ENSEMBLE_SIZE}")
     if g("ensemble_steps") and g("pretrain_steps") and g("ensemble_steps") < g("pretrain_steps"):
         cut.append(f"the ensemble pretrained {g('ensemble_steps')} steps, M {g('pretrain_steps')}")
-    aim = (f"Aimed scale: {AIM_SEEDS} seeds, N ∈ {{{', '.join(map(str, AIM_SAMPLE_COUNTS))}}}, "
-           f"≥ {AIM_CONTROL_TASKS} push tasks, a K = {AIM_ENSEMBLE_SIZE} ensemble pretrained like M")
+    aim = (
+        f"Aimed scale: {AIM_SEEDS} seeds, N ∈ {{{', '.join(map(str, AIM_SAMPLE_COUNTS))}}}, "
+        f"≥ {AIM_CONTROL_TASKS} push tasks, a K = {AIM_ENSEMBLE_SIZE} ensemble pretrained like M"
+    )
     return f"{aim}; this run: " + ("; ".join(cut) + "." if cut else "all of it.")
 
 
@@ -581,11 +668,14 @@ def render_markdown(m: dict) -> str:
         "",
         *[f"{i}. {rule.format(sets=', '.join(m['heldout_sets']))}" for i, rule in enumerate(RULES, 1)],
         "",
-        "Standard errors: " + (f"across the {len(seeds)} seeds, of the per-seed paired differences."
-                               if len(seeds) > 1 else
-                               "one seed only, so over the paired per-window differences of each held-out set "
-                               "(per task for control, per episode for the exploration fractions); each table "
-                               "names it."),
+        "Standard errors: "
+        + (
+            f"across the {len(seeds)} seeds, of the per-seed paired differences."
+            if len(seeds) > 1
+            else "one seed only, so over the paired per-window differences of each held-out set "
+            "(per task for control, per episode for the exploration fractions); each table "
+            "names it."
+        ),
         f"Budgets identical for all arms ({', '.join(m['arms'])}): **{'yes' if m['budgets_equal'] else 'NO'}**.",
         "",
         "## Setup",
@@ -606,37 +696,53 @@ def render_markdown(m: dict) -> str:
     if da is None:
         lines += ["No domain-A held-out evaluation was written: n/a.", ""]
     else:
-        lines += [f"On {da['windows']} held-out domain-A windows the pretrained model's L2 is {da['l2']:.5f} against "
-                  f"copy-last-frame's {da['copy_last_frame_l2']:.5f}: ratio model / copy-last "
-                  f"**{_fmt(da['model_over_copy_last'], '{:.3f}')}** "
-                  f"({'beats' if da['beats_copy_last'] else 'does not beat'} copy-last-frame).", ""]
+        lines += [
+            f"On {da['windows']} held-out domain-A windows the pretrained model's L2 is {da['l2']:.5f} against "
+            f"copy-last-frame's {da['copy_last_frame_l2']:.5f}: ratio model / copy-last "
+            f"**{_fmt(da['model_over_copy_last'], '{:.3f}')}** "
+            f"({'beats' if da['beats_copy_last'] else 'does not beat'} copy-last-frame).",
+            "",
+        ]
 
-    lines += ["## Prediction error on the held-out domain-B sets", "",
-              "L2 = mean squared error per pixel over the predicted horizon (frames in [0, 1]). Improvement = "
-              "(L2 random − L2 arm) / L2 random, in %, paired per seed; positive favours the arm. Object-pixel L2 "
-              "is taken over the pixels that show an object in the true frame; contact-window L2 over the windows "
-              "where a finger touches an object. n/a: the set has no such pixels or windows (or no annotations).",
-              ""]
+    lines += [
+        "## Prediction error on the held-out domain-B sets",
+        "",
+        "L2 = mean squared error per pixel over the predicted horizon (frames in [0, 1]). Improvement = "
+        "(L2 random − L2 arm) / L2 random, in %, paired per seed; positive favours the arm. Object-pixel L2 "
+        "is taken over the pixels that show an object in the true frame; contact-window L2 over the windows "
+        "where a finger touches an object. n/a: the set has no such pixels or windows (or no annotations).",
+        "",
+    ]
     for heldout in m["heldout_sets"]:
         h = m["prediction"][heldout]
-        lines += [f"### Held-out set `{heldout}` ({h['windows']} windows"
-                  + (f", {h['contact_windows']} contact windows" if h.get("contact_windows") is not None else "")
-                  + ")", ""]
+        lines += [
+            f"### Held-out set `{heldout}` ({h['windows']} windows"
+            + (f", {h['contact_windows']} contact windows" if h.get("contact_windows") is not None else "")
+            + ")",
+            "",
+        ]
         for metric in PREDICTION_METRICS:
-            lines += [f"Claim: fine-tuning on the arm's data lowers the {METRIC_LABELS[metric]} (vs random).", "",
-                      "| arm | N | " + f"{METRIC_LABELS[metric]} arm | random | improvement (%) | verdict | SE over |",
-                      "|---|---|---|---|---|---|---|"]
+            lines += [
+                f"Claim: fine-tuning on the arm's data lowers the {METRIC_LABELS[metric]} (vs random).",
+                "",
+                "| arm | N | " + f"{METRIC_LABELS[metric]} arm | random | improvement (%) | verdict | SE over |",
+                "|---|---|---|---|---|---|---|",
+            ]
             for arm in PLANNING_ARMS:
                 for n in ns:
                     a, r = h["arms"][arm][str(n)], h["arms"][BASELINE][str(n)]
                     c = h["improvement_pct"][arm][str(n)][metric]
-                    lines.append(f"| {arm} | {n} | {_fmt(a[metric])} | {_fmt(r[metric])} | {_claim(c)} | {_se_over(c)} |")
+                    lines.append(
+                        f"| {arm} | {n} | {_fmt(a[metric])} | {_fmt(r[metric])} | {_claim(c)} | {_se_over(c)} |"
+                    )
             pre, copy = h["pretrained_only"], h["copy_last_frame"]
             lines += ["", f"Reference: pretrained only {_fmt(pre[metric])}, copy-last-frame {_fmt(copy[metric])}.", ""]
         lines += ["| model | L2 | PSNR | SSIM |", "|---|---|---|---|"]
         for arm in ARMS:
             a = h["arms"][arm][str(n_max)]
-            lines.append(f"| {arm}, N={n_max} | {_fmt(a['l2'])} | {_fmt(a['psnr'], '{:.2f}')} | {_fmt(a['ssim'], '{:.3f}')} |")
+            lines.append(
+                f"| {arm}, N={n_max} | {_fmt(a['l2'])} | {_fmt(a['psnr'], '{:.2f}')} | {_fmt(a['ssim'], '{:.3f}')} |"
+            )
         for name, label in (("pretrained_only", "pretrained only"), ("copy_last_frame", "copy last frame")):
             r = h[name]
             lines.append(f"| {label} | {_fmt(r['l2'])} | {_fmt(r['psnr'], '{:.2f}')} | {_fmt(r['ssim'], '{:.3f}')} |")
@@ -646,32 +752,55 @@ def render_markdown(m: dict) -> str:
     lines += [f"![L2 improvement vs N]({m['figures']['l2_improvement']})", ""]
 
     e = m["exploration"]
-    lines += ["## Exploration (each arm's domain-B data)", "",
-              "Mean per seed (± SE across seeds where there are two or more).", "",
-              "| metric | " + " | ".join(ARMS) + " |", "|---|" + "---|" * len(ARMS)]
+    lines += [
+        "## Exploration (each arm's domain-B data)",
+        "",
+        "Mean per seed (± SE across seeds where there are two or more).",
+        "",
+        "| metric | " + " | ".join(ARMS) + " |",
+        "|---|" + "---|" * len(ARMS),
+    ]
     for key, (label, scale, fmt) in EXPLORATION_METRICS.items():
         cells = []
         for arm in ARMS:
             v, se = e["arms"][arm][key], e["arms"][arm][f"{key}_se"]
-            cells.append("n/a" if v is None else fmt.format(scale * v) + ("" if se is None else f" ± {fmt.format(scale * se)}"))
+            cells.append(
+                "n/a" if v is None else fmt.format(scale * v) + ("" if se is None else f" ± {fmt.format(scale * se)}")
+            )
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    lines.append(f"| cells visited, all seeds pooled (of {e['arms'][BASELINE]['cells_total']}) | "
-                 + " | ".join(str(e["arms"][arm]["cells_visited_pooled"]) for arm in ARMS) + " |")
+    lines.append(
+        f"| cells visited, all seeds pooled (of {e['arms'][BASELINE]['cells_total']}) | "
+        + " | ".join(str(e["arms"][arm]["cells_visited_pooled"]) for arm in ARMS)
+        + " |"
+    )
     if not e["object_displacement_recorded"]:
         lines += ["", "Object displacement: n/a, the arms' datasets do not record object positions."]
-    lines += ["", "Claim: the arm's data explore more than random's (difference arm − random; the wall rows are "
-              "no claim, only higher / lower by the same rule).", "",
-              "| metric | " + " | ".join(f"{arm} − random | verdict" for arm in PLANNING_ARMS) + " |",
-              "|---|" + "---|---|" * len(PLANNING_ARMS)]
+    lines += [
+        "",
+        "Claim: the arm's data explore more than random's (difference arm − random; the wall rows are "
+        "no claim, only higher / lower by the same rule).",
+        "",
+        "| metric | " + " | ".join(f"{arm} − random | verdict" for arm in PLANNING_ARMS) + " |",
+        "|---|" + "---|---|" * len(PLANNING_ARMS),
+    ]
     for key, (label, scale, fmt) in EXPLORATION_METRICS.items():
         cells = []
         for arm in PLANNING_ARMS:
             c = e["vs_random"][arm][key]
-            scaled = None if c["mean"] is None else {**c, "mean": scale * c["mean"],
-                                                     "se": None if c["se"] is None else scale * c["se"]}
+            scaled = (
+                None
+                if c["mean"] is None
+                else {**c, "mean": scale * c["mean"], "se": None if c["se"] is None else scale * c["se"]}
+            )
             cells.append(_claim(scaled if scaled else c, fmt.replace("{:", "{:+")))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    lines += ["", f"![coverage]({m['figures']['coverage']})", "", f"![gripper forces]({m['figures']['gripper_force']})", ""]
+    lines += [
+        "",
+        f"![coverage]({m['figures']['coverage']})",
+        "",
+        f"![gripper forces]({m['figures']['gripper_force']})",
+        "",
+    ]
 
     ctrl = m["control"]
     lines += ["## Control: push an object to a goal image (CEM, `goal_distance` objective)", ""]
@@ -679,33 +808,51 @@ def render_markdown(m: dict) -> str:
     if cal is None:
         lines += ["Calibration: n/a (no calibration file).", ""]
     else:
-        lines += [f"Calibrated on {cal.get('validation_tasks')} validation tasks (never the held-out seeds): push distance "
-                  f"{_fmt(cal.get('distance_m'), '{:.3f}')} m in {cal.get('steps')} steps, where the pretrained-only "
-                  f"model succeeds in {_fmt(100 * cal['validation_success_rate'] if _num(cal.get('validation_success_rate')) is not None else None, '{:.0f}')}% "
-                  "(target 20–60 %).", ""]
-    lines += [f"Models fine-tuned on N={ctrl['n']}. Each task starts the gripper low, right behind the object; the goal "
-              "image is the scene a straight push ends in (object at the goal, gripper moved with it). "
-              "Success = object centre within 3 cm of the goal.", "",
-              "| arm | success rate (%) | mean final distance (m) | mean initial distance (m) | tasks per seed |",
-              "|---|---|---|---|---|"]
+        lines += [
+            f"Calibrated on {cal.get('validation_tasks')} validation tasks (never the held-out seeds): push distance "
+            f"{_fmt(cal.get('distance_m'), '{:.3f}')} m in {cal.get('steps')} steps, where the pretrained-only "
+            f"model succeeds in {_fmt(100 * cal['validation_success_rate'] if _num(cal.get('validation_success_rate')) is not None else None, '{:.0f}')}% "
+            "(target 20–60 %).",
+            "",
+        ]
+    lines += [
+        f"Models fine-tuned on N={ctrl['n']}. Each task starts the gripper low, right behind the object; the goal "
+        "image is the scene a straight push ends in (object at the goal, gripper moved with it). "
+        "Success = object centre within 3 cm of the goal.",
+        "",
+        "| arm | success rate (%) | mean final distance (m) | mean initial distance (m) | tasks per seed |",
+        "|---|---|---|---|---|",
+    ]
     for arm in ARMS:
         a = ctrl["arms"][arm]
-        lines.append(f"| {arm} | {_pm({'mean': 100 * a['success_rate'], 'se': None if a['success_rate_se'] is None else 100 * a['success_rate_se']}, '{:.0f}')} | "
-                     f"{a['mean_final_distance']:.3f} | {a['mean_initial_distance']:.3f} | {a['tasks_per_seed']} |")
-    lines += ["", "Claim: the arm's model controls better than random's.", "",
-              "| arm | success − random (pp) | verdict | final-distance improvement (%) | verdict | SE over |",
-              "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {arm} | {_pm({'mean': 100 * a['success_rate'], 'se': None if a['success_rate_se'] is None else 100 * a['success_rate_se']}, '{:.0f}')} | "
+            f"{a['mean_final_distance']:.3f} | {a['mean_initial_distance']:.3f} | {a['tasks_per_seed']} |"
+        )
+    lines += [
+        "",
+        "Claim: the arm's model controls better than random's.",
+        "",
+        "| arm | success − random (pp) | verdict | final-distance improvement (%) | verdict | SE over |",
+        "|---|---|---|---|---|---|",
+    ]
     for arm in PLANNING_ARMS:
         c = ctrl["vs_random"][arm]
-        lines.append(f"| {arm} | {_claim(c['success_pp'])} | {_claim(c['final_distance_pct'])} | "
-                     f"{_se_over(c['success_pp'])} |")
+        lines.append(
+            f"| {arm} | {_claim(c['success_pp'])} | {_claim(c['final_distance_pct'])} | {_se_over(c['success_pp'])} |"
+        )
     lines.append("")
 
     o = m["oracle"]
-    lines += ["## Oracle check: does D's unrealism rank M's true error?", "",
-              "Spearman ρ(D's unrealism, M's true L2) over executed candidates per replan; ρ > 0 means the "
-              "curiosity assumption holds. Verdict: ρ against 0 by the rule above.", "",
-              "| model | ρ | verdict | replans | plan − random candidate L2 |", "|---|---|---|---|---|"]
+    lines += [
+        "## Oracle check: does D's unrealism rank M's true error?",
+        "",
+        "Spearman ρ(D's unrealism, M's true L2) over executed candidates per replan; ρ > 0 means the "
+        "curiosity assumption holds. Verdict: ρ against 0 by the rule above.",
+        "",
+        "| model | ρ | verdict | replans | plan − random candidate L2 |",
+        "|---|---|---|---|---|",
+    ]
     rows = [("pretrained (before collection)", o["pretrained"])]
     rows += [(f"curious_online, seed {s}, last refit", v) for s, v in o["online_last"].items()]
     for label, v in rows:
@@ -715,31 +862,49 @@ def render_markdown(m: dict) -> str:
         rho = {"mean": _num(v["rho"].get("mean")), "se": _num(v["rho"].get("se"))}
         rho["verdict"] = verdict(rho["mean"], rho["se"])
         gap = v.get("plan_minus_random_l2") or {}
-        lines.append(f"| {label} | {_claim(rho, '{:+.3f}')} | {v['rho'].get('n', v.get('replans'))} | "
-                     f"{_pm({'mean': _num(gap.get('mean')), 'se': _num(gap.get('se'))}, '{:+.5f}')} |")
+        lines.append(
+            f"| {label} | {_claim(rho, '{:+.3f}')} | {v['rho'].get('n', v.get('replans'))} | "
+            f"{_pm({'mean': _num(gap.get('mean')), 'se': _num(gap.get('se'))}, '{:+.5f}')} |"
+        )
     if o["online_last_pooled"] is not None:
-        lines.append(f"| curious_online, last refit, seeds pooled (SE over {o['online_last_pooled']['se_over']}) | "
-                     f"{_claim(o['online_last_pooled'], '{:+.3f}')} | | |")
+        lines.append(
+            f"| curious_online, last refit, seeds pooled (SE over {o['online_last_pooled']['se_over']}) | "
+            f"{_claim(o['online_last_pooled'], '{:+.3f}')} | | |"
+        )
     lines.append("")
 
     comp = m["compute"]
-    lines += ["## Compute", "",
-              "| arm | collection (s) | planning (s) | replans | planning per replan (s) | FLOPs per replan | "
-              "online refits | refit time (s) |", "|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "## Compute",
+        "",
+        "| arm | collection (s) | planning (s) | replans | planning per replan (s) | FLOPs per replan | "
+        "online refits | refit time (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for arm in ARMS:
         a = comp["arms"][arm]
         if a is None:
             lines.append(f"| {arm} | n/a | n/a | n/a | n/a | n/a | n/a | n/a |")
             continue
-        lines.append(f"| {arm} | {_fmt(a['collect_s'], '{:.0f}')} | {_fmt(a['planning_s'], '{:.0f}')} | "
-                     f"{_fmt(a['replans'], '{:.0f}')} | {_fmt(a['planning_s_per_replan'], '{:.3f}')} | "
-                     f"{_fmt(a['flops_per_replan'], '{:.3g}')} | {_fmt(a['refits'], '{:.0f}')} | "
-                     f"{_fmt(a['refit_s'], '{:.0f}')} |")
+        lines.append(
+            f"| {arm} | {_fmt(a['collect_s'], '{:.0f}')} | {_fmt(a['planning_s'], '{:.0f}')} | "
+            f"{_fmt(a['replans'], '{:.0f}')} | {_fmt(a['planning_s_per_replan'], '{:.3f}')} | "
+            f"{_fmt(a['flops_per_replan'], '{:.3g}')} | {_fmt(a['refits'], '{:.0f}')} | "
+            f"{_fmt(a['refit_s'], '{:.0f}')} |"
+        )
     r = comp["disagreement_over_curious"]
-    lines += ["", f"Disagreement (K-model ensemble) over curiosity, per replan: FLOPs × "
-              f"{_fmt(r['flops_per_replan'], '{:.2f}')}, wall time × {_fmt(r['planning_s_per_replan'], '{:.2f}')}.",
-              "", "## Timings (s)", "", "| stage | seconds |", "|---|---|",
-              *[f"| {k} | {v:.0f} |" for k, v in m["timings_s"].items()], ""]
+    lines += [
+        "",
+        f"Disagreement (K-model ensemble) over curiosity, per replan: FLOPs × "
+        f"{_fmt(r['flops_per_replan'], '{:.2f}')}, wall time × {_fmt(r['planning_s_per_replan'], '{:.2f}')}.",
+        "",
+        "## Timings (s)",
+        "",
+        "| stage | seconds |",
+        "|---|---|",
+        *[f"| {k} | {v:.0f} |" for k, v in m["timings_s"].items()],
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -806,7 +971,7 @@ def readme_results_v2(m: dict) -> str:
     se = "across seeds" if len(m["seeds"]) > 1 else "one seed: over paired windows / tasks / episodes"
     lines = [
         f"From `{m['command']}` (seeds {m['seeds']}; N = {n} episodes per arm; ± standard error {se}; verdict "
-        f"\"yes\" / \"no\" only beyond 2 SE; total {m['timings_s'].get('total_before_report', float('nan')) / 60:.0f} min).",
+        f'"yes" / "no" only beyond 2 SE; total {m["timings_s"].get("total_before_report", float("nan")) / 60:.0f} min).',
         "",
         "| claim (arm vs random) | " + " | ".join(PLANNING_ARMS) + " |",
         "|---|" + "---|" * len(PLANNING_ARMS),
@@ -822,22 +987,39 @@ def readme_results_v2(m: dict) -> str:
     for heldout in m["heldout_sets"]:
         imp = m["prediction"][heldout]["improvement_pct"]
         for metric in PREDICTION_METRICS:
-            lines.append(row(f"{METRIC_LABELS[metric]} lower on held-out `{heldout}`",
-                             [imp[arm][str(n)][metric] for arm in PLANNING_ARMS], unit="%"))
+            lines.append(
+                row(
+                    f"{METRIC_LABELS[metric]} lower on held-out `{heldout}`",
+                    [imp[arm][str(n)][metric] for arm in PLANNING_ARMS],
+                    unit="%",
+                )
+            )
     ctrl = m["control"]["vs_random"]
     lines.append(row("push-to-goal success higher (pp)", [ctrl[arm]["success_pp"] for arm in PLANNING_ARMS]))
-    lines.append(row("push-to-goal final distance lower", [ctrl[arm]["final_distance_pct"] for arm in PLANNING_ARMS],
-                     unit="%"))
+    lines.append(
+        row("push-to-goal final distance lower", [ctrl[arm]["final_distance_pct"] for arm in PLANNING_ARMS], unit="%")
+    )
     e = m["exploration"]["vs_random"]
     for key in ("visit_entropy", "contact_fraction", "object_displacement"):
         label, scale, fmt = EXPLORATION_METRICS[key]
-        scaled = [None if e[arm][key]["mean"] is None else
-                  {**e[arm][key], "mean": scale * e[arm][key]["mean"],
-                   "se": None if e[arm][key]["se"] is None else scale * e[arm][key]["se"]} for arm in PLANNING_ARMS]
+        scaled = [
+            None
+            if e[arm][key]["mean"] is None
+            else {
+                **e[arm][key],
+                "mean": scale * e[arm][key]["mean"],
+                "se": None if e[arm][key]["se"] is None else scale * e[arm][key]["se"],
+            }
+            for arm in PLANNING_ARMS
+        ]
         lines.append(row(f"{label} higher", scaled, fmt.replace("{:", "{:+")))
     da = m.get("domain_a")
-    lines += ["", "Pretrained model / copy-last-frame L2 on held-out domain-A clips: "
-              + ("n/a" if da is None else _fmt(da["model_over_copy_last"], "{:.3f}")) + "."]
+    lines += [
+        "",
+        "Pretrained model / copy-last-frame L2 on held-out domain-A clips: "
+        + ("n/a" if da is None else _fmt(da["model_over_copy_last"], "{:.3f}"))
+        + ".",
+    ]
     return "\n".join(lines)
 
 

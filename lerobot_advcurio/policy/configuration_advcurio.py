@@ -215,13 +215,9 @@ class AdvCurioConfig(PreTrainedConfig):
         if self.planning_objective == "disagreement" and self.ensemble_size < 2:
             raise ValueError("planning_objective=disagreement needs ensemble_size >= 2")
         if self.context_frames < 1 or self.horizon < 1:
-            raise ValueError(
-                f"context_frames and horizon must be >= 1, got {self.context_frames} and {self.horizon}"
-            )
+            raise ValueError(f"context_frames and horizon must be >= 1, got {self.context_frames} and {self.horizon}")
         if self.action_repeat < 1 or self.horizon % self.action_repeat:
-            raise ValueError(
-                f"horizon ({self.horizon}) must be a multiple of action_repeat ({self.action_repeat})"
-            )
+            raise ValueError(f"horizon ({self.horizon}) must be a multiple of action_repeat ({self.action_repeat})")
         if not 1 <= self.replan_interval <= self.horizon:
             raise ValueError(f"replan_interval must be in [1, horizon={self.horizon}], got {self.replan_interval}")
         if self.cem_workers < 0:
@@ -230,8 +226,9 @@ class AdvCurioConfig(PreTrainedConfig):
         if self.motion_per_action is not None:
             k = len(self.motion_per_action)
             if k < 1 or any(not v > 0 for v in self.motion_per_action):
-                raise ValueError(f"motion_per_action must be positive state units per action unit, got "
-                                 f"{self.motion_per_action}")
+                raise ValueError(
+                    f"motion_per_action must be positive state units per action unit, got {self.motion_per_action}"
+                )
             for name in ("workspace_low", "workspace_high"):
                 value = getattr(self, name)
                 if value is not None and len(value) != k:
@@ -277,9 +274,14 @@ class AdvCurioConfig(PreTrainedConfig):
             # random scores cost nothing to parallelise, and drawn in one thread they follow the
             # torch seed (threads would draw from the global generator in a racy order)
             workers=1 if self.planning_objective == "random" else self.cem_workers_for(device),
-            samples=self.cem_samples, iterations=self.cem_iterations, elites=self.cem_elites,
-            init_std=self.cem_init_std, min_std=self.cem_min_std, repeat=self.action_repeat,
-            chunk_size=self.cem_chunk_size, noise_correlation=self.cem_noise_correlation,
+            samples=self.cem_samples,
+            iterations=self.cem_iterations,
+            elites=self.cem_elites,
+            init_std=self.cem_init_std,
+            min_std=self.cem_min_std,
+            repeat=self.action_repeat,
+            chunk_size=self.cem_chunk_size,
+            noise_correlation=self.cem_noise_correlation,
             execute=self.cem_execute,
         )
 

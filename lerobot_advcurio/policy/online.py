@@ -29,9 +29,18 @@ from tqdm.auto import tqdm
 class OnlineRefit:
     """Refit schedule and state for one collection (see the module docstring)."""
 
-    def __init__(self, env_policy, every: int, steps: int, batch_size: int = 8, seed: int = 0,
-                 source: str | Path | None = None, progress: bool = True, pretrain_share: float = 0.0,
-                 pretrain_dataset: tuple[str, Path] | None = None):
+    def __init__(
+        self,
+        env_policy,
+        every: int,
+        steps: int,
+        batch_size: int = 8,
+        seed: int = 0,
+        source: str | Path | None = None,
+        progress: bool = True,
+        pretrain_share: float = 0.0,
+        pretrain_dataset: tuple[str, Path] | None = None,
+    ):
         if every < 1 or steps < 1 or batch_size < 1:
             raise ValueError(f"online refit needs every, steps and batch_size >= 1, got {every}, {steps}, {batch_size}")
         if not 0.0 <= pretrain_share < 1.0 or (pretrain_share > 0 and pretrain_dataset is None):
@@ -123,8 +132,13 @@ class OnlineRefit:
             frames.append(torch.from_numpy(arrays["images"][sl]).permute(0, 3, 1, 2).float() / 255.0)
             states.append(torch.from_numpy(arrays["state"][sl]))
             actions.append(torch.from_numpy(arrays["action"][t - (c - 1) : t + h]))
-        return self.pre({cfg.image_key: torch.stack(frames), "observation.state": torch.stack(states),
-                         "action": torch.stack(actions)})
+        return self.pre(
+            {
+                cfg.image_key: torch.stack(frames),
+                "observation.state": torch.stack(states),
+                "action": torch.stack(actions),
+            }
+        )
 
     def _refit(self, count: int, staged: Path) -> None:
         policy, cfg = self.policy, self.policy.config
@@ -138,8 +152,9 @@ class OnlineRefit:
         losses = []
         n_pre = round(self.pretrain_share * self.batch_size)
         n_pool = len(self._pretrain_windows()[1]) if n_pre else 0
-        for _ in tqdm(range(self.steps), desc=f"refit after {count} ep", unit="step", disable=not self.progress,
-                      leave=False):
+        for _ in tqdm(
+            range(self.steps), desc=f"refit after {count} ep", unit="step", disable=not self.progress, leave=False
+        ):
             picks = torch.randint(len(windows), (self.batch_size - n_pre,), generator=generator).tolist()
             pre_picks = torch.randint(n_pool, (n_pre,), generator=generator).tolist() if n_pre else []
             loss, info = policy.forward(self._batch(windows, picks, pre_picks))
@@ -151,15 +166,25 @@ class OnlineRefit:
             losses.append(info)
         policy.eval()
         seconds = time.perf_counter() - start
-        entry = {"episodes": count, "steps": self.steps, "batch_size": self.batch_size, "windows": len(windows),
-                 "pretrain_windows_per_batch": n_pre,
-                 "seconds": seconds, "last_l1": losses[-1]["l1"], "last_d_loss": losses[-1]["d_loss"]}
+        entry = {
+            "episodes": count,
+            "steps": self.steps,
+            "batch_size": self.batch_size,
+            "windows": len(windows),
+            "pretrain_windows_per_batch": n_pre,
+            "seconds": seconds,
+            "last_l1": losses[-1]["l1"],
+            "last_d_loss": losses[-1]["d_loss"],
+        }
         self._save(count, entry)
         self.current = count
         self.log.append(entry)
-        print(f"[online refit] after {count} episodes: {self.steps} steps x batch {self.batch_size} on "
-              f"{len(windows)} windows in {seconds:.1f} s (l1 {entry['last_l1']:.4f}, d_loss "
-              f"{entry['last_d_loss']:.3f})", flush=True)
+        print(
+            f"[online refit] after {count} episodes: {self.steps} steps x batch {self.batch_size} on "
+            f"{len(windows)} windows in {seconds:.1f} s (l1 {entry['last_l1']:.4f}, d_loss "
+            f"{entry['last_d_loss']:.3f})",
+            flush=True,
+        )
 
     def _save(self, count: int, entry: dict) -> None:
         final = self.checkpoint(count)
@@ -176,5 +201,9 @@ class OnlineRefit:
     def summary(self) -> dict:
         done = sorted(self.folder.glob("refit_*/refit.json")) if self.folder else []
         entries = [json.loads(p.read_text()) for p in done if not p.parent.name.endswith(".tmp")]
-        return {"refits": len(entries), "refit_steps": sum(e["steps"] for e in entries),
-                "refit_seconds": sum(e["seconds"] for e in entries), "refits_folder": str(self.folder)}
+        return {
+            "refits": len(entries),
+            "refit_steps": sum(e["steps"] for e in entries),
+            "refit_seconds": sum(e["seconds"] for e in entries),
+            "refits_folder": str(self.folder),
+        }

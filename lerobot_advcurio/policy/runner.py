@@ -7,7 +7,6 @@ observation conversion, the policy's pre/post-processors and ``select_action``.
 from __future__ import annotations
 
 import dataclasses
-
 from pathlib import Path
 
 import numpy as np
@@ -24,16 +23,18 @@ def load_policy(path: str | Path, device: str = "cpu"):
     try:
         policy = AdvCurioPolicy.from_pretrained(path)
     except SafetensorError as e:  # truncated or corrupt weights (an interrupted save or download)
-        raise ValueError(f"{Path(path) / 'model.safetensors'} is not a readable checkpoint: {e}; retrain or "
-                         "re-download it") from None
+        raise ValueError(
+            f"{Path(path) / 'model.safetensors'} is not a readable checkpoint: {e}; retrain or re-download it"
+        ) from None
     policy.to(device)
     try:
         pre, post = make_pre_post_processors(
             policy.config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
         )
     except SafetensorError as e:  # the normaliser's statistics, saved next to the weights
-        raise ValueError(f"the processor files in {path} are not a readable checkpoint: {e}; retrain or "
-                         "re-download it") from None
+        raise ValueError(
+            f"the processor files in {path} are not a readable checkpoint: {e}; retrain or re-download it"
+        ) from None
     return policy, pre, post
 
 
@@ -116,6 +117,7 @@ class BatchedEnvPolicy:
     def __call__(self, observations: dict[int, dict]) -> dict[int, np.ndarray]:
         slots = list(observations)
         batches = [self.env_policy._batch(observations[k]) for k in slots]
-        actions = self.policy.select_actions(batches, [self.histories[k] for k in slots],
-                                             [self.generators[k] for k in slots])
+        actions = self.policy.select_actions(
+            batches, [self.histories[k] for k in slots], [self.generators[k] for k in slots]
+        )
         return {k: self.env_policy._action(a) for k, a in zip(slots, actions, strict=True)}

@@ -127,8 +127,9 @@ def parse_train_args(args: list[str]):
             cfg.validate()
         except SystemExit as e:  # the parser exits on a bad flag: here, an error instead
             lines = [line for line in err.getvalue().splitlines() if line.strip()]
-            raise TrainArgsError(f"lerobot-train refused its arguments ({lines[-1] if lines else f'exit {e.code}'}): "
-                                 f"{' '.join(args)}") from None
+            raise TrainArgsError(
+                f"lerobot-train refused its arguments ({lines[-1] if lines else f'exit {e.code}'}): {' '.join(args)}"
+            ) from None
         finally:
             probe.setLevel(probe_level)
     return cfg
@@ -165,9 +166,12 @@ def _make_accelerator(cfg):
         mixed = {torch.bfloat16: "bf16", torch.float16: "fp16"}[amp]
     else:
         mixed = None
-    return Accelerator(step_scheduler_with_optimizer=False, mixed_precision=mixed,
-                       kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
-                       cpu=active.device == "cpu")
+    return Accelerator(
+        step_scheduler_with_optimizer=False,
+        mixed_precision=mixed,
+        kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
+        cpu=active.device == "cpu",
+    )
 
 
 @contextlib.contextmanager
@@ -175,8 +179,7 @@ def _restored_process_state():
     """Give back the global random states and the backend switches a training run changes."""
     py, np_state, cpu = random.getstate(), np.random.get_state(), torch.get_rng_state()
     cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_available() and torch.cuda.is_initialized() else None
-    flags = (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark,
-             torch.backends.cuda.matmul.allow_tf32)
+    flags = (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark, torch.backends.cuda.matmul.allow_tf32)
     try:
         yield
     finally:
@@ -185,8 +188,9 @@ def _restored_process_state():
         torch.set_rng_state(cpu)
         if cuda is not None:
             torch.cuda.set_rng_state_all(cuda)
-        (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark,
-         torch.backends.cuda.matmul.allow_tf32) = flags
+        (torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark, torch.backends.cuda.matmul.allow_tf32) = (
+            flags
+        )
         from accelerate.state import AcceleratorState, GradientState
 
         AcceleratorState._reset_state(reset_partial_state=True)  # the next run builds its own, as a new process would
@@ -259,20 +263,29 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
             "normalizer_processor": {"features": features, "norm_map": policy.config.normalization_mapping},
             "rename_observations_processor": {"rename_map": cfg.rename_map},
         }
-        post_over = {"unnormalizer_processor": {"features": policy.config.output_features,
-                                                "norm_map": policy.config.normalization_mapping}}
+        post_over = {
+            "unnormalizer_processor": {
+                "features": policy.config.output_features,
+                "norm_map": policy.config.normalization_mapping,
+            }
+        }
         if not cfg.resume:  # a resumed run keeps the checkpoint's statistics
             pre_over["normalizer_processor"]["stats"] = dataset.meta.stats
             post_over["unnormalizer_processor"]["stats"] = dataset.meta.stats
         if getattr(active, "use_relative_actions", False):
             pre_over["relative_actions_processor"] = {
-                "enabled": True, "exclude_joints": getattr(active, "relative_exclude_joints", []),
-                "action_names": getattr(active, "action_feature_names", None)}
+                "enabled": True,
+                "exclude_joints": getattr(active, "relative_exclude_joints", []),
+                "action_names": getattr(active, "action_feature_names", None),
+            }
             post_over["absolute_actions_processor"] = {"enabled": True}
         kwargs["preprocessor_overrides"], kwargs["postprocessor_overrides"] = pre_over, post_over
     preprocessor, postprocessor = make_pre_post_processors(
-        policy_cfg=cfg.policy, pretrained_path=pretrained,
-        pretrained_revision=getattr(cfg.policy, "pretrained_revision", None), **kwargs)
+        policy_cfg=cfg.policy,
+        pretrained_path=pretrained,
+        pretrained_revision=getattr(cfg.policy, "pretrained_revision", None),
+        **kwargs,
+    )
     optimizer, lr_scheduler = make_optimizer_and_scheduler(cfg, policy)
 
     step = 0
@@ -281,35 +294,54 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
     start_step = step
 
     sampler = EpisodeAwareSampler(
-        dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"],
-        episode_indices_to_use=dataset.episodes, drop_n_last_frames=getattr(active, "drop_n_last_frames", 0),
-        shuffle=True, seed=cfg.seed if cfg.seed is not None else 0,
-        absolute_to_relative_idx=dataset.absolute_to_relative_idx)
+        dataset.meta.episodes["dataset_from_index"],
+        dataset.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=dataset.episodes,
+        drop_n_last_frames=getattr(active, "drop_n_last_frames", 0),
+        shuffle=True,
+        seed=cfg.seed if cfg.seed is not None else 0,
+        absolute_to_relative_idx=dataset.absolute_to_relative_idx,
+    )
     if cfg.resume and step > 0:
         saved_batch = load_training_batch_size(cfg.checkpoint_path) or cfg.batch_size
         saved_procs = load_training_num_processes(cfg.checkpoint_path) or accelerator.num_processes
         sampler.load_state_dict(compute_sampler_state(step, len(sampler), saved_batch, saved_procs))
     dataloader = torch.utils.data.DataLoader(
-        dataset, num_workers=cfg.num_workers, batch_size=cfg.batch_size, shuffle=False, sampler=sampler,
-        pin_memory=device.type == "cuda", drop_last=False,
+        dataset,
+        num_workers=cfg.num_workers,
+        batch_size=cfg.batch_size,
+        shuffle=False,
+        sampler=sampler,
+        pin_memory=device.type == "cuda",
+        drop_last=False,
         collate_fn=lerobot_collate_fn if dataset.meta.has_language_columns else None,
         # worker-only options only when there are workers (as lerobot-train passes them)
         prefetch_factor=cfg.prefetch_factor if cfg.num_workers > 0 else None,
         persistent_workers=cfg.persistent_workers and cfg.num_workers > 0,
-        multiprocessing_context=cfg.dataloader_multiprocessing_context if cfg.num_workers > 0 else None)
+        multiprocessing_context=cfg.dataloader_multiprocessing_context if cfg.num_workers > 0 else None,
+    )
     policy, optimizer, dataloader, lr_scheduler = accelerator.prepare(policy, optimizer, dataloader, lr_scheduler)
 
     tracker = MetricsTracker(
-        cfg.batch_size, dataset.num_frames, dataset.num_episodes,
-        {"loss": AverageMeter("loss", ":.3f", reduction="mean"), "grad_norm": AverageMeter("grdn", ":.3f"),
-         "lr": AverageMeter("lr", ":0.1e"), "update_s": AverageMeter("updt_s", ":.3f", reduction="max"),
-         "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max")},
-        initial_step=step, accelerator=accelerator)
+        cfg.batch_size,
+        dataset.num_frames,
+        dataset.num_episodes,
+        {
+            "loss": AverageMeter("loss", ":.3f", reduction="mean"),
+            "grad_norm": AverageMeter("grdn", ":.3f"),
+            "lr": AverageMeter("lr", ":0.1e"),
+            "update_s": AverageMeter("updt_s", ":.3f", reduction="max"),
+            "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max"),
+        },
+        initial_step=step,
+        accelerator=accelerator,
+    )
     camera_keys = list(dataset.meta.camera_keys)
     dl_iter = cycle(dataloader)
     policy.train()
-    bar = tqdm(total=cfg.steps, initial=step, desc=desc, unit="step", disable=not progress, leave=False,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=cfg.steps, initial=step, desc=desc, unit="step", disable=not progress, leave=False, dynamic_ncols=True
+    )
     last: dict = {}
     checkpoints: list[str] = []
     try:
@@ -321,8 +353,15 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
                     batch[key] = batch[key].to(dtype=torch.float32) / 255.0
             batch = preprocessor(batch)
             tracker.dataloading_s = time.perf_counter() - t0
-            tracker, output = update_policy(tracker, policy, batch, optimizer, cfg.optimizer.grad_clip_norm,
-                                            accelerator=accelerator, lr_scheduler=lr_scheduler)
+            tracker, output = update_policy(
+                tracker,
+                policy,
+                batch,
+                optimizer,
+                cfg.optimizer.grad_clip_norm,
+                accelerator=accelerator,
+                lr_scheduler=lr_scheduler,
+            )
             step += 1
             tracker.step()
             bar.update(1)
@@ -333,17 +372,31 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
                 tracker.reset_averages()
             if cfg.save_checkpoint and should_save_checkpoint(step, cfg.save_freq, cfg.steps):
                 where = get_step_checkpoint_dir(cfg.output_dir, cfg.steps, step)
-                save_checkpoint(checkpoint_dir=where, step=step, cfg=cfg, policy=accelerator.unwrap_model(policy),
-                                optimizer=optimizer, scheduler=lr_scheduler, preprocessor=preprocessor,
-                                postprocessor=postprocessor, num_processes=accelerator.num_processes,
-                                batch_size=cfg.batch_size)
+                save_checkpoint(
+                    checkpoint_dir=where,
+                    step=step,
+                    cfg=cfg,
+                    policy=accelerator.unwrap_model(policy),
+                    optimizer=optimizer,
+                    scheduler=lr_scheduler,
+                    preprocessor=preprocessor,
+                    postprocessor=postprocessor,
+                    num_processes=accelerator.num_processes,
+                    batch_size=cfg.batch_size,
+                )
                 update_last_checkpoint(where)
                 checkpoints.append(str(where))
     finally:
         bar.close()
         dl_iter.close()
-    return {"output_dir": str(Path(cfg.output_dir)), "start_step": start_step, "steps": step,
-            "checkpoints": checkpoints, "last": last, "seconds": time.perf_counter() - started}
+    return {
+        "output_dir": str(Path(cfg.output_dir)),
+        "start_step": start_step,
+        "steps": step,
+        "checkpoints": checkpoints,
+        "last": last,
+        "seconds": time.perf_counter() - started,
+    }
 
 
 __all__ = ["TrainArgsError", "parse_train_args", "train"]

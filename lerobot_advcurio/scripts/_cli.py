@@ -93,7 +93,7 @@ def _one_help_line_per_flag(parser) -> None:
         group._group_actions[:] = kept
 
 
-def parse(config_class: type[T], prog: str, argv: list[str] | None, hints: dict[str, str] | None = None) -> T:
+def parse[T](config_class: type[T], prog: str, argv: list[str] | None, hints: dict[str, str] | None = None) -> T:
     """``draccus.parse`` of ``argv`` (None: the command line); a flag value of the wrong type or a
     ``--config_path`` that cannot be read is a one-line error instead of a traceback. ``hints`` maps
     a word of draccus' message (e.g. a flag's name) to text appended to the error."""
@@ -109,8 +109,10 @@ def parse(config_class: type[T], prog: str, argv: list[str] | None, hints: dict[
     except draccus.utils.ParsingError as e:
         cause = f": {one_line(e.__cause__)}" if e.__cause__ is not None else ""
         if str(e).startswith("Failed to load config"):  # the file is no valid JSON/YAML
-            fail(prog, f"--config_path {_config_path(args)} is not a readable config file{cause}; fix it or "
-                       "write it again")
+            fail(
+                prog,
+                f"--config_path {_config_path(args)} is not a readable config file{cause}; fix it or write it again",
+            )
         fail(prog, f"bad flag value: {one_line(e)}{cause}")
     except OSError as e:  # parsing opens only the --config_path file (and files it includes)
         path = e.filename or _config_path(args)

@@ -146,8 +146,14 @@ def bench_collect(cfg: BenchmarkConfig) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-"))
     try:
         spec = CollectionSpec(
-            domain=cfg.domain, policy="random", seed=0, image_size=(48, 64), video=True,
-            episode_length=30, autograsp=True, repo_id="local/advcurio_benchmark",
+            domain=cfg.domain,
+            policy="random",
+            seed=0,
+            image_size=(48, 64),
+            video=True,
+            episode_length=30,
+            autograsp=True,
+            repo_id="local/advcurio_benchmark",
         )
         start = time.perf_counter()
         env = BinArmEnv(domain=cfg.domain)
@@ -200,8 +206,10 @@ def _sim_stats() -> dict:
     from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
 
     low, high = np.array([*WORKSPACE_LOW, -1.57, 0.0]), np.array([*WORKSPACE_HIGH, 1.57, 0.09])
-    return {"observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
-            "action": {"min": -np.ones(5), "max": np.ones(5)}}
+    return {
+        "observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
+        "action": {"min": -np.ones(5), "max": np.ones(5)},
+    }
 
 
 def _synthetic_batch(policy, batch_size: int, device) -> dict:
@@ -255,7 +263,7 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
             batch = _synthetic_batch(policy, cfg.train_batch_size, device)
             saved = [0]
 
-            def pack(t):
+            def pack(t, saved=saved):
                 saved[0] += t.numel() * t.element_size()
                 return t
 
@@ -298,7 +306,7 @@ def _matmul_gflops(device) -> dict:
         a = torch.randn(n, n, device=device, dtype=dtype)
         b = torch.randn(n, n, device=device, dtype=dtype)
         a @ b
-        secs = min(_interleaved_times({"matmul": lambda: a @ b}, 5)["matmul"])
+        secs = min(_interleaved_times({"matmul": lambda a=a, b=b: a @ b}, 5)["matmul"])
         res[str(dtype).replace("torch.", "")] = 2 * n**3 / secs / 1e9
     return res
 
@@ -392,7 +400,10 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
                     continue
                 torch.manual_seed(0)
                 policy = _policy(
-                    preset, device, cem_bf16=bf16, channels_last=True if channels_last else None,
+                    preset,
+                    device,
+                    cem_bf16=bf16,
+                    channels_last=True if channels_last else None,
                     planning_objective="disagreement" if (objective == "disagreement" and k > 1) else "curiosity",
                     **extra,
                 ).eval()
@@ -515,8 +526,10 @@ def _scoring_scaling(policy, device, sizes=(64, 256), repeats: int = 3) -> dict:
                 cand = (torch.rand(n, c.horizon, c.action_dim, generator=g) * 2 - 1).to(device)
                 index = torch.zeros(n, dtype=torch.long, device=device)
                 policy.score_candidates(enc, ctx, past, cand, index)  # warm-up
-                times = _interleaved_times({"score": lambda: policy.score_candidates(enc, ctx, past, cand, index)},
-                                           repeats)["score"]
+                times = _interleaved_times(
+                    {"score": lambda cand=cand, index=index: policy.score_candidates(enc, ctx, past, cand, index)},
+                    repeats,
+                )["score"]
                 out[str(n)] = min(times) / n * 1e3
     finally:
         torch.set_num_threads(threads)
@@ -532,8 +545,14 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
 
     device = _device(cfg)
     n_envs = cfg.curious_num_envs
-    out: dict = {"device": str(device), "episodes": cfg.curious_episodes, "episode_length": cfg.curious_episode_length,
-                 "num_envs": n_envs, "goal_speedup": 1.5, "goal_planning_share": 0.9}
+    out: dict = {
+        "device": str(device),
+        "episodes": cfg.curious_episodes,
+        "episode_length": cfg.curious_episode_length,
+        "num_envs": n_envs,
+        "goal_speedup": 1.5,
+        "goal_planning_share": 0.9,
+    }
     tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-curious-"))
     try:
         for preset in [name.strip() for name in cfg.presets.split(",") if name.strip()]:
@@ -547,20 +566,33 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
                 try:
                     return plan(*args, **kwargs)
                 finally:
-                    planning[0] += time.perf_counter() - t0
+                    planning[0] += time.perf_counter() - t0  # noqa: B023  (used within this iteration)
 
             actor.policy.plan = timed  # select_action and select_actions both plan through it
-            spec = CollectionSpec(domain=cfg.domain, policy=f"curious:{preset}", seed=0, image_size=(48, 64),
-                                  video=True, episode_length=cfg.curious_episode_length, autograsp=True,
-                                  repo_id="local/advcurio_benchmark_curious")
-            row: dict = {"cem": f"{c.cem_samples} samples x {c.cem_iterations} iterations, chunk {c.cem_chunk_size}, "
-                                f"{c.cem_workers_for(device)} workers, replan every {c.replan_interval} steps"}
+            spec = CollectionSpec(
+                domain=cfg.domain,
+                policy=f"curious:{preset}",
+                seed=0,
+                image_size=(48, 64),
+                video=True,
+                episode_length=cfg.curious_episode_length,
+                autograsp=True,
+                repo_id="local/advcurio_benchmark_curious",
+            )
+            row: dict = {
+                "cem": f"{c.cem_samples} samples x {c.cem_iterations} iterations, chunk {c.cem_chunk_size}, "
+                f"{c.cem_workers_for(device)} workers, replan every {c.replan_interval} steps"
+            }
             roots: dict = {}
             shares: dict = {1: [], n_envs: []}
 
-            def run_with(envs_n: int, preset=preset, spec=spec, roots=roots, shares=shares, planning=planning):
-                envs = [BinArmEnv(domain=cfg.domain, image_size=(48, 64), episode_length=cfg.curious_episode_length)
-                        for _ in range(envs_n)]
+            def run_with(
+                envs_n: int, preset=preset, spec=spec, roots=roots, shares=shares, planning=planning, actor=actor
+            ):
+                envs = [
+                    BinArmEnv(domain=cfg.domain, image_size=(48, 64), episode_length=cfg.curious_episode_length)
+                    for _ in range(envs_n)
+                ]
                 if envs_n in roots:
                     shutil.rmtree(roots[envs_n])
                 roots[envs_n] = tmp / f"{preset}_{envs_n}"
@@ -577,14 +609,18 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
             times = _interleaved_times({1: lambda: run_with(1), n_envs: lambda: run_with(n_envs)}, cfg.curious_repeats)
             for envs_n in (1, n_envs):
                 best = min(range(len(times[envs_n])), key=times[envs_n].__getitem__)
-                row[f"envs_{envs_n}"] = {"seconds": times[envs_n][best],
-                                         "episodes_per_hour": cfg.curious_episodes * 3600 / times[envs_n][best],
-                                         "planning_share": shares[envs_n][best], "rounds_seconds": times[envs_n]}
+                row[f"envs_{envs_n}"] = {
+                    "seconds": times[envs_n][best],
+                    "episodes_per_hour": cfg.curious_episodes * 3600 / times[envs_n][best],
+                    "planning_share": shares[envs_n][best],
+                    "rounds_seconds": times[envs_n],
+                }
             row["speedup"] = _paired_ratio(times[1], times[n_envs])  # one env's time over n envs'
             row["same_data"] = _dataset_files(roots[1]) == _dataset_files(roots[n_envs])
             row["scoring_ms_per_candidate"] = _scoring_scaling(actor.policy, device)
-            row["batching_gain_at_most"] = (row["scoring_ms_per_candidate"]["64"]
-                                            / row["scoring_ms_per_candidate"]["256"])
+            row["batching_gain_at_most"] = (
+                row["scoring_ms_per_candidate"]["64"] / row["scoring_ms_per_candidate"]["256"]
+            )
             del actor.policy.plan
             out[preset] = row
     finally:
@@ -636,8 +672,9 @@ def _stage_kind(name: str) -> str:
         return "oracle"
     if "control" in name:
         return "control"
-    if name in ("heldout_task",) or any(name.endswith(f"_collect_{arm}") for arm in
-                                        ("curious", "curious_online", "disagreement")):
+    if name in ("heldout_task",) or any(
+        name.endswith(f"_collect_{arm}") for arm in ("curious", "curious_online", "disagreement")
+    ):
         return "collect_planning"
     if "collect" in name or name.startswith("heldout"):
         return "collect_random"
@@ -648,8 +685,9 @@ def _run_tiny_experiment(out: Path, subprocess_training: bool, meter: _ComputeMe
     """The tiny experiment into ``out``: its wall time and, with ``meter``, each stage's."""
     from ..evaluation.experiment import Experiment, ExperimentConfig
 
-    exp = Experiment(ExperimentConfig(preset="tiny", output_dir=str(out), progress=False,
-                                      subprocess_training=subprocess_training))
+    exp = Experiment(
+        ExperimentConfig(preset="tiny", output_dir=str(out), progress=False, subprocess_training=subprocess_training)
+    )
     walls: dict[str, float] = {}
     stage = exp.stage
 
@@ -684,10 +722,15 @@ def bench_experiment(cfg: BenchmarkConfig) -> dict:
     from ..sim.env import BinArmEnv
 
     meter = _ComputeMeter()
-    patches = [(lerobot_train, "update_policy", "train_steps"), (AdvCurioPolicy, "plan", "replans"),
-               (OnlineRefit, "_refit", "refits"),
-               (FlowPredictor, "__call__", "rollouts"), (TrajectoryDiscriminator, "__call__", "rollouts"),
-               (BinArmEnv, "step", "sim"), (BinArmEnv, "reset", "sim")]
+    patches = [
+        (lerobot_train, "update_policy", "train_steps"),
+        (AdvCurioPolicy, "plan", "replans"),
+        (OnlineRefit, "_refit", "refits"),
+        (FlowPredictor, "__call__", "rollouts"),
+        (TrajectoryDiscriminator, "__call__", "rollouts"),
+        (BinArmEnv, "step", "sim"),
+        (BinArmEnv, "reset", "sim"),
+    ]
     saved = [(owner, name, owner.__dict__.get(name)) for owner, name, _ in patches]  # None: inherited
     tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-experiment-"))
     out: dict = {"preset": "tiny", "goal_overhead_share": 0.15, "goal_finetune_added_s": 2.0}
@@ -731,8 +774,13 @@ def _dataset_files(root: Path) -> dict:
     (which holds the ``datasets`` library's random fingerprint)."""
     import pyarrow.parquet as pq
 
-    return {str(p.relative_to(root)): pq.read_table(p).replace_schema_metadata(None) if p.suffix == ".parquet"
-            else p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): pq.read_table(p).replace_schema_metadata(None)
+        if p.suffix == ".parquet"
+        else p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def run(cfg: BenchmarkConfig) -> dict:
@@ -740,18 +788,32 @@ def run(cfg: BenchmarkConfig) -> dict:
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown benchmark section(s) {unknown}: valid are {', '.join(SECTIONS)}")
-    for name in ("env_episodes", "collect_episodes", "train_batch_size", "repeats", "curious_episodes",
-                 "curious_repeats"):
+    for name in (
+        "env_episodes",
+        "collect_episodes",
+        "train_batch_size",
+        "repeats",
+        "curious_episodes",
+        "curious_repeats",
+    ):
         if getattr(cfg, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
     if "planning" in chosen:
         _precisions(cfg, _device(cfg))  # a bad --precisions fails before any section runs
     if "collect_curious" in chosen and (cfg.curious_episode_length < 2 or cfg.curious_num_envs < 2):
-        raise ValueError(f"--curious_episode_length and --curious_num_envs (compared with one env) must be >= 2, "
-                         f"got {cfg.curious_episode_length} and {cfg.curious_num_envs}")
+        raise ValueError(
+            f"--curious_episode_length and --curious_num_envs (compared with one env) must be >= 2, "
+            f"got {cfg.curious_episode_length} and {cfg.curious_num_envs}"
+        )
     results: dict = {"machine": _machine()}
-    runners = {"env": bench_env, "collect": bench_collect, "train": bench_train, "planning": bench_planning,
-               "collect_curious": bench_collect_curious, "experiment": bench_experiment}
+    runners = {
+        "env": bench_env,
+        "collect": bench_collect,
+        "train": bench_train,
+        "planning": bench_planning,
+        "collect_curious": bench_collect_curious,
+        "experiment": bench_experiment,
+    }
     for name in chosen:
         results[name] = runners[name](cfg)
         print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)

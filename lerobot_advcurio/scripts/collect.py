@@ -94,8 +94,6 @@ class CollectConfig:
         return repo_id, root
 
 
-
-
 def policy_id(cfg: CollectConfig) -> str:
     """What the resume check compares: the policy and, for ``curious``, its checkpoint (by content,
     not by path: the dataset records this and a push publishes it) and CEM budget."""
@@ -113,8 +111,9 @@ def check_online(cfg: CollectConfig) -> None:
     if cfg.online_update_every is None:
         return
     if cfg.policy != "curious":
-        raise CollectionError(f"--online_update_every refits the curious policy; it needs --policy=curious, "
-                              f"not --policy={cfg.policy}")
+        raise CollectionError(
+            f"--online_update_every refits the curious policy; it needs --policy=curious, not --policy={cfg.policy}"
+        )
     for name in ("online_update_every", "online_update_steps", "online_batch_size"):
         if getattr(cfg, name) < 1:
             raise CollectionError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
@@ -131,11 +130,15 @@ def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
         dataset = json.loads(path.read_text())["dataset"]
         repo_id, root = dataset["repo_id"], Path(dataset["root"])
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        raise CollectionError(f"--online_pretrain_share needs the pretraining dataset, but {path} does not name "
-                              "one (dataset.repo_id and dataset.root)") from None
+        raise CollectionError(
+            f"--online_pretrain_share needs the pretraining dataset, but {path} does not name "
+            "one (dataset.repo_id and dataset.root)"
+        ) from None
     if not is_dataset(root):
-        raise CollectionError(f"--online_pretrain_share: the pretraining dataset {root} (from {path}) is not "
-                              "there; run from the folder it was trained in or copy it back")
+        raise CollectionError(
+            f"--online_pretrain_share: the pretraining dataset {root} (from {path}) is not "
+            "there; run from the folder it was trained in or copy it back"
+        )
     return repo_id, root
 
 
@@ -205,16 +208,24 @@ def run(cfg: CollectConfig) -> dict:
     if cfg.online_update_every:
         from ..policy.online import OnlineRefit
 
-        refit = OnlineRefit(policy, every=cfg.online_update_every, steps=cfg.online_update_steps,
-                            batch_size=cfg.online_batch_size, seed=cfg.seed, source=cfg.policy_path,
-                            progress=cfg.progress, pretrain_share=cfg.online_pretrain_share,
-                            pretrain_dataset=pretrain_dataset(cfg) if cfg.online_pretrain_share > 0 else None)
+        refit = OnlineRefit(
+            policy,
+            every=cfg.online_update_every,
+            steps=cfg.online_update_steps,
+            batch_size=cfg.online_batch_size,
+            seed=cfg.seed,
+            source=cfg.policy_path,
+            progress=cfg.progress,
+            pretrain_share=cfg.online_pretrain_share,
+            pretrain_dataset=pretrain_dataset(cfg) if cfg.online_pretrain_share > 0 else None,
+        )
 
     from ..sim.env import BinArmEnv
 
     envs = [  # each makes its renderer at its first reset, in this process
-        BinArmEnv(domain=cfg.domain, image_size=spec.image_size, autograsp=cfg.autograsp,
-                  episode_length=cfg.episode_length)
+        BinArmEnv(
+            domain=cfg.domain, image_size=spec.image_size, autograsp=cfg.autograsp, episode_length=cfg.episode_length
+        )
         for _ in range(cfg.num_envs)
     ]
     if cfg.policy == "scripted":  # it reads the object poses of the env it acts in
@@ -222,8 +233,7 @@ def run(cfg: CollectConfig) -> dict:
 
         policy = InteractionPolicies(envs, seed=cfg.seed)
     try:
-        summary = collect(envs, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress,
-                          refit=refit)
+        summary = collect(envs, policy, spec, root, cfg.episodes, resume=cfg.resume, progress=cfg.progress, refit=refit)
     finally:
         for env in envs:
             env.close()
@@ -243,16 +253,28 @@ def push(repo_id: str, root: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     from ..data.collect import CollectionError
 
-    cfg = parse(CollectConfig, "advcurio-collect", size_flags(sys.argv[1:] if argv is None else argv),
-                hints={"image_size": SIZE_HINT})
+    cfg = parse(
+        CollectConfig,
+        "advcurio-collect",
+        size_flags(sys.argv[1:] if argv is None else argv),
+        hints={"image_size": SIZE_HINT},
+    )
     try:
         summary = run(cfg)
     except (CollectionError, PushError) as e:
         fail("advcurio-collect", str(e), 2 if isinstance(e, CollectionError) else 3)
     except OSError as e:  # disk full, read-only --root, ...: staged episodes stay, nothing half-written does
         root = cfg.resolved()[1].resolve()
-        fail("advcurio-collect", os_error(e, root, rerun="rerun with --resume=true: the staged episodes are kept",
-                                          not_writable="choose a writable --root"), ENVIRONMENT)
+        fail(
+            "advcurio-collect",
+            os_error(
+                e,
+                root,
+                rerun="rerun with --resume=true: the staged episodes are kept",
+                not_writable="choose a writable --root",
+            ),
+            ENVIRONMENT,
+        )
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
     else:
@@ -261,12 +283,17 @@ def main(argv: list[str] | None = None) -> None:
             f"{cfg.domain} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
             f"grasping in {100 * summary['grasp_fraction']:.1f}% of frames, "
             f"mean gripper force {summary['mean_gripper_force']:.2f} N"
-            + (f"; a finger touches an object in {100 * summary['contact_fraction']:.1f}% of frames"
-               if "contact_fraction" in summary else "")
+            + (
+                f"; a finger touches an object in {100 * summary['contact_fraction']:.1f}% of frames"
+                if "contact_fraction" in summary
+                else ""
+            )
         )
         if "refits" in summary:
-            print(f"online refit: {summary['refits']} refits, {summary['refit_steps']} training steps in "
-                  f"{summary['refit_seconds']:.0f} s; checkpoints in {summary['refits_folder']}")
+            print(
+                f"online refit: {summary['refits']} refits, {summary['refit_steps']} training steps in "
+                f"{summary['refit_seconds']:.0f} s; checkpoints in {summary['refits_folder']}"
+            )
     print(json.dumps(summary))
 
 

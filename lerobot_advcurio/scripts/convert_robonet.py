@@ -77,8 +77,6 @@ class ConvertRoboNetConfig:
         return repo_id, root
 
 
-
-
 def run(cfg: ConvertRoboNetConfig) -> dict:
     from ..data.robonet import ConversionError, ConvertSpec, convert
 
@@ -94,8 +92,16 @@ def run(cfg: ConvertRoboNetConfig) -> dict:
         video=cfg.video,
         fps=cfg.fps,
     )
-    summary = convert(cfg.src, root, repo_id, spec, strict=cfg.strict, overwrite=cfg.overwrite,
-                      progress=cfg.progress, report=lambda line: _stderr(f"{PROG}: {line}"))
+    summary = convert(
+        cfg.src,
+        root,
+        repo_id,
+        spec,
+        strict=cfg.strict,
+        overwrite=cfg.overwrite,
+        progress=cfg.progress,
+        report=lambda line: _stderr(f"{PROG}: {line}"),
+    )
     if cfg.push_to_hub:
         push(repo_id, root)
         summary["pushed"] = True
@@ -105,7 +111,9 @@ def run(cfg: ConvertRoboNetConfig) -> dict:
 def push(repo_id: str, root: Path) -> None:
     from ..data.lerobot_io import push_dataset
 
-    push_dataset(repo_id, root, retry_hint=f"push it later with LeRobotDataset({repo_id!r}, root={str(root)!r}).push_to_hub()")
+    push_dataset(
+        repo_id, root, retry_hint=f"push it later with LeRobotDataset({repo_id!r}, root={str(root)!r}).push_to_hub()"
+    )
 
 
 def _stderr(line: str) -> None:
@@ -118,19 +126,27 @@ def main(argv: list[str] | None = None) -> None:
     args = size_flags(sys.argv[1:] if argv is None else argv)
     cfg = parse(ConvertRoboNetConfig, PROG, args, hints={"image_size": SIZE_HINT})
 
-    from ..data.robonet import ConversionError, NothingConverted
+    from ..data.robonet import ConversionError, NothingConvertedError
 
     try:
         summary = run(cfg)
     except ConversionError as e:
         fail(PROG, str(e))
-    except NothingConverted as e:
+    except NothingConvertedError as e:
         fail(PROG, str(e), 1)
     except PushError as e:
         fail(PROG, str(e), 3)
     except OSError as e:  # disk full, read-only --root, ...: the partial build is removed
-        fail(PROG, os_error(e, cfg.resolved()[1].resolve(), rerun="rerun (--root is left as it was)",
-                            not_writable="choose a writable --root"), ENVIRONMENT)
+        fail(
+            PROG,
+            os_error(
+                e,
+                cfg.resolved()[1].resolve(),
+                rerun="rerun (--root is left as it was)",
+                not_writable="choose a writable --root",
+            ),
+            ENVIRONMENT,
+        )
     print(
         f"converted {summary['converted']} of {summary['files']} RoboNet file(s) ({len(summary['skipped'])} skipped, "
         f"{summary['filtered']} filtered) -> {summary['root']} ({summary['repo_id']}): {summary['frames']} frames, "

@@ -17,6 +17,7 @@ candidates the curiosity planner ranks (Spearman rho per replan, see ``evaluatio
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -82,8 +83,17 @@ def run_oracle(cfg: EvaluateConfig, path: Path) -> dict:
     if cfg.cem_iterations is not None:
         policy.config.cem_iterations = cfg.cem_iterations
     policy.config.cem_config()
-    result = oracle_check(policy, pre, post, domain=cfg.domain, replans=cfg.replans, candidates=cfg.candidates,
-                          seed=cfg.seed, episode_length=cfg.episode_length, progress=cfg.progress)
+    result = oracle_check(
+        policy,
+        pre,
+        post,
+        domain=cfg.domain,
+        replans=cfg.replans,
+        candidates=cfg.candidates,
+        seed=cfg.seed,
+        episode_length=cfg.episode_length,
+        progress=cfg.progress,
+    )
     result["policy_path"] = str(path)
     return result
 
@@ -95,8 +105,10 @@ def run(cfg: EvaluateConfig) -> dict:
     if cfg.mode not in MODES:
         raise ValueError(f"unknown --mode {cfg.mode!r}: valid modes are {', '.join(MODES)}")
     if not cfg.policy_path:
-        raise ValueError("--policy_path is required: the saved policy folder, "
-                         "e.g. outputs/train/<run>/checkpoints/last/pretrained_model")
+        raise ValueError(
+            "--policy_path is required: the saved policy folder, "
+            "e.g. outputs/train/<run>/checkpoints/last/pretrained_model"
+        )
     for name in ("batch_size", "stride"):
         if getattr(cfg, name) < 1:
             raise ValueError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
@@ -111,8 +123,9 @@ def run(cfg: EvaluateConfig) -> dict:
     if not is_dataset(root):
         raise ValueError(f"--dataset.root {root} is not a LeRobot dataset (no meta/info.json)")
     policy, pre, _ = load_policy(path, device=cfg.device)
-    metrics = evaluate_prediction(policy, pre, cfg.dataset.repo_id, root, batch_size=cfg.batch_size,
-                                  stride=cfg.stride, progress=cfg.progress)
+    metrics = evaluate_prediction(
+        policy, pre, cfg.dataset.repo_id, root, batch_size=cfg.batch_size, stride=cfg.stride, progress=cfg.progress
+    )
     metrics["policy_path"] = str(path)
     metrics["dataset"] = {"repo_id": cfg.dataset.repo_id, "root": str(root)}
     return metrics
@@ -129,10 +142,8 @@ def write_output(path: str | Path, metrics: dict) -> None:
         tmp.write_text(json.dumps(metrics, indent=2))
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
         if made is not None:
             shutil.rmtree(made, ignore_errors=True)
         raise
@@ -142,8 +153,11 @@ def _save(cfg: EvaluateConfig, metrics: dict) -> None:
     try:
         write_output(cfg.output, metrics)
     except OSError as e:
-        fail("advcurio-evaluate", os_error(e, cfg.output, rerun="rerun",
-                                           not_writable="choose a writable --output"), ENVIRONMENT)
+        fail(
+            "advcurio-evaluate",
+            os_error(e, cfg.output, rerun="rerun", not_writable="choose a writable --output"),
+            ENVIRONMENT,
+        )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -153,15 +167,24 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as e:
         fail("advcurio-evaluate", str(e))
     except OSError as e:  # reading the dataset or writing a cache: disk full, no permission, ...
-        fail("advcurio-evaluate", os_error(e, cfg.dataset.root or cfg.policy_path, rerun="rerun",
-                                           not_writable="check the permissions of --dataset.root and "
-                                                        "--policy_path"), ENVIRONMENT)
+        fail(
+            "advcurio-evaluate",
+            os_error(
+                e,
+                cfg.dataset.root or cfg.policy_path,
+                rerun="rerun",
+                not_writable="check the permissions of --dataset.root and --policy_path",
+            ),
+            ENVIRONMENT,
+        )
     if cfg.mode == "oracle":
         rho, gap = metrics["rho"], metrics["plan_minus_random_l2"]
-        print(f"{metrics['replans']} replans x {metrics['candidates']} executed candidates: Spearman rho(D unrealism, "
-              f"M true L2) {rho['mean']:.3f} (95% CI {rho['ci95'][0]:.3f} .. {rho['ci95'][1]:.3f}); chosen plan L2 "
-              f"{metrics['plan_l2']['mean']:.5f} vs a random candidate's {metrics['random_candidate_l2']['mean']:.5f} "
-              f"(difference {gap['mean']:+.5f} +- {gap['se']:.5f} SE); tie rate {metrics['tie_rate']['mean']:.3f}")
+        print(
+            f"{metrics['replans']} replans x {metrics['candidates']} executed candidates: Spearman rho(D unrealism, "
+            f"M true L2) {rho['mean']:.3f} (95% CI {rho['ci95'][0]:.3f} .. {rho['ci95'][1]:.3f}); chosen plan L2 "
+            f"{metrics['plan_l2']['mean']:.5f} vs a random candidate's {metrics['random_candidate_l2']['mean']:.5f} "
+            f"(difference {gap['mean']:+.5f} +- {gap['se']:.5f} SE); tie rate {metrics['tie_rate']['mean']:.3f}"
+        )
         if cfg.output:
             _save(cfg, metrics)
         print(json.dumps({k: v for k, v in metrics.items() if k != "records"}))
@@ -175,13 +198,16 @@ def main(argv: list[str] | None = None) -> None:
         f"SSIM {metrics['ssim']:.3f}; D AUC real vs predicted {metrics['d_auc']:.3f}"
     )
     if "object_l2" in metrics:  # the dataset has held-out annotations
+
         def f(v):
             return "n/a" if v is None else f"{v:.5f}"
 
-        print(f"object pixels: L2 {f(metrics['object_l2'])} (copy-last-frame {f(metrics['copy_last_frame_object_l2'])}; "
-              f"windows without an object pixel skipped per step: {metrics['object_windows_skipped']}); "
-              f"{metrics['contact_windows']} contact windows: L2 {f(metrics['contact_l2'])} "
-              f"(copy-last-frame {f(metrics['copy_last_frame_contact_l2'])})")
+        print(
+            f"object pixels: L2 {f(metrics['object_l2'])} (copy-last-frame {f(metrics['copy_last_frame_object_l2'])}; "
+            f"windows without an object pixel skipped per step: {metrics['object_windows_skipped']}); "
+            f"{metrics['contact_windows']} contact windows: L2 {f(metrics['contact_l2'])} "
+            f"(copy-last-frame {f(metrics['copy_last_frame_contact_l2'])})"
+        )
     if cfg.output:
         _save(cfg, metrics)
     per_window = ("per_step", "window_l2", "window_object_l2", "window_contact")

@@ -40,8 +40,16 @@ def main(argv: list[str] | None = None) -> None:
     except (CollectionError, FolderError) as e:  # a stage's collection refused its folder or its input
         fail(PROG, one_line(e))
     except OSError as e:  # disk full, read-only or not our folder: the path and the fix
-        fail(PROG, os_error(e, cfg.output_dir, rerun="rerun the same command (finished stages are kept)",
-                            not_writable="choose a writable --output_dir"), ENVIRONMENT)
+        fail(
+            PROG,
+            os_error(
+                e,
+                cfg.output_dir,
+                rerun="rerun the same command (finished stages are kept)",
+                not_writable="choose a writable --output_dir",
+            ),
+            ENVIRONMENT,
+        )
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 

@@ -128,7 +128,9 @@ DOMAINS: dict[str, DomainSpec] = {
         ),
         camera=CameraSpec(azimuth_deg=0.0, elevation_deg=58.0, distance=0.68, fovy_deg=48.0),
         light=LightSpec(
-            direction=(0.3, 0.2, -1.0), diffuse=(0.85, 0.8, 0.7), ambient=(0.35, 0.33, 0.3),
+            direction=(0.3, 0.2, -1.0),
+            diffuse=(0.85, 0.8, 0.7),
+            ambient=(0.35, 0.33, 0.3),
             headlight=(0.25, 0.25, 0.25),
         ),
         table_rgba=(0.55, 0.38, 0.22, 1.0),
@@ -137,8 +139,12 @@ DOMAINS: dict[str, DomainSpec] = {
         objects=ObjectSetSpec(
             shapes=("box", "cylinder"),
             palette=(
-                (0.9, 0.1, 0.1, 1.0), (0.1, 0.7, 0.1, 1.0), (0.1, 0.2, 0.9, 1.0),
-                (0.95, 0.85, 0.1, 1.0), (0.95, 0.5, 0.05, 1.0), (0.6, 0.1, 0.7, 1.0),
+                (0.9, 0.1, 0.1, 1.0),
+                (0.1, 0.7, 0.1, 1.0),
+                (0.1, 0.2, 0.9, 1.0),
+                (0.95, 0.85, 0.1, 1.0),
+                (0.95, 0.5, 0.05, 1.0),
+                (0.6, 0.1, 0.7, 1.0),
             ),
             half_size=(0.016, 0.028),
             mass=(0.04, 0.12),
@@ -166,7 +172,9 @@ DOMAINS: dict[str, DomainSpec] = {
         ),
         camera=CameraSpec(azimuth_deg=40.0, elevation_deg=50.0, distance=0.72, fovy_deg=46.0),
         light=LightSpec(
-            direction=(-0.6, 0.5, -0.8), diffuse=(0.6, 0.68, 0.8), ambient=(0.22, 0.24, 0.28),
+            direction=(-0.6, 0.5, -0.8),
+            diffuse=(0.6, 0.68, 0.8),
+            ambient=(0.22, 0.24, 0.28),
             headlight=(0.3, 0.3, 0.32),
         ),
         table_rgba=(0.86, 0.86, 0.84, 1.0),
@@ -175,8 +183,12 @@ DOMAINS: dict[str, DomainSpec] = {
         objects=ObjectSetSpec(
             shapes=("box", "sphere", "capsule", "ellipsoid"),
             palette=(
-                (0.95, 0.6, 0.7, 1.0), (0.5, 0.8, 0.95, 1.0), (0.3, 0.3, 0.3, 1.0),
-                (0.95, 0.95, 0.95, 1.0), (0.55, 0.35, 0.2, 1.0), (0.7, 0.9, 0.4, 1.0),
+                (0.95, 0.6, 0.7, 1.0),
+                (0.5, 0.8, 0.95, 1.0),
+                (0.3, 0.3, 0.3, 1.0),
+                (0.95, 0.95, 0.95, 1.0),
+                (0.55, 0.35, 0.2, 1.0),
+                (0.7, 0.9, 0.4, 1.0),
             ),
             half_size=(0.018, 0.03),
             mass=(0.08, 0.22),
@@ -204,6 +216,4 @@ def get_domain(name: str) -> DomainSpec:
     try:
         return DOMAINS[name]
     except KeyError:
-        raise ValueError(
-            f"unknown domain {name!r}: valid domains are {', '.join(sorted(DOMAINS))}"
-        ) from None
+        raise ValueError(f"unknown domain {name!r}: valid domains are {', '.join(sorted(DOMAINS))}") from None

@@ -97,9 +97,7 @@ class BinArmEnv(gym.Env):
         m, d = self.model, self.data
         name2id = lambda kind, name: mujoco.mj_name2id(m, kind, name)  # noqa: E731
         self._arm_qpos = [m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, j)] for j in ARM_JOINTS]
-        self._finger_qpos = [
-            m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, f"finger_{s}")] for s in ("l", "r")
-        ]
+        self._finger_qpos = [m.jnt_qposadr[name2id(mujoco.mjtObj.mjOBJ_JOINT, f"finger_{s}")] for s in ("l", "r")]
         self._hand = name2id(mujoco.mjtObj.mjOBJ_BODY, "hand")
         self._pads = (name2id(mujoco.mjtObj.mjOBJ_GEOM, "pad_l"), name2id(mujoco.mjtObj.mjOBJ_GEOM, "pad_r"))
         self._object_geoms = {name2id(mujoco.mjtObj.mjOBJ_GEOM, f"obj{i}") for i in range(len(self.objects))}
@@ -217,8 +215,15 @@ class BinArmEnv(gym.Env):
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         physics = np.empty(mujoco.mj_stateSize(self.model, spec))
         mujoco.mj_getState(self.model, self.data, physics, spec)
-        return {"model": id(self.model), "physics": physics, "target": self._target.copy(), "yaw": self._yaw,
-                "closed": self._closed, "grasped": self._grasped, "steps": self._steps}
+        return {
+            "model": id(self.model),
+            "physics": physics,
+            "target": self._target.copy(),
+            "yaw": self._yaw,
+            "closed": self._closed,
+            "grasped": self._grasped,
+            "steps": self._steps,
+        }
 
     def set_state(self, state: dict) -> None:
         """Return to a state from :meth:`get_state` of this episode (a later reset builds a new scene)."""
@@ -264,11 +269,14 @@ class BinArmEnv(gym.Env):
         for i in range(d.ncon):
             c = d.contact[i]
             if (c.geom1 in self._pads and c.geom2 in self._object_geoms) or (
-                    c.geom2 in self._pads and c.geom1 in self._object_geoms):
+                c.geom2 in self._pads and c.geom1 in self._object_geoms
+            ):
                 return True
         return False
 
-    def render_with_objects(self, xy: dict[int, tuple[float, float]], ee: tuple[float, ...] | None = None) -> np.ndarray:
+    def render_with_objects(
+        self, xy: dict[int, tuple[float, float]], ee: tuple[float, ...] | None = None
+    ) -> np.ndarray:
         """The camera image with object ``i`` moved to ``xy[i]`` (same height and orientation) and,
         with ``ee = (x, y, z, yaw)``, the arm at that grasp pose (fingers as the gripper would hold
         them there: closed below the autograsp height, open above).
@@ -306,9 +314,10 @@ class BinArmEnv(gym.Env):
                         per_pad[side][other] = per_pad[side].get(other, 0.0) + normal
                         total += normal
         shared = set(per_pad[0]) & set(per_pad[1])
-        grasped = any(
-            per_pad[0][g] > GRASP_FORCE_N and per_pad[1][g] > GRASP_FORCE_N for g in shared
-        ) and self.aperture() > 0.004
+        grasped = (
+            any(per_pad[0][g] > GRASP_FORCE_N and per_pad[1][g] > GRASP_FORCE_N for g in shared)
+            and self.aperture() > 0.004
+        )
         return total, bool(grasped)
 
     def _observation(self) -> dict:

@@ -48,9 +48,7 @@ class AdvCurioEnvConfig(EnvConfig):
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(5,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(5,)),
-            "pixels/top": PolicyFeature(
-                type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)
-            ),
+            "pixels/top": PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3)),
         }
 
     @property
@@ -81,9 +79,7 @@ class AdvCurioEnvConfig(EnvConfig):
             return gym.make(self.gym_id, disable_env_checker=self.disable_env_checker, **kwargs)
 
         extra = {"context": "forkserver"} if env_cls is gym.vector.AsyncVectorEnv else {}
-        vec = env_cls(
-            [make_one for _ in range(n_envs)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **extra
-        )
+        vec = env_cls([make_one for _ in range(n_envs)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **extra)
         return {self.type: {0: vec}}
 
 

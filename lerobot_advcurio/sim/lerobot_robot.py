@@ -66,11 +66,11 @@ class AdvCurioSimRobot(Robot):
 
     @cached_property
     def observation_features(self) -> dict:
-        return {**{n: float for n in STATE_KEYS}, "top": (self.config.image_height, self.config.image_width, 3)}
+        return {**dict.fromkeys(STATE_KEYS, float), "top": (self.config.image_height, self.config.image_width, 3)}
 
     @cached_property
     def action_features(self) -> dict:
-        return {n: float for n in ACTION_KEYS}
+        return dict.fromkeys(ACTION_KEYS, float)
 
     @property
     def is_connected(self) -> bool:
@@ -82,8 +82,12 @@ class AdvCurioSimRobot(Robot):
         if self.is_connected:  # a second env would leak the first one's GL context
             raise ConnectionError("advcurio_sim is already connected; call disconnect() first")
         c = self.config
-        self.env = BinArmEnv(domain=c.domain, image_size=(c.image_height, c.image_width), autograsp=c.autograsp,
-                             episode_length=c.episode_length)
+        self.env = BinArmEnv(
+            domain=c.domain,
+            image_size=(c.image_height, c.image_width),
+            autograsp=c.autograsp,
+            episode_length=c.episode_length,
+        )
         self._reset()
 
     def _reset(self) -> None:

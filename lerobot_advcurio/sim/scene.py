@@ -78,9 +78,7 @@ def sample_objects(domain: DomainSpec, rng: np.random.Generator) -> list[ObjectS
         margin = min(BIN_HALF - candidate.footprint - 0.01, WORKSPACE_HIGH[0])
         for _attempt in range(50):
             xy = rng.uniform(-margin, margin, size=2)
-            if all(
-                math.dist(xy, o.pos[:2]) > candidate.footprint + o.footprint + 0.005 for o in objects
-            ):
+            if all(math.dist(xy, o.pos[:2]) > candidate.footprint + o.footprint + 0.005 for o in objects):
                 break
         objects.append(
             ObjectSpec(

@@ -192,15 +192,27 @@ def make_env(name: str, max_episode_steps: int = 1000, **kwargs) -> gym.Env:
 
 def running_reward(s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
     """HalfCheetah running: forward velocity - 0.1 ||a||^2."""
-    return s_next[..., HC_X_VELOCITY] - 0.1 * (a ** 2).sum(-1)
+    return s_next[..., HC_X_VELOCITY] - 0.1 * (a**2).sum(-1)
 
 
 def flipping_reward(s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
     """HalfCheetah flipping: angular velocity of the torso - 0.1 ||a||^2."""
-    return s_next[..., HC_ANGULAR_VELOCITY] - 0.1 * (a ** 2).sum(-1)
+    return s_next[..., HC_ANGULAR_VELOCITY] - 0.1 * (a**2).sum(-1)
 
 
 TASKS = {"half_cheetah": {"running": running_reward, "flipping": flipping_reward}, "ant_maze": {}}
 
-__all__ = ["ACTION_NOISE_STD", "ENVS", "TASKS", "U_MAZE_CELLS", "ActionNoise", "AntMazeEnv", "HalfCheetahEnv",
-           "flipping_reward", "make_env", "maze_cell", "running_reward", "u_maze_xml"]
+__all__ = [
+    "ACTION_NOISE_STD",
+    "ENVS",
+    "TASKS",
+    "U_MAZE_CELLS",
+    "ActionNoise",
+    "AntMazeEnv",
+    "HalfCheetahEnv",
+    "flipping_reward",
+    "make_env",
+    "maze_cell",
+    "running_reward",
+    "u_maze_xml",
+]

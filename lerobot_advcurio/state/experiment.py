@@ -14,9 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from ..results_io import jsonable, mean_se, write_json
-
 from .envs import ENVS
 from .explore import ExploreSettings, explore
 from .utilities import METHODS
@@ -38,33 +36,80 @@ class StatePreset:
     explore: tuple[tuple[str, object], ...] = ()  # ExploreSettings overrides
 
     def settings(self, env: str, method: str, k: int, seed: int) -> ExploreSettings:
-        return ExploreSettings(env=env, method=method, ensemble_size=k, seed=seed, steps=dict(self.steps)[env],
-                               **dict(self.explore))
+        return ExploreSettings(
+            env=env, method=method, ensemble_size=k, seed=seed, steps=dict(self.steps)[env], **dict(self.explore)
+        )
 
 
-_TINY_NETS = (("hidden", 16), ("layers", 2), ("disc_hidden", 16), ("sac_hidden", 16), ("model_batch", 32),
-              ("sac_batch", 32), ("n_actors", 8), ("horizon", 5), ("plan_rounds", 1), ("sac_updates", 5),
-              ("model_iters", 5), ("task_plan_rounds", 2), ("eval_steps", 20), ("warmup_steps", 40),
-              ("train_every", 40), ("episode_length", 200), ("coverage_every", 20))
+_TINY_NETS = (
+    ("hidden", 16),
+    ("layers", 2),
+    ("disc_hidden", 16),
+    ("sac_hidden", 16),
+    ("model_batch", 32),
+    ("sac_batch", 32),
+    ("n_actors", 8),
+    ("horizon", 5),
+    ("plan_rounds", 1),
+    ("sac_updates", 5),
+    ("model_iters", 5),
+    ("task_plan_rounds", 2),
+    ("eval_steps", 20),
+    ("warmup_steps", 40),
+    ("train_every", 40),
+    ("episode_length", 200),
+    ("coverage_every", 20),
+)
 
-_SMALL = (("hidden", 128), ("layers", 3), ("disc_hidden", 128), ("sac_hidden", 64), ("model_batch", 128),
-          ("sac_batch", 128), ("n_actors", 64), ("horizon", 20), ("plan_rounds", 2), ("sac_updates", 50),
-          ("model_iters", 40), ("task_plan_rounds", 80), ("eval_steps", 100), ("warmup_steps", 100),
-          ("train_every", 100), ("episode_length", 1000), ("coverage_every", 100))
+_SMALL = (
+    ("hidden", 128),
+    ("layers", 3),
+    ("disc_hidden", 128),
+    ("sac_hidden", 64),
+    ("model_batch", 128),
+    ("sac_batch", 128),
+    ("n_actors", 64),
+    ("horizon", 20),
+    ("plan_rounds", 2),
+    ("sac_updates", 50),
+    ("model_iters", 40),
+    ("task_plan_rounds", 80),
+    ("eval_steps", 100),
+    ("warmup_steps", 100),
+    ("train_every", 100),
+    ("episode_length", 1000),
+    ("coverage_every", 100),
+)
 
 PRESETS: dict[str, StatePreset] = {
     # A test runs this end to end (every method, both envs); the numbers mean nothing.
-    "tiny": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2), seeds=(0,),
-                        steps=(("half_cheetah", 80), ("ant_maze", 80)), explore=_TINY_NETS),
+    "tiny": StatePreset(
+        envs=ENVS,
+        methods=METHODS,
+        ensemble_sizes=(1, 2),
+        seeds=(0,),
+        steps=(("half_cheetah", 80), ("ant_maze", 80)),
+        explore=_TINY_NETS,
+    ),
     # The README's sweep on 2 CPU cores (~1.5-2.5 h): small nets and budgets, both ends of the K range,
     # one reactive baseline (perx); 120 runs of 15-90 s.
-    "small": StatePreset(envs=ENVS, methods=("adversarial", "max", "tvax", "perx", "random"),
-                         ensemble_sizes=(1, 4, 16, 32), seeds=(0, 1, 2),
-                         steps=(("half_cheetah", 2000), ("ant_maze", 2000)), explore=_SMALL),
+    "small": StatePreset(
+        envs=ENVS,
+        methods=("adversarial", "max", "tvax", "perx", "random"),
+        ensemble_sizes=(1, 4, 16, 32),
+        seeds=(0, 1, 2),
+        steps=(("half_cheetah", 2000), ("ant_maze", 2000)),
+        explore=_SMALL,
+    ),
     # MAX's scale (ensemble up to 32 of 4 x 512 swish MLPs, 20k HalfCheetah steps, 128 actors x 50
     # steps of imagination, warm-up 256, refit every 25 steps): for a GPU cluster.
-    "paper": StatePreset(envs=ENVS, methods=METHODS, ensemble_sizes=(1, 2, 4, 8, 16, 32), seeds=(0, 1, 2, 3, 4),
-                         steps=(("half_cheetah", 20000), ("ant_maze", 12000))),
+    "paper": StatePreset(
+        envs=ENVS,
+        methods=METHODS,
+        ensemble_sizes=(1, 2, 4, 8, 16, 32),
+        seeds=(0, 1, 2, 3, 4),
+        steps=(("half_cheetah", 20000), ("ant_maze", 12000)),
+    ),
 }
 
 
@@ -146,8 +191,9 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
             ) from None
         if old != settings:
             diff = {k: (old.get(k), v) for k, v in settings.items() if old.get(k) != v}
-            raise StateExperimentError(f"{out} holds a sweep with other settings (theirs, yours): {diff}; "
-                                       "use another --output_dir")
+            raise StateExperimentError(
+                f"{out} holds a sweep with other settings (theirs, yours): {diff}; use another --output_dir"
+            )
     else:
         write_json(spath, settings)
     t0 = time.perf_counter()
@@ -164,8 +210,11 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
                         continue
                     result = explore(p.settings(env, method, k, seed), progress=cfg.progress)
                     write_json(path, result)
-                    print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: {_summary(result)} "
-                          f"({result['timing']['total']:.0f} s)", flush=True)
+                    print(
+                        f"[{done}/{total}] {env} {method} K={k} seed={seed}: {_summary(result)} "
+                        f"({result['timing']['total']:.0f} s)",
+                        flush=True,
+                    )
     from .report import write_report
 
     return write_report(out, p, cfg.preset, sweep_seconds=time.perf_counter() - t0)
@@ -177,11 +226,12 @@ def _summary(r: dict) -> str:
     return ", ".join(f"{name} {v['return']:.1f}" for name, v in r["tasks"].items())
 
 
-
-
-
-
-
-
-__all__ = ["PRESETS", "StateExperimentConfig", "StateExperimentError", "StatePreset", "mean_se", "run_path",
-           "run_sweep"]
+__all__ = [
+    "PRESETS",
+    "StateExperimentConfig",
+    "StateExperimentError",
+    "StatePreset",
+    "mean_se",
+    "run_path",
+    "run_sweep",
+]

@@ -77,9 +77,24 @@ class ExploreSettings:
             raise ExploreError(f"--ensemble_size must be >= 1, got {self.ensemble_size}")
         if self.steps < 1 or self.warmup_steps < 1 or self.warmup_steps > self.steps:
             raise ExploreError(f"need 1 <= --warmup_steps <= --steps, got {self.warmup_steps} and {self.steps}")
-        for name in ("train_every", "model_iters", "model_batch", "n_actors", "horizon", "plan_rounds",
-                     "sac_updates", "sac_batch", "episode_length", "hidden", "layers", "disc_hidden",
-                     "disc_layers", "sac_hidden", "eval_steps", "coverage_every"):
+        for name in (
+            "train_every",
+            "model_iters",
+            "model_batch",
+            "n_actors",
+            "horizon",
+            "plan_rounds",
+            "sac_updates",
+            "sac_batch",
+            "episode_length",
+            "hidden",
+            "layers",
+            "disc_hidden",
+            "disc_layers",
+            "sac_hidden",
+            "eval_steps",
+            "coverage_every",
+        ):
             if getattr(self, name) < 1:
                 raise ExploreError(f"--{name} must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
@@ -122,8 +137,16 @@ class Explorer:
         self.obs_dim = self.env.observation_space.shape[0]  # widths come from the env
         self.act_dim = self.env.action_space.shape[0]
         self.low, self.high = self.env.action_space.low, self.env.action_space.high
-        self.world = WorldModel(self.obs_dim, self.act_dim, settings.ensemble_size, settings.hidden, settings.layers,
-                                settings.disc_hidden, settings.disc_layers, adv_weight=settings.adv_weight)
+        self.world = WorldModel(
+            self.obs_dim,
+            self.act_dim,
+            settings.ensemble_size,
+            settings.hidden,
+            settings.layers,
+            settings.disc_hidden,
+            settings.disc_layers,
+            adv_weight=settings.adv_weight,
+        )
         self.sac = self._new_sac()
         self.buffer = Buffer(settings.steps, self.obs_dim, self.act_dim)
         self.timing = {"env": 0.0, "model_fit": 0.0, "planning": 0.0, "exploitation": 0.0}
@@ -169,7 +192,7 @@ class Explorer:
                     r = reward_fn(s, a, s_next)
                     traj.append((s, a_unit, r, s_next))
                     s = s_next
-            S, A, R, S2 = (torch.cat(x) for x in zip(*traj))
+            S, A, R, S2 = (torch.cat(x) for x in zip(*traj, strict=True))
             R = R / (R.std() + 1e-6)
             for _ in range(cfg.sac_updates):
                 idx = torch.randint(0, len(S), (cfg.sac_batch,), generator=self.gen)
@@ -290,8 +313,9 @@ class Explorer:
             a_unit = sac.act(s, deterministic=True).numpy()
             action = self._to_env(a_unit)
             obs, _, terminated, truncated, _ = self.env.step(action)
-            total += float(task_fn(s, torch.as_tensor(action, dtype=torch.float32),
-                                   torch.as_tensor(obs, dtype=torch.float32)))
+            total += float(
+                task_fn(s, torch.as_tensor(action, dtype=torch.float32), torch.as_tensor(obs, dtype=torch.float32))
+            )
             if terminated or truncated:
                 break
         return {"return": total, "eval_steps": self.cfg.eval_steps}

@@ -75,7 +75,9 @@ class DynamicsEnsemble(nn.Module):
             raise ValueError(f"ensemble_size must be >= 1, got {ensemble_size}")
         self.obs_dim, self.act_dim, self.ensemble_size = obs_dim, act_dim, ensemble_size
         widths = [obs_dim + act_dim] + [hidden] * layers
-        self.hidden = nn.ModuleList(EnsembleLinear(ensemble_size, i, o) for i, o in zip(widths[:-1], widths[1:]))
+        self.hidden = nn.ModuleList(
+            EnsembleLinear(ensemble_size, i, o) for i, o in zip(widths[:-1], widths[1:], strict=True)
+        )
         self.head = EnsembleLinear(ensemble_size, widths[-1], 2 * obs_dim)
         self.max_logvar = nn.Parameter(torch.full((obs_dim,), 0.5))
         self.min_logvar = nn.Parameter(torch.full((obs_dim,), -10.0))
@@ -120,7 +122,7 @@ class Discriminator(nn.Module):
         super().__init__()
         widths = [2 * obs_dim + act_dim] + [hidden] * layers
         mods: list[nn.Module] = []
-        for i, o in zip(widths[:-1], widths[1:]):
+        for i, o in zip(widths[:-1], widths[1:], strict=True):
             mods += [nn.Linear(i, o), nn.LeakyReLU(0.2)]
         mods.append(nn.Linear(widths[-1], 1))
         self.net = nn.Sequential(*mods)
@@ -159,9 +161,21 @@ class WorldModel(nn.Module):
     a batch it already classifies with accuracy above the gate (keeps D from overpowering M).
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, ensemble_size: int = 32, hidden: int = 512, layers: int = 4,
-                 disc_hidden: int = 256, disc_layers: int = 2, lr: float = 1e-3, disc_lr: float = 2e-4,
-                 adv_weight: float = 0.01, d_gate: float = 0.95, weight_decay: float = 1e-5):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        ensemble_size: int = 32,
+        hidden: int = 512,
+        layers: int = 4,
+        disc_hidden: int = 256,
+        disc_layers: int = 2,
+        lr: float = 1e-3,
+        disc_lr: float = 2e-4,
+        adv_weight: float = 0.01,
+        d_gate: float = 0.95,
+        weight_decay: float = 1e-5,
+    ):
         super().__init__()
         self.ensemble = DynamicsEnsemble(obs_dim, act_dim, ensemble_size, hidden, layers)
         self.discriminator = Discriminator(obs_dim, act_dim, disc_hidden, disc_layers)
@@ -206,8 +220,9 @@ class WorldModel(nn.Module):
 
         logits_real = self.disc_logits(ds, da, ds_next)
         logits_fake = self.disc_logits(ds, da, fake.detach())
-        d_loss = (F.binary_cross_entropy_with_logits(logits_real, torch.ones_like(logits_real))
-                  + F.binary_cross_entropy_with_logits(logits_fake, torch.zeros_like(logits_fake)))
+        d_loss = F.binary_cross_entropy_with_logits(
+            logits_real, torch.ones_like(logits_real)
+        ) + F.binary_cross_entropy_with_logits(logits_fake, torch.zeros_like(logits_fake))
         metrics = discriminator_metrics(logits_real.detach(), logits_fake.detach())
 
         loss = nll
@@ -227,12 +242,20 @@ class WorldModel(nn.Module):
         else:
             self.d_skipped += 1
         self.d_updates += 1
-        metrics.update(nll=float(nll.detach()), d_loss=float(d_loss.detach()),
-                       d_skipped_fraction=self.d_skipped / self.d_updates)
+        metrics.update(
+            nll=float(nll.detach()), d_loss=float(d_loss.detach()), d_skipped_fraction=self.d_skipped / self.d_updates
+        )
         return metrics
 
-    def fit(self, s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor, iterations: int, batch_size: int,
-            generator: torch.Generator | None = None) -> dict:
+    def fit(
+        self,
+        s: torch.Tensor,
+        a: torch.Tensor,
+        s_next: torch.Tensor,
+        iterations: int,
+        batch_size: int,
+        generator: torch.Generator | None = None,
+    ) -> dict:
         """Refit the normalisers on all data, then ``iterations`` joint steps on bootstrap batches."""
         self.ensemble.fit_normalizers(s, a, s_next)
         n, k = len(s), self.ensemble_size
@@ -246,5 +269,4 @@ class WorldModel(nn.Module):
         return metrics
 
 
-__all__ = ["DynamicsEnsemble", "Discriminator", "EnsembleLinear", "Normalizer", "WorldModel",
-           "discriminator_metrics"]
+__all__ = ["DynamicsEnsemble", "Discriminator", "EnsembleLinear", "Normalizer", "WorldModel", "discriminator_metrics"]

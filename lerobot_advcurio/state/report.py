@@ -57,7 +57,7 @@ def aggregate(runs: dict, p: StatePreset) -> dict:
                 rs = [runs[(env, method, k, s)] for s in p.seeds if (env, method, k, s) in runs]
                 if not rs:
                     continue
-                avg = lambda f: sum(f(r) for r in rs) / len(rs)  # noqa: E731
+                avg = lambda f, rs=rs: sum(f(r) for r in rs) / len(rs)  # noqa: E731
                 compute.setdefault(env, {}).setdefault(method, {})[str(k)] = {
                     "wall_s": avg(lambda r: r["timing"]["explore_total"]),
                     "planning_s": avg(lambda r: r["timing"]["planning"]),
@@ -80,15 +80,20 @@ def check_claim(scores: dict, p: StatePreset) -> dict:
             for k in p.ensemble_sizes:
                 a, m = table["adversarial"][str(k)], table["max"][str(k)]
                 if a["n"] and m["n"]:
-                    row[str(k)] = {"adversarial_minus_max": a["mean"] - m["mean"],
-                                   "se": math.sqrt(a["se"] ** 2 + m["se"] ** 2)}
+                    row[str(k)] = {
+                        "adversarial_minus_max": a["mean"] - m["mean"],
+                        "se": math.sqrt(a["se"] ** 2 + m["se"] ** 2),
+                    }
             small = _average([v for k, v in row.items() if int(k) <= SMALL_K])
             large = _average([v for k, v in row.items() if int(k) >= LARGE_K])
             out[f"{env}/{metric}"] = {
-                "by_k": row, "small_k": small, "large_k": large,
+                "by_k": row,
+                "small_k": small,
+                "large_k": large,
                 "adversarial_ahead_at_small_k": small is not None and small["mean"] > 0,
                 "max_ahead_at_large_k": large is not None and large["mean"] < 0,
-                "small_k_tested": small is not None, "large_k_tested": large is not None,
+                "small_k_tested": small is not None,
+                "large_k_tested": large is not None,
             }
     return out
 
@@ -97,8 +102,10 @@ def _average(diffs: list[dict]) -> dict | None:
     """Mean of per-K differences and its standard error (independent K), None without any."""
     if not diffs:
         return None
-    return {"mean": sum(d["adversarial_minus_max"] for d in diffs) / len(diffs),
-            "se": math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs)}
+    return {
+        "mean": sum(d["adversarial_minus_max"] for d in diffs) / len(diffs),
+        "se": math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs),
+    }
 
 
 def claim_verdict(c: dict, which: str) -> str:
@@ -119,17 +126,26 @@ def plot(agg: dict, p: StatePreset, figures: Path) -> list[str]:
 
     figures.mkdir(parents=True, exist_ok=True)
     made = []
-    panels = {"half_cheetah_tasks.png": ("half_cheetah", ["running", "flipping"], "return (real env)"),
-              "ant_coverage_vs_ensemble.png": ("ant_maze", ["coverage"], "U-maze cells visited (of 7)")}
+    panels = {
+        "half_cheetah_tasks.png": ("half_cheetah", ["running", "flipping"], "return (real env)"),
+        "ant_coverage_vs_ensemble.png": ("ant_maze", ["coverage"], "U-maze cells visited (of 7)"),
+    }
     for name, (env, metrics, ylabel) in panels.items():
         if env not in agg["scores"]:
             continue
         fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
-        for ax, metric in zip(axes[0], metrics):
+        for ax, metric in zip(axes[0], metrics, strict=True):
             for method, row in agg["scores"][env][metric].items():
                 ks = [k for k in p.ensemble_sizes if row[str(k)]["n"]]
-                ax.errorbar(ks, [row[str(k)]["mean"] for k in ks], yerr=[row[str(k)]["se"] for k in ks],
-                            marker="o", capsize=3, label=method, lw=2.5 if method == "adversarial" else 1.2)
+                ax.errorbar(
+                    ks,
+                    [row[str(k)]["mean"] for k in ks],
+                    yerr=[row[str(k)]["se"] for k in ks],
+                    marker="o",
+                    capsize=3,
+                    label=method,
+                    lw=2.5 if method == "adversarial" else 1.2,
+                )
             ax.set_xscale("log", base=2)
             ax.set_xticks(list(p.ensemble_sizes), [str(k) for k in p.ensemble_sizes])
             ax.set_xlabel("ensemble size K")
@@ -154,56 +170,103 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     runs = collect_runs(out, p)
     agg = aggregate(runs, p)
     figures = plot(agg, p, out / "figures")
-    metrics = {"preset": preset, "runs": len(runs), "seeds": list(p.seeds), "ensemble_sizes": list(p.ensemble_sizes),
-               "methods": list(p.methods), "envs": list(p.envs), "sweep_seconds": sweep_seconds,
-               "runs_total_seconds": sum(r["timing"]["total"] for r in runs.values()), **agg,
-               "figures": figures}
+    metrics = {
+        "preset": preset,
+        "runs": len(runs),
+        "seeds": list(p.seeds),
+        "ensemble_sizes": list(p.ensemble_sizes),
+        "methods": list(p.methods),
+        "envs": list(p.envs),
+        "sweep_seconds": sweep_seconds,
+        "runs_total_seconds": sum(r["timing"]["total"] for r in runs.values()),
+        **agg,
+        "figures": figures,
+    }
     write_json(out / "metrics.json", metrics)
 
     ks = list(p.ensemble_sizes)
-    lines = [f"# State-based sweep: adversarial curiosity vs MAX (preset `{preset}`)", "",
-             f"{len(runs)} runs: envs {', '.join(p.envs)}; methods {', '.join(p.methods)}; K in {ks}; "
-             f"seeds {list(p.seeds)}; steps {dict(p.steps)}. Mean ± standard error over seeds.", ""]
+    lines = [
+        f"# State-based sweep: adversarial curiosity vs MAX (preset `{preset}`)",
+        "",
+        f"{len(runs)} runs: envs {', '.join(p.envs)}; methods {', '.join(p.methods)}; K in {ks}; "
+        f"seeds {list(p.seeds)}; steps {dict(p.steps)}. Mean ± standard error over seeds.",
+        "",
+    ]
     for env, table_set in agg["scores"].items():
         for metric, table in table_set.items():
-            what = "cells of the 7-cell U maze visited during exploration" if metric == "coverage" else \
-                f"return of a policy planned in the explored model, {metric} task, real env"
-            lines += [f"## {env} — {metric}", "", f"({what})", "",
-                      "| method | " + " | ".join(f"K={k}" for k in ks) + " |",
-                      "|---|" + "---|" * len(ks)]
+            what = (
+                "cells of the 7-cell U maze visited during exploration"
+                if metric == "coverage"
+                else f"return of a policy planned in the explored model, {metric} task, real env"
+            )
+            lines += [
+                f"## {env} — {metric}",
+                "",
+                f"({what})",
+                "",
+                "| method | " + " | ".join(f"K={k}" for k in ks) + " |",
+                "|---|" + "---|" * len(ks),
+            ]
             for method, row in table.items():
                 lines.append(f"| {method} | " + " | ".join(_fmt(row[str(k)]) for k in ks) + " |")
             lines.append("")
-    lines += ["## The paper's claim", "",
-              f"Claim: adversarial curiosity ahead of MAX at small K (here K <= {SMALL_K}), MAX ahead at "
-              f"K >= {LARGE_K}. Difference = adversarial − MAX (mean ± combined SE).", "",
-              "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
-              "|---|" + "---|" * (len(ks) + 2)]
+    lines += [
+        "## The paper's claim",
+        "",
+        f"Claim: adversarial curiosity ahead of MAX at small K (here K <= {SMALL_K}), MAX ahead at "
+        f"K >= {LARGE_K}. Difference = adversarial − MAX (mean ± combined SE).",
+        "",
+        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
+        "|---|" + "---|" * (len(ks) + 2),
+    ]
     for key, c in agg["claim"].items():
-        cells = [f"{c['by_k'][str(k)]['adversarial_minus_max']:+.2f} ± {c['by_k'][str(k)]['se']:.2f}"
-                 if str(k) in c["by_k"] else "-" for k in ks]
-        lines.append(f"| {key} | " + " | ".join(cells) +
-                     f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |")
-    lines += ["", "## Compute per method and K", "",
-              "Wall-clock of the exploration phase (s, mean over seeds, this machine) and FLOPs "
-              "(torch.utils.flop_counter): one utility evaluation per imagined/replayed transition, "
-              "and the run's totals for utility evaluation and model fitting.", ""]
+        cells = [
+            f"{c['by_k'][str(k)]['adversarial_minus_max']:+.2f} ± {c['by_k'][str(k)]['se']:.2f}"
+            if str(k) in c["by_k"]
+            else "-"
+            for k in ks
+        ]
+        lines.append(
+            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
+        )
+    lines += [
+        "",
+        "## Compute per method and K",
+        "",
+        "Wall-clock of the exploration phase (s, mean over seeds, this machine) and FLOPs "
+        "(torch.utils.flop_counter): one utility evaluation per imagined/replayed transition, "
+        "and the run's totals for utility evaluation and model fitting.",
+        "",
+    ]
     for env, table in agg["compute"].items():
-        lines += [f"### {env}", "", "| method | K | explore wall s | planning s | model fit s | "
-                  "utility FLOPs / transition | utility GFLOPs total | model-fit GFLOPs total |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"### {env}",
+            "",
+            "| method | K | explore wall s | planning s | model fit s | "
+            "utility FLOPs / transition | utility GFLOPs total | model-fit GFLOPs total |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for method, row in table.items():
             for k, c in row.items():
-                lines.append(f"| {method} | {k} | {c['wall_s']:.1f} | {c['planning_s']:.1f} | {c['model_fit_s']:.1f} | "
-                             f"{c['utility_flops_per_transition']:.3g} | {c['utility_flops_total'] / 1e9:.3g} | "
-                             f"{c['model_fit_flops_total'] / 1e9:.3g} |")
+                lines.append(
+                    f"| {method} | {k} | {c['wall_s']:.1f} | {c['planning_s']:.1f} | {c['model_fit_s']:.1f} | "
+                    f"{c['utility_flops_per_transition']:.3g} | {c['utility_flops_total'] / 1e9:.3g} | "
+                    f"{c['model_fit_flops_total'] / 1e9:.3g} |"
+                )
         lines.append("")
     lines += ["## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
-    lines += ["", f"Time: {metrics['runs_total_seconds'] / 3600:.2f} h summed over the runs; this invocation "
-              f"{sweep_seconds:.0f} s (a resumed sweep skips finished runs)."]
+    lines += [
+        "",
+        f"Time: {metrics['runs_total_seconds'] / 3600:.2f} h summed over the runs; this invocation "
+        f"{sweep_seconds:.0f} s (a resumed sweep skips finished runs).",
+    ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
-    return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json"), "figures": figures,
-            "runs": len(runs)}
+    return {
+        "report": str(out / "report.md"),
+        "metrics": str(out / "metrics.json"),
+        "figures": figures,
+        "runs": len(runs),
+    }
 
 
 README_START = "<!-- state-results:start (written by `python -m lerobot_advcurio.state.report`) -->"
@@ -235,12 +298,17 @@ def readme_block(m: dict) -> str:
         "|---|" + "---|" * (len(ks) + 2),
     ]
     for key, c in m["claim"].items():
-        cells = [f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
-                 for k in ks]
-        lines.append(f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | "
-                     f"{claim_verdict(c, 'large_k')} |")
-    wall = {method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
-            for method in m["methods"]}
+        cells = [
+            f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
+            for k in ks
+        ]
+        lines.append(
+            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
+        )
+    wall = {
+        method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
+        for method in m["methods"]
+    }
     lines += [
         "",
         "Exploration wall-clock per run (s, both envs summed, this machine):",
@@ -257,10 +325,21 @@ def update_readme(readme: Path, metrics_path: Path) -> None:
     replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
 
 
-if __name__ == "__main__":  # python -m lerobot_advcurio.state.report docs/results.md docs/results/state_small/metrics.json
+if (
+    __name__ == "__main__"
+):  # python -m lerobot_advcurio.state.report docs/results.md docs/results/state_small/metrics.json
     import sys
 
     update_readme(Path(sys.argv[1]), Path(sys.argv[2]))
 
 
-__all__ = ["aggregate", "check_claim", "claim_verdict", "collect_runs", "plot", "readme_block", "update_readme", "write_report"]
+__all__ = [
+    "aggregate",
+    "check_claim",
+    "claim_verdict",
+    "collect_runs",
+    "plot",
+    "readme_block",
+    "update_readme",
+    "write_report",
+]

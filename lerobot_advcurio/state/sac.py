@@ -22,8 +22,16 @@ def mlp(inp: int, out: int, hidden: int, layers: int) -> nn.Sequential:
 class SAC(nn.Module):
     """``act(obs)`` in [-1, 1]^act_dim (scale to the env's bounds outside); ``update(batch)`` one step."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: int = 256, layers: int = 2, lr: float = 3e-4,
-                 gamma: float = 0.99, tau: float = 0.005):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: int = 256,
+        layers: int = 2,
+        lr: float = 3e-4,
+        gamma: float = 0.99,
+        tau: float = 0.005,
+    ):
         super().__init__()
         self.gamma, self.tau, self.act_dim = gamma, tau, act_dim
         self.actor = mlp(obs_dim, 2 * act_dim, hidden, layers)
@@ -54,7 +62,9 @@ class SAC(nn.Module):
             return torch.tanh(mean), torch.zeros(s.shape[:-1])
         u = mean + log_std.exp() * torch.randn_like(mean)
         a = torch.tanh(u)
-        logp = (-0.5 * ((u - mean) / log_std.exp()) ** 2 - log_std - 0.5 * torch.log(torch.tensor(2 * torch.pi))).sum(-1)
+        logp = (-0.5 * ((u - mean) / log_std.exp()) ** 2 - log_std - 0.5 * torch.log(torch.tensor(2 * torch.pi))).sum(
+            -1
+        )
         logp = logp - (2 * (torch.log(torch.tensor(2.0)) - u - F.softplus(-2 * u))).sum(-1)
         return a, logp
 
@@ -65,8 +75,9 @@ class SAC(nn.Module):
     def _q(self, q: nn.Module, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         return q(torch.cat([self._norm(s), a], -1)).squeeze(-1)
 
-    def update(self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s_next: torch.Tensor,
-               done: torch.Tensor | None = None) -> dict:
+    def update(
+        self, s: torch.Tensor, a: torch.Tensor, r: torch.Tensor, s_next: torch.Tensor, done: torch.Tensor | None = None
+    ) -> dict:
         alpha = self.log_alpha.exp().detach()
         with torch.no_grad():
             a2, logp2 = self.sample(s_next)
@@ -92,9 +103,13 @@ class SAC(nn.Module):
 
         with torch.no_grad():
             for net, tgt in ((self.q1, self.q1_target), (self.q2, self.q2_target)):
-                for p, pt in zip(net.parameters(), tgt.parameters()):
+                for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
                     pt.lerp_(p, self.tau)
-        return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": float(alpha)}
+        return {
+            "critic_loss": float(critic_loss.detach()),
+            "actor_loss": float(actor_loss.detach()),
+            "alpha": float(alpha),
+        }
 
 
 __all__ = ["SAC"]

@@ -98,6 +98,16 @@ def reactive_reward(method: str, world, s: torch.Tensor, a: torch.Tensor, s_next
     raise ValueError(f"{method!r} is not a reactive method ({', '.join(REACTIVE)})")
 
 
-__all__ = ["METHODS", "PROACTIVE", "REACTIVE", "adversarial_utility", "gaussian_renyi2_entropy", "imagined_reward",
-           "jensen_renyi_divergence", "mixture_renyi2_entropy", "prediction_error", "reactive_reward",
-           "trajectory_variance"]
+__all__ = [
+    "METHODS",
+    "PROACTIVE",
+    "REACTIVE",
+    "adversarial_utility",
+    "gaussian_renyi2_entropy",
+    "imagined_reward",
+    "jensen_renyi_divergence",
+    "mixture_renyi2_entropy",
+    "prediction_error",
+    "reactive_reward",
+    "trajectory_variance",
+]
