@@ -196,7 +196,7 @@ def test_random_policy_side_by_side_and_refit_windows(tmp_path):
 
 
 def test_num_envs_flag(tmp_path, capsys):
-    from lerobot_advcurio.scripts.collect import main
+    from lerobot_advcurio.cli.collect import main
 
     flags = [
         "--domain=B",

@@ -23,7 +23,7 @@ from lerobot.policies.factory import make_policy, make_pre_post_processors
 
 from lerobot_advcurio.data.collect import CollectionSpec, collect
 from lerobot_advcurio.data.random_policy import RandomPolicy
-from lerobot_advcurio.evaluation.experiment import ExperimentConfig, ExperimentError
+from lerobot_advcurio.experiments.transfer.experiment import ExperimentConfig, ExperimentError
 from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 from lerobot_advcurio.sim.env import BinArmEnv
 
@@ -42,7 +42,7 @@ DATASET_FLAGS = [
 
 
 def cli(module: str, *args: str, timeout: int = 300) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", f"lerobot_advcurio.scripts.{module}", "--progress=false", *args]
+    cmd = [sys.executable, "-m", f"lerobot_advcurio.cli.{module}", "--progress=false", *args]
     return subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 
@@ -297,7 +297,7 @@ def test_collect_spec_and_staging_edge_cases(tmp_path, monkeypatch):
 def test_a_flag_value_of_the_wrong_type_is_one_line(module, flag, capsys):
     import importlib
 
-    main = importlib.import_module(f"lerobot_advcurio.scripts.{module}").main
+    main = importlib.import_module(f"lerobot_advcurio.cli.{module}").main
     with pytest.raises(SystemExit) as e:
         main([flag])
     assert e.value.code == 2
@@ -320,10 +320,10 @@ PROGS = {
 
 
 def run_main(capsys, module: str, *args: str) -> tuple[int, str, str]:
-    """``main(args)`` of ``lerobot_advcurio.scripts.<module>``: (exit status, stdout, the one stderr line)."""
+    """``main(args)`` of ``lerobot_advcurio.cli.<module>``: (exit status, stdout, the one stderr line)."""
     import importlib
 
-    main = importlib.import_module(f"lerobot_advcurio.scripts.{module}").main
+    main = importlib.import_module(f"lerobot_advcurio.cli.{module}").main
     with pytest.raises(SystemExit) as exc:
         main(list(args))
     out = capsys.readouterr()
@@ -567,8 +567,8 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(
 @pytest.mark.parametrize("module", ["collect", "convert_robonet"])
 def test_image_size_takes_the_same_forms_in_every_command(module, form):
     """``advcurio-collect`` and ``advcurio-convert-robonet`` read ``--image_size`` alike."""
-    from lerobot_advcurio.scripts import collect, convert_robonet
-    from lerobot_advcurio.scripts._cli import parse, size_flags
+    from lerobot_advcurio.cli import collect, convert_robonet
+    from lerobot_advcurio.cli._cli import parse, size_flags
 
     config = {"collect": collect.CollectConfig, "convert_robonet": convert_robonet.ConvertRoboNetConfig}[module]
     base = ["--domain=A"] if module == "collect" else ["--src=somewhere"]

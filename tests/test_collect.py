@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def collect(*args, check=True, timeout=300):
-    cmd = [sys.executable, "-m", "lerobot_advcurio.scripts.collect", "--progress=false", *args]
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     if check:
         assert out.returncode == 0, out.stderr[-3000:]
@@ -93,7 +93,7 @@ def test_sigkill_then_resume_holds_exactly_the_requested_episodes(tmp_path):
     root = tmp_path / "killed"
     staging = tmp_path / "killed.partial"
     args = ["--domain=A", "--episodes=8", "--repo_id=local/test", f"--root={root}", "--seed=3", "--video=false"]
-    cmd = [sys.executable, "-m", "lerobot_advcurio.scripts.collect", "--progress=false", *args]
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(staging.glob("ep_*.npz"))) < 3:

@@ -69,7 +69,7 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
         "--progress=false",
         *CEM,
     ]
-    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'one'}")
+    run("lerobot_advcurio.cli.collect", *args, f"--root={tmp_path / 'one'}")
     ds, first = actions_of(tmp_path / "one")
     assert ds.num_episodes == 3 and ds.num_frames == 90
     assert ds.meta.robot_type == "advcurio_baxter_sim"
@@ -83,12 +83,12 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
         assert not f.is_file() or local not in f.read_bytes(), f
     spec = json.loads((tmp_path / "one" / "meta" / "advcurio_collection.json").read_text())["spec"]
     assert spec["policy"].startswith("curious:sha256:")
-    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'two'}")
+    run("lerobot_advcurio.cli.collect", *args, f"--root={tmp_path / 'two'}")
     _, second = actions_of(tmp_path / "two")
     assert np.array_equal(first, second)  # same seed + checkpoint -> same actions
     # the curious policy does not act like the random one
     run(
-        "lerobot_advcurio.scripts.collect",
+        "lerobot_advcurio.cli.collect",
         "--domain=B",
         "--episodes=3",
         "--repo_id=local/b",
@@ -102,7 +102,7 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
 
 def test_curious_needs_a_checkpoint(tmp_path):
     out = run(
-        "lerobot_advcurio.scripts.collect",
+        "lerobot_advcurio.cli.collect",
         "--domain=B",
         "--policy=curious",
         "--episodes=1",
@@ -111,7 +111,7 @@ def test_curious_needs_a_checkpoint(tmp_path):
     )
     assert out.returncode != 0 and "--policy=curious needs --policy_path" in out.stderr
     out = run(
-        "lerobot_advcurio.scripts.collect",
+        "lerobot_advcurio.cli.collect",
         "--domain=B",
         "--policy=curious",
         f"--policy_path={tmp_path}",
@@ -216,7 +216,7 @@ def _replay(monkeypatch, root, episode, seed):
     """Run stock lerobot-replay in this process; return the robot states it passed through."""
     from lerobot.scripts import lerobot_replay
 
-    from lerobot_advcurio.sim.lerobot_robot import AdvCurioSimRobot
+    from lerobot_advcurio.integrations.lerobot_robot import AdvCurioSimRobot
 
     seen, observe = [], AdvCurioSimRobot.get_observation
 
@@ -275,7 +275,7 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     env.close()
     out = tmp_path / "metrics.json"
     run(
-        "lerobot_advcurio.scripts.evaluate",
+        "lerobot_advcurio.cli.evaluate",
         f"--policy_path={checkpoint}",
         "--dataset.repo_id=local/control",
         f"--dataset.root={tmp_path / 'control'}",
@@ -300,7 +300,7 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
         for k in range(10)
     ]
     assert metrics["per_step"]["copy_l2"] == pytest.approx(copy_l2, rel=1e-4)
-    bad = run("lerobot_advcurio.scripts.evaluate", f"--policy_path={tmp_path}", check=False)
+    bad = run("lerobot_advcurio.cli.evaluate", f"--policy_path={tmp_path}", check=False)
     assert bad.returncode == 2 and "is not a saved policy" in bad.stderr
 
 
@@ -308,8 +308,8 @@ def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkp
     """The oracle's restored-state rollouts give exactly the frames of a fresh run of the same actions."""
     import torch
 
-    from lerobot_advcurio.evaluation.oracle import oracle_check
-    from lerobot_advcurio.evaluation.prediction import load_policy
+    from lerobot_advcurio.experiments.transfer.oracle import oracle_check
+    from lerobot_advcurio.policy.runner import load_policy
 
     policy, pre, post = load_policy(checkpoint)
     policy.config.cem_samples, policy.config.cem_elites, policy.config.cem_iterations = 8, 2, 1
@@ -333,7 +333,7 @@ def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkp
 def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
     out = tmp_path / "oracle.json"
     run(
-        "lerobot_advcurio.scripts.evaluate",
+        "lerobot_advcurio.cli.evaluate",
         "--mode=oracle",
         f"--policy_path={checkpoint}",
         "--replans=2",
@@ -347,7 +347,7 @@ def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
     for key in ("rho", "plan_l2", "random_candidate_l2", "plan_minus_random_l2", "tie_rate"):
         assert {"mean", "se", "ci95", "n"} <= set(result[key]), key
     assert all(np.isfinite(r["true_l2"]).all() for r in result["records"])
-    bad = run("lerobot_advcurio.scripts.evaluate", "--mode=oracles", f"--policy_path={checkpoint}", check=False)
+    bad = run("lerobot_advcurio.cli.evaluate", "--mode=oracles", f"--policy_path={checkpoint}", check=False)
     assert bad.returncode == 2 and "valid modes are prediction, oracle" in bad.stderr
 
 
@@ -405,7 +405,7 @@ def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_resu
     from safetensors.torch import load_file
 
     args = [*ONLINE, f"--policy_path={checkpoint}"]
-    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'whole'}")
+    run("lerobot_advcurio.cli.collect", *args, f"--root={tmp_path / 'whole'}")
     refits = tmp_path / "whole.refits"
     assert sorted(p.name for p in refits.glob("refit_*")) == ["refit_000002", "refit_000004"]
     pretrained = load_file(checkpoint / "model.safetensors")
@@ -415,14 +415,14 @@ def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_resu
     recorded = json.loads((tmp_path / "whole" / "meta" / "advcurio_collection.json").read_text())["spec"]
     assert recorded["online_update_every"] == 2 and recorded["online_update_steps"] == 2
     # a refit checkpoint is a policy LeRobot can load (the pinned processors included)
-    from lerobot_advcurio.evaluation.prediction import load_policy
+    from lerobot_advcurio.policy.runner import load_policy
 
     load_policy(refits / "refit_000002")
 
     # killed after the first refit, then resumed: the same episodes and the same refits
     cut = tmp_path / "cut"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lerobot_advcurio.scripts.collect", *args, f"--root={cut}"],
+        [sys.executable, "-m", "lerobot_advcurio.cli.collect", *args, f"--root={cut}"],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -434,7 +434,7 @@ def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_resu
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert first.exists() and not (cut / "meta" / "info.json").exists(), "the kill came too late to test resume"
-    run("lerobot_advcurio.scripts.collect", *args, f"--root={cut}", "--resume=true")
+    run("lerobot_advcurio.cli.collect", *args, f"--root={cut}", "--resume=true")
     _, whole_actions = actions_of(tmp_path / "whole", "local/online")
     _, cut_actions = actions_of(cut, "local/online")
     assert np.array_equal(whole_actions, cut_actions)
@@ -459,7 +459,7 @@ def torch_equal(a, b) -> bool:
 )
 def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
     out = run(
-        "lerobot_advcurio.scripts.collect",
+        "lerobot_advcurio.cli.collect",
         "--domain=B",
         "--episodes=1",
         *flags,
@@ -477,13 +477,13 @@ def test_online_refit_mixes_in_the_pretraining_data(checkpoint, tmp_path):
         "--online_pretrain_share=0.5",
         f"--policy_path={checkpoint}",
     ]
-    run("lerobot_advcurio.scripts.collect", *args, f"--root={tmp_path / 'mixed'}")
+    run("lerobot_advcurio.cli.collect", *args, f"--root={tmp_path / 'mixed'}")
     refit = json.loads((tmp_path / "mixed.refits" / "refit_000002" / "refit.json").read_text())
     assert refit["pretrain_windows_per_batch"] == 1 and refit["batch_size"] == 2
     spec = json.loads((tmp_path / "mixed" / "meta" / "advcurio_collection.json").read_text())["spec"]
     assert spec["online_pretrain_share"] == 0.5
     bad = run(
-        "lerobot_advcurio.scripts.collect",
+        "lerobot_advcurio.cli.collect",
         *args[:-2],
         "--online_pretrain_share=1.5",
         f"--policy_path={checkpoint}",

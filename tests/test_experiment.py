@@ -15,11 +15,17 @@ from pathlib import Path
 import pytest
 import torch
 
-from lerobot_advcurio.evaluation.experiment import ARMS, PRESETS, Experiment, ExperimentConfig, ExperimentError
+from lerobot_advcurio.experiments.transfer.experiment import (
+    ARMS,
+    EXPERIMENT_PRESETS,
+    Experiment,
+    ExperimentConfig,
+    ExperimentError,
+)
 
 pytestmark = pytest.mark.slow
 
-CMD = [sys.executable, "-m", "lerobot_advcurio.scripts.experiment", "--preset=tiny", "--progress=false"]
+CMD = [sys.executable, "-m", "lerobot_advcurio.cli.experiment", "--preset=tiny", "--progress=false"]
 
 
 def _finite(obj, where="metrics"):
@@ -56,7 +62,7 @@ def experiment(tmp_path_factory):
         os.killpg(first.pid, signal.SIGKILL)  # anything it had started (nothing, normally)
     assert last.is_symlink(), f"pretraining wrote no checkpoint: {first.communicate()[0][-3000:]}"
     killed_at = int(os.readlink(last))  # the step of the checkpoint the rerun resumes from
-    assert not marker.exists() and killed_at < PRESETS["tiny"].pretrain_steps, "killed too late to test a resume"
+    assert not marker.exists() and killed_at < EXPERIMENT_PRESETS["tiny"].pretrain_steps, "killed too late to test a resume"
     second = subprocess.run([*CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
     return out, second.stdout, killed_at, second.stderr
@@ -69,14 +75,14 @@ def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
     step = json.loads(
         (out / "train" / "pretrain" / "checkpoints" / "last" / "training_state" / "training_step.json").read_text()
     )["step"]
-    assert step == PRESETS["tiny"].pretrain_steps
+    assert step == EXPERIMENT_PRESETS["tiny"].pretrain_steps
     assert "[report] report ->" in log
     assert "step/s" not in err and "s/step" not in err  # --progress=false: no training bars
 
 
 def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     """The tiny run exercises every held-out set, arm and metric the report has."""
-    from lerobot_advcurio.evaluation.layout import HELDOUT_SETS, PLANNING_ARMS
+    from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS, PLANNING_ARMS
 
     out = experiment[0]
     names = [
@@ -93,7 +99,7 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     for png in (out / "figures").glob("*.png"):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     m = json.loads((out / "metrics.json").read_text())
-    p = PRESETS["tiny"]
+    p = EXPERIMENT_PRESETS["tiny"]
     assert m["schema"] == 2 and m["preset"] == "tiny" and m["seeds"] == list(p.seeds)
     assert m["sample_counts"] == list(p.sample_counts) and m["arms"] == list(ARMS) and m["budgets_equal"] is True
     for heldout in HELDOUT_SETS:
@@ -150,7 +156,7 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
 
 def test_every_arm_gets_the_same_budget(experiment):
     out = experiment[0]
-    p = PRESETS["tiny"]
+    p = EXPERIMENT_PRESETS["tiny"]
     # the fine-tuning runs really used the same settings, apart from the dataset
     seed, n = p.seeds[0], p.sample_counts[-1]
     cfgs = {}
@@ -177,8 +183,8 @@ def test_every_arm_gets_the_same_budget(experiment):
 def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(preset):
     """The rules fixed before a run: every held-out set's seeds (and the validation and task
     scenes) are disjoint from every arm's, with five seeds too; held-out stages precede the arms."""
-    from lerobot_advcurio.evaluation.experiment import heldout_seed_ranges
-    from lerobot_advcurio.evaluation.oracle import ORACLE_SEED
+    from lerobot_advcurio.experiments.transfer.experiment import heldout_seed_ranges
+    from lerobot_advcurio.experiments.transfer.oracle import ORACLE_SEED
 
     cfg = ExperimentConfig(preset=preset, seeds=[0, 1, 2, 3, 4], output_dir="unused")
     p = cfg.resolve()
@@ -235,8 +241,8 @@ def test_resume_with_other_settings_is_refused(experiment, tmp_path):
 
 def test_readme_results_are_the_rendering_of_the_committed_metrics():
     """The README's numbers come from docs/results/small/metrics.json, not from a keyboard."""
-    from lerobot_advcurio.evaluation.report import README_END, README_START, readme_results
-    from lerobot_advcurio.results_io import read_block
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.transfer.report import README_END, README_START, readme_results
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "small" / "metrics.json").read_text())
@@ -246,15 +252,15 @@ def test_readme_results_are_the_rendering_of_the_committed_metrics():
 
 
 def test_psnr_stays_finite_when_a_baseline_is_exact_on_some_frames():
-    from lerobot_advcurio.evaluation.prediction import psnr_from_mse
+    from lerobot_advcurio.experiments.transfer.prediction import psnr_from_mse
 
     assert psnr_from_mse([1e-2, 1e-2]) == pytest.approx(20.0)
     assert math.isfinite(psnr_from_mse([0.0, 1e-3]))
 
 
 def test_readme_curiosity_checks_are_the_rendering_of_the_committed_metrics():
-    from lerobot_advcurio.evaluation.curiosity_checks import README_END, README_START, readme_block
-    from lerobot_advcurio.results_io import read_block
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.transfer.curiosity_checks import README_END, README_START, readme_block
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "curiosity_small" / "metrics.json").read_text())
@@ -274,7 +280,7 @@ _FAKE_TRAIN = (
 _PARENT = """
 import sys
 sys.modules["torch"] = sys.modules["lerobot"] = None
-from lerobot_advcurio.evaluation import experiment as ex
+from lerobot_advcurio.experiments.transfer import experiment as ex
 fake, pid_file, out = sys.argv[1:4]
 ex.lerobot_train_command = lambda: [sys.executable, fake, pid_file]
 if out == "-":
@@ -341,8 +347,8 @@ def test_training_child_dies_with_the_experiment(tmp_path, sig):
 def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypatch, capsys):
     import fcntl
 
-    from lerobot_advcurio.evaluation.experiment import Experiment
-    from lerobot_advcurio.scripts.experiment import main
+    from lerobot_advcurio.cli.experiment import main
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment
 
     out = tmp_path / "exp"
     out.mkdir()
@@ -367,8 +373,8 @@ def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypat
 def test_a_killed_experiment_frees_its_output_dir_and_its_training_holds_it_meanwhile(tmp_path, monkeypatch, capsys):
     import fcntl
 
-    from lerobot_advcurio.evaluation.experiment import Experiment
-    from lerobot_advcurio.scripts.experiment import main
+    from lerobot_advcurio.cli.experiment import main
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment
 
     out = tmp_path / "exp"
     parent, child = _start_parent(tmp_path, str(out))
@@ -411,9 +417,9 @@ def _fake_dataset(root: Path, features: dict) -> Path:
 
 
 def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, monkeypatch, capsys):
+    from lerobot_advcurio.cli.experiment import main
     from lerobot_advcurio.data.collect import dataset_features
-    from lerobot_advcurio.evaluation.experiment import Experiment
-    from lerobot_advcurio.scripts.experiment import main
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment
 
     good = json.loads(json.dumps(dataset_features((48, 64), video=True)))
     no_images = _fake_dataset(tmp_path / "no_images", {k: v for k, v in good.items() if "images" not in k})
@@ -461,9 +467,9 @@ def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, 
 def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, words):
     import errno
 
+    from lerobot_advcurio.cli.experiment import main
     from lerobot_advcurio.data.collect import CollectionError
-    from lerobot_advcurio.evaluation.experiment import Experiment
-    from lerobot_advcurio.scripts.experiment import main
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment
 
     out = tmp_path / "exp"
     where = out / "datasets" / "a_random.staging"
@@ -495,7 +501,7 @@ def test_the_stage_bar_counts_exactly_the_stages_that_run(experiment):
 
 def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(experiment):
     from lerobot_advcurio.data.frames import dataset_windows, forget
-    from lerobot_advcurio.evaluation.prediction import load_policy
+    from lerobot_advcurio.policy.runner import load_policy
 
     out = experiment[0]
     policy, _, _ = load_policy(out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model")

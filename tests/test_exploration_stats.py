@@ -15,7 +15,7 @@ import torch
 from lerobot.configs import FeatureType, PolicyFeature
 from torch import nn
 
-from lerobot_advcurio.evaluation.control import (
+from lerobot_advcurio.experiments.transfer.control import (
     PUSH_CLEARANCE,
     PUSH_HEIGHT,
     SUCCESS_RADIUS,
@@ -27,7 +27,7 @@ from lerobot_advcurio.evaluation.control import (
     make_push_tasks,
     run_push_task,
 )
-from lerobot_advcurio.evaluation.exploration import CELLS, exploration_stats, visit_counts
+from lerobot_advcurio.experiments.transfer.exploration import CELLS, exploration_stats, visit_counts
 from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 from lerobot_advcurio.sim.env import BinArmEnv
@@ -480,7 +480,7 @@ def test_goal_distance_needs_a_goal_and_scores_the_pixel_distance_to_it():
 
 
 def test_wall_stats_count_clipped_motion_and_frames_near_the_side_walls():
-    from lerobot_advcurio.evaluation.exploration import wall_stats
+    from lerobot_advcurio.experiments.transfer.exploration import wall_stats
 
     state = np.array([[0.0, 0.0, 0.1], [0.12, 0.0, 0.1], [0.0, -0.115, 0.1], [0.05, 0.05, 0.1]])
     action = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, -0.5, 0.5], [0, 0, 0]])
@@ -492,7 +492,7 @@ def test_wall_stats_count_clipped_motion_and_frames_near_the_side_walls():
 
 
 def test_visit_entropy_measures_how_evenly_visits_spread_and_does_not_saturate():
-    from lerobot_advcurio.evaluation.exploration import ENTROPY_CELLS, visit_entropy
+    from lerobot_advcurio.experiments.transfer.exploration import ENTROPY_CELLS, visit_entropy
 
     assert visit_entropy(np.ones((4, 4))) == pytest.approx(1.0)
     assert visit_entropy(np.eye(1, 16).reshape(4, 4) * 7) == 0.0
@@ -528,7 +528,7 @@ def test_collected_object_positions_measure_how_far_the_arm_moved_things(tmp_pat
     positive when a scripted push drives an object across the bin."""
     from lerobot_advcurio.data.collect import CollectionSpec, collect, max_objects
     from lerobot_advcurio.data.scripted_policy import InteractionPolicy
-    from lerobot_advcurio.evaluation.exploration import dataset_columns, object_displacement
+    from lerobot_advcurio.experiments.transfer.exploration import dataset_columns, object_displacement
 
     steps, width = 30, max_objects("B")
 

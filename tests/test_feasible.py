@@ -8,8 +8,8 @@ from lerobot_advcurio.planning import feasible
 from lerobot_advcurio.planning.cem import CEMConfig, cem_plan, tie_rate
 from lerobot_advcurio.planning.feasible import autograsp_grip, project_motion
 from lerobot_advcurio.sim import env as sim_env
-from lerobot_advcurio.sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
 from lerobot_advcurio.sim.env import BinArmEnv
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 
 def test_planner_units_are_the_sims():
@@ -148,14 +148,14 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
 
 
 def test_d_auc_is_one_on_separable_scores_and_half_on_identical():
-    from lerobot_advcurio.evaluation.prediction import roc_auc
+    from lerobot_advcurio.experiments.transfer.prediction import roc_auc
 
     assert roc_auc(torch.tensor([3.0, 2.5, 4.0]), torch.tensor([-1.0, 0.0, 2.4, 1.0])) == 1.0
     assert roc_auc(torch.zeros(4), torch.zeros(4)) == 0.5
 
 
 def test_spearman():
-    from lerobot_advcurio.evaluation.oracle import spearman
+    from lerobot_advcurio.experiments.transfer.oracle import spearman
 
     assert spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
     assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)

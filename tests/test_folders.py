@@ -230,13 +230,13 @@ def test_a_kill_while_deleting_the_staging_folder_leaves_a_resumable_state(env, 
 
 
 def test_experiment_collect_stage_cleans_stale_staging(tmp_path):
-    from lerobot_advcurio.evaluation.experiment import Experiment, ExperimentConfig
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig
 
     exp = Experiment(ExperimentConfig(preset="tiny", output_dir=str(tmp_path / "exp"), progress=False))
-    first = exp.collect("b_control", "B", "random", 1, seed=5)
+    first = exp.collect("b_control", "B", "random", 1, first_episode_seed=5)
     staging = Path(first["root"] + ".partial")
     staging.mkdir()
     (staging / ".advcurio-owned").write_text('{"tool": "lerobot-advcurio", "role": "staging"}\n')
     np.savez(staging / "ep_000000.npz", action=np.zeros((2, 5), np.float32))
-    again = exp.collect("b_control", "B", "random", 1, seed=5)
+    again = exp.collect("b_control", "B", "random", 1, first_episode_seed=5)
     assert again["episodes"] == 1 and not staging.exists()

@@ -21,7 +21,7 @@ from lerobot_advcurio.data import annotations
 from lerobot_advcurio.data.collect import SPEC_FILE
 from lerobot_advcurio.data.random_policy import RandomPolicy
 from lerobot_advcurio.data.scripted_policy import MODES, InteractionPolicy
-from lerobot_advcurio.evaluation.prediction import _annotated_sums
+from lerobot_advcurio.experiments.transfer.prediction import _annotated_sums
 from lerobot_advcurio.sim.env import BinArmEnv
 
 STEPS = 30
@@ -78,7 +78,7 @@ def test_scripted_episodes_grasp_and_push_objects_where_random_ones_rarely_touch
     push_contact, rand_contact = sum(c for _, c, _ in push), sum(c for _, c, _ in rand)
     assert push_contact >= 3 * max(rand_contact, 1), (push_contact, rand_contact)
     again = run(env, InteractionPolicy(env, modes=("grasp_lift",)), seeds[:2])
-    assert all(np.array_equal(a[2], b[2]) for a, b in zip(grasp, again, strict=True))  # same seed, same episode
+    assert all(np.array_equal(a[2], b[2]) for a, b in zip(grasp[:2], again, strict=True))  # same seed, same episode
 
 
 def test_scripted_policy_modes_are_checked():
@@ -105,7 +105,7 @@ SCRIPTED = [
 
 
 def collect_cli(*args, check=True, timeout=300):
-    cmd = [sys.executable, "-m", "lerobot_advcurio.scripts.collect", "--progress=false", *args]
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
     if check:
         assert out.returncode == 0, out.stderr[-3000:]
@@ -194,7 +194,7 @@ def test_same_seed_gives_the_same_annotation_bytes(scripted, tmp_path):
 def test_sigkill_then_resume_and_extend_give_the_uninterrupted_dataset(scripted, tmp_path):
     root, staging = tmp_path / "killed", tmp_path / "killed.partial"
     args = [*SCRIPTED, f"--root={root}"]
-    cmd = [sys.executable, "-m", "lerobot_advcurio.scripts.collect", "--progress=false", *args, "--episodes=2"]
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args, "--episodes=2"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and not list(staging.glob("ep_*.npz")):
@@ -233,7 +233,7 @@ def test_annotation_flags_are_checked_in_one_line(tmp_path):
 
 
 def test_interaction_recipe_seeds_are_disjoint_from_every_other_recipe_and_the_experiment(tmp_path):
-    from lerobot_advcurio.evaluation.experiment import B_SEED_BASE, CONTROL_SEED
+    from lerobot_advcurio.experiments.transfer.experiment import B_SEED_BASE, CONTROL_SEED
 
     root = tmp_path / "interaction"
     out = collect_cli(
@@ -292,7 +292,7 @@ class ConstantPredictor(torch.nn.Module):
 def evaluate_tiny(root):
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    from lerobot_advcurio.evaluation.prediction import evaluate_prediction
+    from lerobot_advcurio.experiments.transfer.prediction import evaluate_prediction
     from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 
     cfg = AdvCurioConfig(preset="tiny", device="cpu")
@@ -368,8 +368,8 @@ def test_object_and_contact_l2_equal_a_hand_computation_and_plain_datasets_keep_
 def test_advcurio_evaluate_reports_the_annotated_metrics(scripted, tmp_path, capsys):
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
+    from lerobot_advcurio.cli.evaluate import main
     from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
-    from lerobot_advcurio.scripts.evaluate import main
 
     cfg = AdvCurioConfig(preset="tiny", device="cpu")
     meta = load_ds(scripted).meta

@@ -47,8 +47,8 @@ def test_help_lists_each_flag_once(capsys):
 
     import pytest
 
-    from lerobot_advcurio.scripts._cli import parse
-    from lerobot_advcurio.scripts.evaluate import EvaluateConfig
+    from lerobot_advcurio.cli._cli import parse
+    from lerobot_advcurio.cli.evaluate import EvaluateConfig
 
     with pytest.raises(SystemExit) as exit_info:
         parse(EvaluateConfig, "advcurio-evaluate", ["--help"])

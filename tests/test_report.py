@@ -1,7 +1,7 @@
 """The fair experiment's report (issue 19) on a synthetic output folder.
 
 The fixture writes small eval / control / compute / oracle / calibration / domain-A files at the
-paths of ``evaluation.layout`` with known numbers, and fake dataset columns for the exploration
+paths of ``experiments.transfer.layout`` with known numbers, and fake dataset columns for the exploration
 step; the tests check the report's numbers against those files, the verdict rule, n/a handling,
 the report's header, the figures and the README block.
 """
@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_advcurio.evaluation import layout
-from lerobot_advcurio.evaluation.layout import ARMS, HELDOUT_SETS, PLANNING_ARMS
-from lerobot_advcurio.evaluation.report import (
+from lerobot_advcurio.experiments.transfer import layout
+from lerobot_advcurio.experiments.transfer.layout import ARMS, HELDOUT_SETS, PLANNING_ARMS
+from lerobot_advcurio.experiments.transfer.report import (
     README_END,
     README_START,
     readme_results,
@@ -25,7 +25,7 @@ from lerobot_advcurio.evaluation.report import (
     verdict,
     write_results,
 )
-from lerobot_advcurio.sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 NS = (5, 10)
 HORIZON = 3
@@ -460,7 +460,7 @@ def test_old_format_metrics_keep_their_rendering():
 
 def test_gripper_force_histogram_says_no_contact_instead_of_empty_axes(tmp_path, monkeypatch):
     """Arms whose data hold no gripper contact: the figure says so, with a y axis from 0."""
-    from lerobot_advcurio.evaluation import figures
+    from lerobot_advcurio.experiments.transfer import figures
 
     drawn = {}
     real_save = figures._save

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from lerobot_advcurio.cli.convert_robonet import main
 from lerobot_advcurio.data.robonet import (
     ConversionError,
     ConvertSpec,
@@ -25,7 +26,6 @@ from lerobot_advcurio.data.robonet import (
     convert,
     impute_autograsp,
 )
-from lerobot_advcurio.scripts.convert_robonet import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC_HW = (96, 128)  # downscaled 2x to RoboNet's 48 x 64
@@ -184,7 +184,7 @@ def converted(robonet, tmp_path_factory):
     cmd = [
         sys.executable,
         "-m",
-        "lerobot_advcurio.scripts.convert_robonet",
+        "lerobot_advcurio.cli.convert_robonet",
         f"--src={src}",
         "--repo_id=local/robonet",
         f"--root={root}",

@@ -8,8 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lerobot_advcurio  # noqa: F401  (registers the gym id)
-from lerobot_advcurio.sim.domains import DOMAINS, WORKSPACE_HIGH, WORKSPACE_LOW, get_domain
+from lerobot_advcurio.sim.domains import DOMAINS, get_domain
 from lerobot_advcurio.sim.env import AUTOGRASP_Z, XYZ_PER_UNIT, BinArmEnv
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 
 @pytest.fixture(scope="module")
@@ -261,7 +262,7 @@ def test_render_before_reset_or_after_close_says_what_to_call():
 
 
 def test_sim_robot_refuses_a_second_connect():
-    from lerobot_advcurio.sim.lerobot_robot import AdvCurioSimRobot, AdvCurioSimRobotConfig
+    from lerobot_advcurio.integrations.lerobot_robot import AdvCurioSimRobot, AdvCurioSimRobotConfig
 
     robot = AdvCurioSimRobot(AdvCurioSimRobotConfig(domain="A"))
     robot.connect()

@@ -18,12 +18,12 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lerobot_advcurio.state import models as models_mod
-from lerobot_advcurio.state.envs import U_MAZE_CELLS, AntMazeEnv, make_env, maze_cell, u_maze_xml
-from lerobot_advcurio.state.explore import Explorer, ExploreSettings
-from lerobot_advcurio.state.models import DynamicsEnsemble, WorldModel, discriminator_metrics
-from lerobot_advcurio.state.sac import SAC
-from lerobot_advcurio.state.utilities import (
+from lerobot_advcurio.experiments.state import models as models_mod
+from lerobot_advcurio.experiments.state.envs import U_MAZE_CELLS, AntMazeEnv, make_env, maze_cell, u_maze_xml
+from lerobot_advcurio.experiments.state.explore import Explorer, ExploreSettings
+from lerobot_advcurio.experiments.state.models import DynamicsEnsemble, WorldModel, discriminator_metrics
+from lerobot_advcurio.experiments.state.sac import SAC
+from lerobot_advcurio.experiments.state.objectives import (
     adversarial_utility,
     imagined_reward,
     jensen_renyi_divergence,
@@ -350,7 +350,7 @@ def test_utility_flops_grow_with_k_and_adversarial_is_cheap():
 
 
 def test_state_explore_cli(tmp_path, capsys):
-    from lerobot_advcurio.scripts.state_explore import main
+    from lerobot_advcurio.cli.state_explore import main
 
     out = tmp_path / "run.json"
     args = [f"--{k}={v}" for k, v in TINY.items()]
@@ -386,7 +386,7 @@ def test_state_explore_cli(tmp_path, capsys):
     ],
 )
 def test_state_cli_bad_input_is_one_line_before_any_run(tmp_path, capsys, flag, message):
-    from lerobot_advcurio.scripts.state_explore import main
+    from lerobot_advcurio.cli.state_explore import main
 
     with pytest.raises(SystemExit) as e:
         main(["--env=ant_maze", "--progress=false", flag.format(tmp=tmp_path)])
@@ -397,7 +397,7 @@ def test_state_cli_bad_input_is_one_line_before_any_run(tmp_path, capsys, flag, 
 
 
 def test_state_experiment_output_dir_that_is_a_file_or_holds_damaged_settings(tmp_path, capsys):
-    from lerobot_advcurio.scripts.state_experiment import main
+    from lerobot_advcurio.cli.state_experiment import main
 
     file = tmp_path / "out"
     file.write_text("x")
@@ -416,7 +416,7 @@ def test_state_experiment_output_dir_that_is_a_file_or_holds_damaged_settings(tm
 
 @pytest.mark.slow
 def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
-    from lerobot_advcurio.scripts.state_experiment import main
+    from lerobot_advcurio.cli.state_experiment import main
 
     out = tmp_path / "sweep"
     main(["--preset=tiny", f"--output_dir={out}"])
@@ -428,7 +428,7 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
     assert "The paper's claim" in report and "Compute per method and K" in report
     assert set(metrics["compute"]["half_cheetah"]["max"]) == {"1", "2"}
     assert set(metrics["scores"]["half_cheetah"]) == {"running", "flipping"}
-    from lerobot_advcurio.state.report import README_END, README_START, readme_block, update_readme
+    from lerobot_advcurio.experiments.state.report import README_END, README_START, readme_block, update_readme
 
     block = readme_block(metrics)  # the README's rendering: every method and both claim columns
     for method in metrics["methods"]:
@@ -447,8 +447,8 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
 
 
 def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
-    from lerobot_advcurio.results_io import read_block
-    from lerobot_advcurio.state.report import README_END, README_START, readme_block
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.state.report import README_END, README_START, readme_block
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())

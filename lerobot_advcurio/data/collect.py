@@ -38,17 +38,19 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..sim.domains import get_domain
-from .folders import FolderError, Layout, check_owned, layout, make_owned, own_entries, recover, remove_owned
+from lerobot_advcurio.data.folders import (
+    FolderError,
+    Layout,
+    check_owned,
+    layout,
+    make_owned,
+    own_entries,
+    recover,
+    remove_owned,
+)
+from lerobot_advcurio.sim.domains import get_domain
+from lerobot_advcurio.sim.spec import ACTION_NAMES, FPS, STATE_NAMES
 
-# One naming scheme for every dataset of the sim's robot (collected, converted with 5-D vectors, and
-# recorded by lerobot-rollout / lerobot-record on advcurio_sim): LeRobot's motor names, a position
-# suffix for the state and a velocity suffix for the (delta) action, so lerobot-replay can send a
-# collected episode's actions to the robot as they are.
-STATE_NAMES = ["ee_x.pos", "ee_y.pos", "ee_z.pos", "yaw.pos", "gripper_aperture.pos"]
-ACTION_NAMES = ["dx.vel", "dy.vel", "dz.vel", "dyaw.vel", "grip.vel"]
-# The action names of datasets collected before (they load and replay the same)
-LEGACY_ACTION_NAMES = [n.split(".")[0] for n in ACTION_NAMES]
 IMAGE_KEY = "observation.images.top"
 # LeRobot's AV1 encoding of narrower frames dies in the encoder (SIGFPE, no message): widths of 8-24
 # pixels crashed here, 25 and up worked; 32 leaves a margin.
@@ -266,7 +268,7 @@ class _Episode:
         self.masks, self.contacts, self.objects = [], [], []
 
     def arrays(self) -> dict[str, np.ndarray]:
-        from .annotations import episode_arrays
+        from lerobot_advcurio.data.annotations import episode_arrays
 
         extra = episode_arrays(self.masks, self.contacts) if self.masks else {}
         return {
@@ -409,7 +411,7 @@ def _check_existing(root: Path, spec: CollectionSpec) -> int:
                 "choose another --root or matching --image_size/--video"
             )
     if spec.heldout_annotations:
-        from .annotations import ANNOTATIONS_FILE, AnnotationError, load
+        from lerobot_advcurio.data.annotations import ANNOTATIONS_FILE, AnnotationError, load
 
         try:
             ann = load(root)
@@ -611,7 +613,7 @@ def collect(
 
 
 def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
-    from .folders import discard_build, start_build, swap_into_place
+    from lerobot_advcurio.data.folders import discard_build, start_build, swap_into_place
 
     try:
         stats = _write_dataset(lay.root, lay.staging, start_build(lay), spec, done, episodes, progress)
@@ -627,8 +629,8 @@ def _write_dataset(
 ) -> dict:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .folders import INSIDE_PREFIX
-    from .lerobot_io import quiet_writers, video_backend
+    from lerobot_advcurio.data.folders import INSIDE_PREFIX
+    from lerobot_advcurio.data.lerobot_io import quiet_writers, video_backend
 
     quiet_writers()
     domain = get_domain(spec.domain)
@@ -642,7 +644,7 @@ def _write_dataset(
     else:
         ds = LeRobotDataset.create(
             spec.repo_id,
-            fps=_env_fps(),
+            fps=FPS,
             features=dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain)),
             root=building,
             robot_type=domain.robot_type,
@@ -678,7 +680,7 @@ def _write_dataset(
         force_sum += float(arrays["gripper_force"].sum())
     ds.finalize()
     if spec.heldout_annotations:
-        from . import annotations
+        from lerobot_advcurio.data import annotations
 
         old = annotations.load(building) if done > 0 else None  # copied with the dataset it extends
         annotations.write(
@@ -699,7 +701,7 @@ def _write_dataset(
 def _episode_annotations(arrays: dict[str, np.ndarray], episode: int, first: int, staging: Path):
     """The :class:`~.annotations.Annotations` rows of staged episode ``episode``, whose first frame
     has global index ``first``."""
-    from .annotations import Annotations
+    from lerobot_advcurio.data.annotations import Annotations
 
     t = len(arrays["action"])
     if "object_mask" not in arrays or len(arrays["object_mask"]) != t or len(arrays["contact"]) != t:
@@ -715,9 +717,3 @@ def _episode_annotations(arrays: dict[str, np.ndarray], episode: int, first: int
         mask_shape=tuple(arrays["images"].shape[1:3]),
         contact=arrays["contact"].astype(bool),
     )
-
-
-def _env_fps() -> int:
-    from ..sim.env import FPS
-
-    return FPS

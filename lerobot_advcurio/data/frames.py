@@ -303,7 +303,7 @@ def _build_windows(cfg, repo_id: str, root: Path, stride: int):
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import video_backend
+    from lerobot_advcurio.data.lerobot_io import video_backend
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     ds = cached_frames_dataset(

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ..sim.env import XYZ_PER_UNIT, YAW_PER_UNIT
+from lerobot_advcurio.sim.spec import XYZ_PER_UNIT, YAW_PER_UNIT
 
 # RoboNet: Gaussian deltas with std 0.035 m (x, y), 0.08 m (z), pi/18 rad (yaw); autograsp decides
 # the gripper, so the grip component is only noise (used when the env runs without autograsp).

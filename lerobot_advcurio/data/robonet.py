@@ -51,8 +51,23 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .collect import IMAGE_KEY, dataset_features, image_size_problem, is_dataset, video_width_problem
-from .folders import FolderError, check_owned, discard_build, layout, own_entries, recover, start_build, swap_into_place
+from lerobot_advcurio.data.collect import (
+    IMAGE_KEY,
+    dataset_features,
+    image_size_problem,
+    is_dataset,
+    video_width_problem,
+)
+from lerobot_advcurio.data.folders import (
+    FolderError,
+    check_owned,
+    discard_build,
+    layout,
+    own_entries,
+    recover,
+    start_build,
+    swap_into_place,
+)
 
 SOURCES_FILE = "meta/robonet_sources.json"
 MIXED_ROBOTS = "mixed"
@@ -586,7 +601,7 @@ def convert(
 
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from .lerobot_io import quiet_writers, video_backend
+    from lerobot_advcurio.data.lerobot_io import quiet_writers, video_backend
 
     quiet_writers()
     building = start_build(lay)  # a build folder of ours left by a killed run goes first

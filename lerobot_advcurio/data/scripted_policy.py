@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.env import AUTOGRASP_Z, XYZ_PER_UNIT
+from lerobot_advcurio.sim.spec import AUTOGRASP_Z, XYZ_PER_UNIT
 
 MODES = ("grasp_lift", "push_across", "push_wall")
 HOVER_Z = 0.15  # above every object

@@ -8,11 +8,11 @@ import torch
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
-from ..planning.cem import CEMConfig
-from ..planning.feasible import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
-from ..planning.objectives import OBJECTIVES
+from lerobot_advcurio.planning.cem import CEMConfig
+from lerobot_advcurio.planning.feasible import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
+from lerobot_advcurio.planning.objectives import OBJECTIVES
 
-PRESETS = ("tiny", "small", "paper")
+POLICY_PRESETS = ("tiny", "small", "paper")
 # (samples, iterations, elites) per preset: a replan of tiny takes well under a second on 2 CPU
 # cores, of small a few seconds; paper is visual_foresight's 200 x 3 with 10 elites
 CEM_PRESETS = {"tiny": (16, 2, 4), "small": (64, 2, 8), "paper": (200, 3, 10)}
@@ -189,14 +189,14 @@ class AdvCurioConfig(PreTrainedConfig):
         try:
             self._check()
         except ValueError as e:  # under lerobot-train & co. draccus would hide the reason
-            from ..stock_cli import announce
+            from lerobot_advcurio.stock_cli import announce
 
             announce(e)
             raise
 
     def _check(self) -> None:
-        if self.preset not in PRESETS:
-            raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(PRESETS)}")
+        if self.preset not in POLICY_PRESETS:
+            raise ValueError(f"unknown preset {self.preset!r}: valid presets are {', '.join(POLICY_PRESETS)}")
         # the CEM budget follows the model's size unless set: seconds per replan on 2 CPU cores for
         # tiny and small, the paper's budget for paper
         samples, iterations, elites = CEM_PRESETS[self.preset]

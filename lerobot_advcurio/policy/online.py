@@ -61,8 +61,8 @@ class OnlineRefit:
     def bind(self, root: Path) -> None:
         """Use ``<root>.refits/`` for the checkpoints (made and marked ours if missing; one that is
         not ours is refused, since a killed refit's half-written checkpoint in it gets deleted)."""
-        from ..data.collect import CollectionError
-        from ..data.folders import FolderError, check_owned, make_owned
+        from lerobot_advcurio.data.collect import CollectionError
+        from lerobot_advcurio.data.folders import FolderError, check_owned, make_owned
 
         self.folder = root.with_name(root.name + ".refits")
         try:
@@ -75,7 +75,7 @@ class OnlineRefit:
     def _pretrain_windows(self):
         """The pretraining LeRobotDataset (with the policy's delta timestamps) and its complete windows."""
         if self._pretrain is None:
-            from ..data.frames import dataset_windows
+            from lerobot_advcurio.data.frames import dataset_windows
 
             repo_id, root = self.pretrain_dataset
             ds, windows = dataset_windows(self.policy.config, repo_id, root)  # frames decoded once

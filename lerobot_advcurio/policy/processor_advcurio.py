@@ -27,7 +27,7 @@ from lerobot.processor import (
 )
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
-from .configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 
 
 @ProcessorStepRegistry.register(name="advcurio_pinned_normalizer")

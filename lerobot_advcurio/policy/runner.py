@@ -18,7 +18,7 @@ def load_policy(path: str | Path, device: str = "cpu"):
     from lerobot.policies.factory import make_pre_post_processors
     from safetensors import SafetensorError
 
-    from .modeling_advcurio import AdvCurioPolicy
+    from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
     try:
         policy = AdvCurioPolicy.from_pretrained(path)

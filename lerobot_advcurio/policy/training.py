@@ -108,7 +108,7 @@ def parse_train_args(args: list[str]):
     from lerobot.configs import parser
     from lerobot.configs.train import TrainPipelineConfig
 
-    from . import configuration_advcurio  # noqa: F401  (registers --policy.type=advcurio)
+    from lerobot_advcurio.policy import configuration_advcurio  # noqa: F401  (registers --policy.type=advcurio)
 
     def config_of(cfg: TrainPipelineConfig):  # the parser takes the config class from this annotation
         return cfg
@@ -236,7 +236,7 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
     from lerobot.utils.random_utils import set_seed
     from lerobot.utils.utils import cycle
 
-    from ..data.frames import cached_frames_dataset
+    from lerobot_advcurio.data.frames import cached_frames_dataset
 
     started = time.perf_counter()
     # -- the order of lerobot-train's train(): each piece draws from the seeded streams in turn --

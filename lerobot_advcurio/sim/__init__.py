@@ -1,17 +1,23 @@
-"""MuJoCo bin-arm simulator (domains A and B). Import :mod:`.env` for the gym env (pulls in mujoco)."""
+"""MuJoCo bin-arm simulator (domains A and B).
+
+Importing this package registers the gym id :data:`GYM_ID` (lazily: the env class and MuJoCo load
+on ``gymnasium.make``). Shared constants: :mod:`.spec`; the env: :mod:`.env`.
+"""
 
 import os
 
 # Headless rendering by default; must be set before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-GYM_ID = "lerobot_advcurio/BinArm-v0"
+from lerobot_advcurio.sim.spec import GYM_ID  # noqa: E402  (after MUJOCO_GL)
 
 
-def __getattr__(name: str):
-    # LeRobot's make_robot_from_config looks the robot class up in its config's package.
-    if name == "AdvCurioSimRobot":
-        from .lerobot_robot import AdvCurioSimRobot
+def register_gym_id() -> None:
+    """Register ``lerobot_advcurio/BinArm-v0`` with gymnasium (idempotent)."""
+    import gymnasium as gym
 
-        return AdvCurioSimRobot
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if GYM_ID not in gym.registry:
+        gym.register(id=GYM_ID, entry_point="lerobot_advcurio.sim.env:BinArmEnv")
+
+
+register_gym_id()

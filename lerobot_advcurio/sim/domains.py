@@ -98,13 +98,7 @@ class DomainSpec:
     extra: dict = field(default_factory=dict)
 
 
-# Workspace of the grasp point (shared by every domain, so actions mean the same everywhere).
-# The bin's inner floor is the table plane z = 0; the inner walls are at |x|, |y| = BIN_HALF.
-BIN_HALF = 0.19  # open fingers (grasp point at the workspace edge) stay inside the walls
-BIN_WALL_HEIGHT = 0.07
-WORKSPACE_LOW = (-0.13, -0.13, 0.012)
-WORKSPACE_HIGH = (0.13, 0.13, 0.22)
-YAW_LIMIT = math.pi / 2
+# The workspace of the grasp point is shared by every domain (sim/spec.py).
 
 
 DOMAINS: dict[str, DomainSpec] = {
@@ -205,7 +199,7 @@ def check_domain(name: str) -> None:
     try:
         get_domain(name)
     except ValueError as e:
-        from ..stock_cli import announce
+        from lerobot_advcurio.stock_cli import announce
 
         announce(e)
         raise

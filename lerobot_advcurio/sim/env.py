@@ -26,16 +26,22 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from .domains import WORKSPACE_HIGH, WORKSPACE_LOW, YAW_LIMIT, get_domain
-from .render import OffscreenCamera
-from .scene import FINGER_TRAVEL, TIMESTEP, arm_ik, build_mjcf, sample_objects
+from lerobot_advcurio.sim.domains import get_domain
+from lerobot_advcurio.sim.render import OffscreenCamera
+from lerobot_advcurio.sim.scene import FINGER_TRAVEL, TIMESTEP, arm_ik, build_mjcf, sample_objects
+from lerobot_advcurio.sim.spec import (  # noqa: F401  (re-exported: env.FPS ... as before)
+    AUTOGRASP_Z,
+    FPS,
+    IMAGE_SIZE,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
+    XYZ_PER_UNIT,
+    YAW_LIMIT,
+    YAW_PER_UNIT,
+)
 
-FPS = 10
 SUBSTEPS = round(1.0 / (FPS * TIMESTEP))
 MOVE_SUBSTEPS = int(SUBSTEPS * 0.6)  # the target glides during the first 60 %, then holds
-XYZ_PER_UNIT = 0.03  # metres per action unit
-YAW_PER_UNIT = 0.1  # radians per action unit
-AUTOGRASP_Z = 0.045  # grasp-point height under which autograsp closes the gripper
 GRASP_FORCE_N = 1.0
 ARM_JOINTS = ("base_yaw", "shoulder_pitch", "elbow_pitch", "wrist_pitch", "wrist_yaw")
 SETTLE_SUBSTEPS = 150
@@ -47,12 +53,12 @@ class BinArmEnv(gym.Env):
     def __init__(
         self,
         domain: str = "A",
-        image_size: tuple[int, int] = (48, 64),
+        image_size: tuple[int, int] = IMAGE_SIZE,
         autograsp: bool = True,
         episode_length: int = 30,
         render_mode: str | None = "rgb_array",
     ):
-        self.spec_domain = get_domain(domain)
+        self.domain_spec = get_domain(domain)
         height, width = (int(v) for v in image_size)
         if height < 8 or width < 8:
             raise ValueError(f"image_size must be at least (8, 8), got {tuple(image_size)}")
@@ -66,8 +72,8 @@ class BinArmEnv(gym.Env):
         self.episode_length = int(episode_length)
         self._max_episode_steps = self.episode_length  # read by lerobot-eval
         self.render_mode = render_mode
-        self.task = self.spec_domain.task
-        self.task_description = self.spec_domain.task
+        self.task = self.domain_spec.task
+        self.task_description = self.domain_spec.task
 
         self.observation_space = spaces.Dict(
             {
@@ -90,8 +96,8 @@ class BinArmEnv(gym.Env):
 
     # ------------------------------------------------------------------ build
     def _build(self, start: np.ndarray, closed: bool = False) -> None:
-        self.objects = sample_objects(self.spec_domain, self.np_random)
-        xml = build_mjcf(self.spec_domain, self.objects, self.image_size)
+        self.objects = sample_objects(self.domain_spec, self.np_random)
+        xml = build_mjcf(self.domain_spec, self.objects, self.image_size)
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
@@ -103,7 +109,7 @@ class BinArmEnv(gym.Env):
         self._object_geoms = {name2id(mujoco.mjtObj.mjOBJ_GEOM, f"obj{i}") for i in range(len(self.objects))}
         self._object_bodies = [name2id(mujoco.mjtObj.mjOBJ_BODY, f"obj{i}") for i in range(len(self.objects))]
 
-        d.qpos[self._arm_qpos] = arm_ik(self.spec_domain.arm, *start)
+        d.qpos[self._arm_qpos] = arm_ik(self.domain_spec.arm, *start)
         d.qpos[self._finger_qpos] = 0.0 if closed else FINGER_TRAVEL
         d.ctrl[:] = 0.0 if closed else FINGER_TRAVEL
         self._target = start[:3].copy()
@@ -293,7 +299,7 @@ class BinArmEnv(gym.Env):
             d.qpos[adr : adr + 2] = (x, y)
         if ee is not None:
             pose = np.clip(np.asarray(ee, dtype=np.float64), [*self._low, -YAW_LIMIT], [*self._high, YAW_LIMIT])
-            d.qpos[self._arm_qpos] = arm_ik(self.spec_domain.arm, *pose)
+            d.qpos[self._arm_qpos] = arm_ik(self.domain_spec.arm, *pose)
             closed = self.autograsp and pose[2] < AUTOGRASP_Z
             d.qpos[self._finger_qpos] = 0.0 if closed else FINGER_TRAVEL
         mujoco.mj_kinematics(m, d)

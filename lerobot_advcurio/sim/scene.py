@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .domains import BIN_HALF, BIN_WALL_HEIGHT, WORKSPACE_HIGH, ArmSpec, CameraSpec, DomainSpec
+from lerobot_advcurio.sim.domains import ArmSpec, CameraSpec, DomainSpec
+from lerobot_advcurio.sim.spec import BIN_HALF, BIN_WALL_HEIGHT, WORKSPACE_HIGH
 
 # Simulation constants shared by every domain.
 TIMESTEP = 0.004

@@ -104,6 +104,6 @@ CKSEL=$OUT/dreg_$SEL/checkpoints/last/pretrained_model
   --dataset.root=$OUT/b_control --output=$OUT/eval_b_control_refit.json --progress=false
 
 M=docs/results/curiosity_small/metrics.json
-$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks summarise $OUT $M
-$BIN/python -m lerobot_advcurio.evaluation.curiosity_checks readme docs/results.md $M
+$BIN/python tools/write_results.py curiosity-summary $OUT $M
+$BIN/python tools/write_results.py curiosity-checks docs/results.md $M
 echo "wrote $M and the docs/results.md block"

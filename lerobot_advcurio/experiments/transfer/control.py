@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 SUCCESS_RADIUS = 0.03  # metres
 PUSH_HEIGHT = 0.02  # grasp-point height of the start pose (pads reach 1 cm above the floor)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 ARM_COLOURS = {"random": "tab:grey", "curious": "tab:blue", "curious_online": "tab:green", "disagreement": "tab:orange"}
 
@@ -172,8 +172,8 @@ def prediction_panel(rows: dict[str, np.ndarray], path: Path, title: str = "") -
 def domain_pictures(path: Path, image_size: tuple[int, int] = (240, 320), seed: int = 0) -> Path:
     """Domains A and B side by side: the first camera frame of an episode of each, rendered at
     ``image_size`` (the datasets use 48 x 64 of the same camera)."""
-    from ..sim.domains import get_domain
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.sim.domains import get_domain
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8), constrained_layout=True)

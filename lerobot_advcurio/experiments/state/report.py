@@ -13,8 +13,8 @@ import json
 import math
 from pathlib import Path
 
-from ..results_io import mean_se, replace_block, write_json
-from .experiment import StatePreset, run_path
+from lerobot_advcurio.experiments.results_io import mean_se, replace_block, write_json
+from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
 
 SMALL_K = 4  # "small K": K <= 4
 LARGE_K = 16  # the paper: MAX ahead at K >= 16
@@ -269,7 +269,7 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     }
 
 
-README_START = "<!-- state-results:start (written by `python -m lerobot_advcurio.state.report`) -->"
+README_START = "<!-- state-results:start (written by `python tools/write_results.py state`) -->"
 README_END = "<!-- state-results:end -->"
 
 
@@ -323,14 +323,6 @@ def readme_block(m: dict) -> str:
 def update_readme(readme: Path, metrics_path: Path) -> None:
     """Replace the state-sweep block of ``readme`` (``docs/results.md``) with the rendering of ``metrics_path``."""
     replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
-
-
-if (
-    __name__ == "__main__"
-):  # python -m lerobot_advcurio.state.report docs/results.md docs/results/state_small/metrics.json
-    import sys
-
-    update_readme(Path(sys.argv[1]), Path(sys.argv[2]))
 
 
 __all__ = [

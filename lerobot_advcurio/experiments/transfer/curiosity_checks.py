@@ -1,8 +1,8 @@
 """The curiosity checks' summary and its block in docs/results.md (``docs/results/curiosity_small/run.sh`` makes the inputs).
 
-``python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON`` reads a run's
-folder and writes its metrics.json; ``... readme docs/results.md METRICS_JSON`` rewrites the
-block there from it (a test checks the two agree).
+``python tools/write_results.py curiosity-summary OUT METRICS_JSON`` reads a run's folder and
+writes its metrics.json; ``python tools/write_results.py curiosity-checks docs/results.md
+METRICS_JSON`` rewrites the block there from it (a test checks the two agree).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import platform
 import subprocess
 from pathlib import Path
 
-from ..results_io import replace_block
+from lerobot_advcurio.experiments.results_io import replace_block
 
-README_START = "<!-- curiosity-checks:start (written by `python -m lerobot_advcurio.evaluation.curiosity_checks`) -->"
+README_START = "<!-- curiosity-checks:start (written by `python tools/write_results.py curiosity-checks`) -->"
 README_END = "<!-- curiosity-checks:end -->"
 VARIANTS = ("none", "smooth", "noise", "both")
 RHO_GOAL = 0.3
@@ -55,7 +55,7 @@ def _paired(a: list[dict], b: list[dict]) -> dict:
 
 
 def summarise(out: Path) -> dict:
-    from .exploration import dataset_columns, wall_stats
+    from lerobot_advcurio.experiments.transfer.exploration import dataset_columns, wall_stats
 
     walls = {}
     for arm, name in (("curious", "b_curious"), ("random", "b_random"), ("curious_online", "b_curious_online")):
@@ -167,17 +167,3 @@ def readme_block(m: dict) -> str:
 
 def update_readme(readme: Path, metrics_path: Path) -> None:
     replace_block(readme, README_START, README_END, readme_block(json.loads(metrics_path.read_text())))
-
-
-if __name__ == "__main__":
-    import sys
-
-    if len(sys.argv) != 4 or sys.argv[1] not in ("summarise", "readme"):
-        sys.exit(
-            "usage: python -m lerobot_advcurio.evaluation.curiosity_checks summarise OUT METRICS_JSON | "
-            "readme docs/results.md METRICS_JSON"
-        )
-    if sys.argv[1] == "summarise":
-        Path(sys.argv[3]).write_text(json.dumps(summarise(Path(sys.argv[2])), indent=2))
-    else:
-        update_readme(Path(sys.argv[2]), Path(sys.argv[3]))

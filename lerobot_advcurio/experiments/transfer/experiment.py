@@ -18,7 +18,7 @@ with the rules of a fair comparison fixed before any arm collects.
    (does D's realism track M's true error?) runs on the pretrained model and on the online arm's
    last refit.
 
-Every stage writes its outputs under ``output_dir`` (paths in ``evaluation.layout``) and a
+Every stage writes its outputs under ``output_dir`` (paths in ``experiments.transfer.layout``) and a
 marker ``stages/<name>.json`` (with its wall time) when it completes; a rerun skips completed
 stages, so a killed experiment resumes where it stopped (collections resume from their staged
 episodes, training from its last checkpoint).
@@ -43,9 +43,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..results_io import jsonable, mean_se, write_json
-from . import layout
-from .layout import ARMS, HELDOUT_SETS
+from lerobot_advcurio.experiments.results_io import jsonable, mean_se, write_json
+from lerobot_advcurio.experiments.transfer import layout
+from lerobot_advcurio.experiments.transfer.layout import ARMS, HELDOUT_SETS
+from lerobot_advcurio.sim.spec import IMAGE_SIZE
 
 B_SEED_BASE = 100_000  # domain-B arm collection seeds: B_SEED_BASE + 1000 * seed + episode
 # held-out domain-B sets: disjoint from every arm's seeds and from each other (< 10_000 episodes each)
@@ -74,7 +75,7 @@ class ExperimentError(ValueError):
 
 @dataclass(frozen=True)
 class ExperimentPreset:
-    """The size of one experiment (see ``PRESETS``)."""
+    """The size of one experiment (see ``EXPERIMENT_PRESETS``)."""
 
     model_preset: str
     domain_a_episodes: int
@@ -107,7 +108,7 @@ class ExperimentPreset:
     eval_stride: int = 1  # held-out windows start every this many frames (the same for every model)
 
 
-PRESETS: dict[str, ExperimentPreset] = {
+EXPERIMENT_PRESETS: dict[str, ExperimentPreset] = {
     # A test runs this: every stage, minutes on 2 cores; the numbers mean nothing.
     "tiny": ExperimentPreset(
         model_preset="tiny",
@@ -271,9 +272,9 @@ class ExperimentConfig:
 
     def resolve(self) -> ExperimentPreset:
         """The preset with this config's overrides, validated."""
-        if self.preset not in PRESETS:
-            raise ExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(PRESETS)}")
-        p = PRESETS[self.preset]
+        if self.preset not in EXPERIMENT_PRESETS:
+            raise ExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(EXPERIMENT_PRESETS)}")
+        p = EXPERIMENT_PRESETS[self.preset]
         over: dict = {}
         if self.seeds is not None:
             over["seeds"] = tuple(int(s) for s in self.seeds)
@@ -464,30 +465,31 @@ class Experiment:
         domain: str,
         policy: str,
         episodes: int,
-        seed: int,
-        data_seed: int | None = None,
+        first_episode_seed: int,
+        run_seed: int | None = None,
         annotations: bool = False,
     ) -> dict:
         """``episodes`` episodes of ``policy`` (``random``, ``scripted``, ``task``, or an arm) from
-        episode seeds ``seed + i`` into dataset ``name``; planning time and replans are recorded."""
-        from ..data.collect import CollectionSpec, checkpoint_id, collect
-        from ..sim.domains import get_domain
-        from ..sim.env import BinArmEnv
+        episode seeds ``first_episode_seed + i`` into dataset ``name`` (of experiment seed
+        ``run_seed``, None for the shared datasets); planning time and replans are recorded."""
+        from lerobot_advcurio.data.collect import CollectionSpec, checkpoint_id, collect
+        from lerobot_advcurio.sim.domains import get_domain
+        from lerobot_advcurio.sim.env import BinArmEnv
 
-        repo_id, root = self.dataset(name, data_seed)
-        env = BinArmEnv(domain=domain, image_size=(48, 64), episode_length=self.p.episode_length)
+        repo_id, root = self.dataset(name, run_seed)
+        env = BinArmEnv(domain=domain, image_size=IMAGE_SIZE, episode_length=self.p.episode_length)
         refit, planner = None, None
         try:
             if policy == "random":
-                from ..data.random_policy import RandomPolicy
+                from lerobot_advcurio.data.random_policy import RandomPolicy
 
-                actor, policy_id = RandomPolicy(seed=seed), "random"
+                actor, policy_id = RandomPolicy(seed=first_episode_seed), "random"
             elif policy == "scripted":
-                from ..data.scripted_policy import InteractionPolicies
+                from lerobot_advcurio.data.scripted_policy import InteractionPolicies
 
-                actor, policy_id = InteractionPolicies([env], seed=seed), "scripted"
+                actor, policy_id = InteractionPolicies([env], seed=first_episode_seed), "scripted"
             else:
-                from ..policy.runner import EnvPolicy
+                from lerobot_advcurio.policy.runner import EnvPolicy
 
                 checkpoint = self.ensemble_pretrained() if policy == "disagreement" else self.pretrained()
                 overrides = self._cem_overrides()
@@ -501,19 +503,19 @@ class Experiment:
                 planner = actor.policy
                 policy_id = f"{policy}:{checkpoint_id(checkpoint)}"
                 if policy == "curious_online":
-                    from ..policy.online import OnlineRefit
+                    from lerobot_advcurio.policy.online import OnlineRefit
 
                     refit = OnlineRefit(
                         actor,
                         every=self.p.online_every,
                         steps=self.p.online_steps,
                         batch_size=self.p.finetune_batch_size,
-                        seed=seed,
+                        seed=first_episode_seed,
                         source=checkpoint,
                         progress=self.cfg.progress,
                     )
                 if policy == "task":
-                    from .control import GoalPerEpisode
+                    from lerobot_advcurio.experiments.transfer.control import GoalPerEpisode
 
                     calibration = json.loads(layout.calibration_file(self.out).read_text())
                     actor = GoalPerEpisode(actor, env, calibration["distance_m"])
@@ -521,8 +523,8 @@ class Experiment:
             spec = CollectionSpec(
                 domain=domain,
                 policy=policy_id,
-                seed=seed,
-                image_size=(48, 64),
+                seed=first_episode_seed,
+                image_size=IMAGE_SIZE,
                 video=True,
                 episode_length=self.p.episode_length,
                 autograsp=True,
@@ -542,7 +544,7 @@ class Experiment:
             "root": str(root),
             "repo_id": repo_id,
             "episodes": episodes,
-            "seed": seed,
+            "seed": first_episode_seed,
             "grasp_fraction": summary.get("grasp_fraction"),
             "planning_s": timer.seconds,
             "replans": timer.calls,
@@ -560,7 +562,9 @@ class Experiment:
         are counted on one replan of the arm's planner."""
         flops = self.replan_flops(arm) if arm != "random" else None
         t0 = time.perf_counter()
-        result = self.collect(f"b_{arm}", "B", arm, self.p.n_max, seed=B_SEED_BASE + 1000 * seed, data_seed=seed)
+        result = self.collect(
+            f"b_{arm}", "B", arm, self.p.n_max, first_episode_seed=B_SEED_BASE + 1000 * seed, run_seed=seed
+        )
         compute = {
             "collect_s": time.perf_counter() - t0,
             "planning_s": result["planning_s"],
@@ -578,15 +582,15 @@ class Experiment:
         import torch
         from torch.utils.flop_counter import FlopCounterMode
 
-        from ..policy.runner import EnvPolicy
-        from ..sim.env import BinArmEnv
+        from lerobot_advcurio.policy.runner import EnvPolicy
+        from lerobot_advcurio.sim.env import BinArmEnv
 
         checkpoint = self.ensemble_pretrained() if arm == "disagreement" else self.pretrained()
         overrides = {**self._cem_overrides(), "cem_workers": 1}
         if arm == "disagreement":
             overrides["planning_objective"] = "disagreement"
         actor = EnvPolicy.from_checkpoint(checkpoint, device=self.cfg.device, **overrides)
-        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=self.p.episode_length)
+        env = BinArmEnv(domain="B", image_size=IMAGE_SIZE, episode_length=self.p.episode_length)
         try:
             obs, _ = env.reset(seed=HELDOUT_SEEDS["random"])
             actor.reset(seed=0)
@@ -638,12 +642,12 @@ class Experiment:
         if self.cfg.subprocess_training:
             run_lerobot_train(args)
         else:
-            from ..policy.training import train
+            from lerobot_advcurio.policy.training import train
 
             train(args, progress=self.cfg.progress, desc=name)
 
     def pretrain(self) -> dict:
-        from ..data.frames import forget
+        from lerobot_advcurio.data.frames import forget
 
         result = self.train(self.out / "train" / "pretrain", self.pretrain_args(), self.p.pretrain_steps, "pretrain")
         forget(self.dataset("a_random")[1])  # domain A's decoded frames: no later stage reads them
@@ -662,7 +666,7 @@ class Experiment:
         )
 
     def pretrain_args(self, steps: int | None = None) -> list[str]:
-        from ..data.lerobot_io import video_backend
+        from lerobot_advcurio.data.lerobot_io import video_backend
 
         p = self.p
         steps = steps or p.pretrain_steps
@@ -688,7 +692,7 @@ class Experiment:
         ]
 
     def finetune_args(self, seed: int, arm: str, n: int) -> list[str]:
-        from ..data.lerobot_io import video_backend
+        from lerobot_advcurio.data.lerobot_io import video_backend
 
         p = self.p
         repo_id, root = self.dataset(f"b_{arm}", seed)
@@ -711,7 +715,8 @@ class Experiment:
 
     def evaluate(self, checkpoint: Path, paths: dict[str, Path]) -> dict:
         """The model at ``checkpoint`` on each held-out set in ``paths`` (set -> output file)."""
-        from .prediction import evaluate_prediction, load_policy
+        from lerobot_advcurio.experiments.transfer.prediction import evaluate_prediction
+        from lerobot_advcurio.policy.runner import load_policy
 
         policy, pre, _ = load_policy(checkpoint, device=self.cfg.device)
         out = {}
@@ -730,7 +735,8 @@ class Experiment:
         return out
 
     def evaluate_domain_a(self) -> dict:
-        from .prediction import evaluate_prediction, load_policy
+        from lerobot_advcurio.experiments.transfer.prediction import evaluate_prediction
+        from lerobot_advcurio.policy.runner import load_policy
 
         policy, pre, _ = load_policy(self.pretrained(), device=self.cfg.device)
         metrics = evaluate_prediction(
@@ -748,8 +754,8 @@ class Experiment:
         }
 
     def _push_actor(self, checkpoint: Path):
-        from ..policy.runner import EnvPolicy
-        from ..sim.domains import get_domain
+        from lerobot_advcurio.policy.runner import EnvPolicy
+        from lerobot_advcurio.sim.domains import get_domain
 
         return EnvPolicy.from_checkpoint(
             checkpoint,
@@ -763,8 +769,8 @@ class Experiment:
         """Pick the push task's distance and step count on validation scenes: the easiest setting
         (shortest push, most steps first) whose pretrained-only success lies in ``CALIBRATION_BAND``;
         if none does, the one closest to the band's middle (``in_band`` false)."""
-        from ..sim.env import BinArmEnv
-        from .control import evaluate_control, make_push_tasks
+        from lerobot_advcurio.experiments.transfer.control import evaluate_control, make_push_tasks
+        from lerobot_advcurio.sim.env import BinArmEnv
 
         p = self.p
         low, high = CALIBRATION_BAND
@@ -774,7 +780,7 @@ class Experiment:
             for steps in sorted({p.control_steps, max(p.control_steps // 2, 1)}, reverse=True)
         ]
         actor = self._push_actor(self.pretrained())
-        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(p.control_steps, 1))
+        env = BinArmEnv(domain="B", image_size=IMAGE_SIZE, episode_length=max(p.control_steps, 1))
         tried = []
         try:
             for distance, steps in candidates:
@@ -810,12 +816,12 @@ class Experiment:
         return {k: calibration[k] for k in ("distance_m", "steps", "validation_success_rate", "in_band")}
 
     def control(self, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
-        from ..sim.env import BinArmEnv
-        from .control import evaluate_control, make_push_tasks
+        from lerobot_advcurio.experiments.transfer.control import evaluate_control, make_push_tasks
+        from lerobot_advcurio.sim.env import BinArmEnv
 
         calibration = json.loads(layout.calibration_file(self.out).read_text())
         steps = int(calibration["steps"])
-        env = BinArmEnv(domain="B", image_size=(48, 64), episode_length=max(steps, 1))
+        env = BinArmEnv(domain="B", image_size=IMAGE_SIZE, episode_length=max(steps, 1))
         try:
             tasks = make_push_tasks(
                 env,
@@ -837,8 +843,8 @@ class Experiment:
         }
 
     def oracle(self, checkpoint: Path, name: str) -> dict:
-        from .oracle import oracle_check
-        from .prediction import load_policy
+        from lerobot_advcurio.experiments.transfer.oracle import oracle_check
+        from lerobot_advcurio.policy.runner import load_policy
 
         policy, pre, post = load_policy(checkpoint, device=self.cfg.device)
         for key, value in self._cem_overrides().items():
@@ -903,7 +909,7 @@ class Experiment:
         if sim_a:
             stage(
                 "collect_a",
-                lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, seed=0),
+                lambda: self.collect("a_random", "A", "random", p.domain_a_episodes, first_episode_seed=0),
                 lambda r: f"domain A: {r['episodes']} random episodes -> {r['root']}",
             )
         stage(
@@ -918,7 +924,12 @@ class Experiment:
         stage(
             "heldout_random",
             lambda: self.collect(
-                "heldout_random", "B", "random", p.control_episodes, seed=HELDOUT_SEEDS["random"], annotations=True
+                "heldout_random",
+                "B",
+                "random",
+                p.control_episodes,
+                first_episode_seed=HELDOUT_SEEDS["random"],
+                annotations=True,
             ),
             lambda r: f"held-out random: {r['episodes']} episodes (seeds from {HELDOUT_SEEDS['random']})",
         )
@@ -929,7 +940,7 @@ class Experiment:
                 "B",
                 "scripted",
                 p.heldout_episodes,
-                seed=HELDOUT_SEEDS["interaction"],
+                first_episode_seed=HELDOUT_SEEDS["interaction"],
                 annotations=True,
             ),
             lambda r: (
@@ -948,7 +959,12 @@ class Experiment:
         stage(
             "heldout_task",
             lambda: self.collect(
-                "heldout_task", "B", "task", p.heldout_episodes, seed=HELDOUT_SEEDS["task"], annotations=True
+                "heldout_task",
+                "B",
+                "task",
+                p.heldout_episodes,
+                first_episode_seed=HELDOUT_SEEDS["task"],
+                annotations=True,
             ),
             lambda r: f"held-out task: {r['episodes']} push-to-goal rollouts (seeds from {HELDOUT_SEEDS['task']})",
         )
@@ -960,7 +976,9 @@ class Experiment:
         if sim_a:
             stage(
                 "heldout_a",
-                lambda: self.collect("a_heldout", "A", "random", p.control_episodes, seed=DOMAIN_A_HELDOUT_SEED),
+                lambda: self.collect(
+                    "a_heldout", "A", "random", p.control_episodes, first_episode_seed=DOMAIN_A_HELDOUT_SEED
+                ),
                 lambda r: f"held-out domain A: {r['episodes']} random episodes",
             )
             stage(
@@ -1034,9 +1052,46 @@ class Experiment:
 
     # -- results ------------------------------------------------------------------------------
     def report(self, budgets: dict, wall_s: float) -> dict:
-        from .report import write_report
+        """The report stage: reads the arms' datasets and draws example predictions with the
+        checkpoints, then hands plain data to :func:`.report.write_results`."""
+        from lerobot_advcurio.experiments.transfer.exploration import dataset_columns
+        from lerobot_advcurio.experiments.transfer.prediction import example_predictions
+        from lerobot_advcurio.experiments.transfer.report import load_json, reproduce_command, write_results
+        from lerobot_advcurio.policy.runner import load_policy
 
-        return write_report(self, budgets, wall_s)
+        p, out = self.p, Path(self.out)
+        columns = {
+            arm: {s: dataset_columns(layout.arm_repo_id(s, arm), layout.arm_dataset(out, s, arm)) for s in p.seeds}
+            for arm in ARMS
+        }
+        seed, n = p.seeds[0], max(p.sample_counts)
+        models = {"pretrained": self.pretrained(), **{f"{arm} N={n}": self.finetuned(seed, arm, n) for arm in ARMS}}
+        loaded = {}
+        for name, path in models.items():
+            policy, pre, _ = load_policy(path, device=self.cfg.device)
+            loaded[name] = (policy, pre)
+        examples = {}
+        for heldout in HELDOUT_SETS:
+            windows = load_json(layout.pretrained_eval(out, heldout))["windows"]
+            examples[heldout] = example_predictions(
+                loaded,
+                layout.heldout_repo_id(heldout),
+                layout.heldout_dataset(out, heldout),
+                which=windows // 2,
+                include_context=True,
+            )
+        return write_results(
+            out,
+            preset=self.cfg.preset,
+            settings=self.settings,
+            seeds=p.seeds,
+            sample_counts=p.sample_counts,
+            columns=columns,
+            budgets=budgets,
+            timings={**self.timings, "total_before_report": wall_s},
+            command=reproduce_command(self.cfg),
+            examples=examples,
+        )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1207,7 +1262,7 @@ def unlock_output_dir(fd: int | None) -> None:
 
 __all__ = [
     "ARMS",
-    "PRESETS",
+    "EXPERIMENT_PRESETS",
     "Experiment",
     "ExperimentConfig",
     "ExperimentError",

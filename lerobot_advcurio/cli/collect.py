@@ -15,8 +15,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..data.lerobot_io import PushError
-from ._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
+from lerobot_advcurio.cli._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
+from lerobot_advcurio.data.lerobot_io import PushError
 
 POLICIES = ("random", "curious", "scripted")
 
@@ -97,7 +97,7 @@ class CollectConfig:
 def policy_id(cfg: CollectConfig) -> str:
     """What the resume check compares: the policy and, for ``curious``, its checkpoint (by content,
     not by path: the dataset records this and a push publishes it) and CEM budget."""
-    from ..data.collect import checkpoint_id
+    from lerobot_advcurio.data.collect import checkpoint_id
 
     if cfg.policy != "curious":
         return cfg.policy
@@ -106,7 +106,7 @@ def policy_id(cfg: CollectConfig) -> str:
 
 
 def check_online(cfg: CollectConfig) -> None:
-    from ..data.collect import CollectionError
+    from lerobot_advcurio.data.collect import CollectionError
 
     if cfg.online_update_every is None:
         return
@@ -123,7 +123,7 @@ def check_online(cfg: CollectConfig) -> None:
 
 def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
     """The dataset the checkpoint was trained on, from its ``train_config.json``."""
-    from ..data.collect import CollectionError, is_dataset
+    from lerobot_advcurio.data.collect import CollectionError, is_dataset
 
     path = Path(cfg.policy_path) / "train_config.json"
     try:
@@ -143,12 +143,12 @@ def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
 
 
 def build_policy(cfg: CollectConfig):
-    from ..data.collect import CollectionError
+    from lerobot_advcurio.data.collect import CollectionError
 
     if cfg.policy not in POLICIES:
         raise CollectionError(f"unknown policy {cfg.policy!r}: valid policies are {', '.join(POLICIES)}")
     if cfg.policy == "random":
-        from ..data.random_policy import RandomPolicy
+        from lerobot_advcurio.data.random_policy import RandomPolicy
 
         return RandomPolicy(seed=cfg.seed)
     if cfg.policy == "scripted":
@@ -163,9 +163,8 @@ def build_policy(cfg: CollectConfig):
             f"--policy_path {path} is not a saved policy (no config.json + model.safetensors); "
             "point it at .../checkpoints/last/pretrained_model"
         )
-    from ..evaluation.prediction import load_policy
-    from ..policy.runner import EnvPolicy
-    from ..sim.domains import get_domain
+    from lerobot_advcurio.policy.runner import EnvPolicy, load_policy
+    from lerobot_advcurio.sim.domains import get_domain
 
     try:
         policy, pre, post = load_policy(path, device=cfg.device)
@@ -182,7 +181,7 @@ def build_policy(cfg: CollectConfig):
 
 
 def run(cfg: CollectConfig) -> dict:
-    from ..data.collect import CollectionError, CollectionSpec, collect, prepare
+    from lerobot_advcurio.data.collect import CollectionError, CollectionSpec, collect, prepare
 
     repo_id, root = cfg.resolved()
     spec = CollectionSpec(
@@ -206,7 +205,7 @@ def run(cfg: CollectConfig) -> dict:
     policy = build_policy(cfg)
     refit = None
     if cfg.online_update_every:
-        from ..policy.online import OnlineRefit
+        from lerobot_advcurio.policy.online import OnlineRefit
 
         refit = OnlineRefit(
             policy,
@@ -220,7 +219,7 @@ def run(cfg: CollectConfig) -> dict:
             pretrain_dataset=pretrain_dataset(cfg) if cfg.online_pretrain_share > 0 else None,
         )
 
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     envs = [  # each makes its renderer at its first reset, in this process
         BinArmEnv(
@@ -229,7 +228,7 @@ def run(cfg: CollectConfig) -> dict:
         for _ in range(cfg.num_envs)
     ]
     if cfg.policy == "scripted":  # it reads the object poses of the env it acts in
-        from ..data.scripted_policy import InteractionPolicies
+        from lerobot_advcurio.data.scripted_policy import InteractionPolicies
 
         policy = InteractionPolicies(envs, seed=cfg.seed)
     try:
@@ -245,13 +244,13 @@ def run(cfg: CollectConfig) -> dict:
 
 
 def push(repo_id: str, root: Path) -> None:
-    from ..data.lerobot_io import push_dataset
+    from lerobot_advcurio.data.lerobot_io import push_dataset
 
     push_dataset(repo_id, root, retry_hint="push it later with --resume=true --push_to_hub=true")
 
 
 def main(argv: list[str] | None = None) -> None:
-    from ..data.collect import CollectionError
+    from lerobot_advcurio.data.collect import CollectionError
 
     cfg = parse(
         CollectConfig,

@@ -18,8 +18,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..data.lerobot_io import PushError
-from ._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
+from lerobot_advcurio.cli._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
+from lerobot_advcurio.data.lerobot_io import PushError
 
 PROG = "advcurio-convert-robonet"
 
@@ -78,7 +78,7 @@ class ConvertRoboNetConfig:
 
 
 def run(cfg: ConvertRoboNetConfig) -> dict:
-    from ..data.robonet import ConversionError, ConvertSpec, convert
+    from lerobot_advcurio.data.robonet import ConversionError, ConvertSpec, convert
 
     if not cfg.src:
         raise ConversionError("--src is required: a folder of RoboNet *.hdf5 files or one .hdf5 file")
@@ -109,7 +109,7 @@ def run(cfg: ConvertRoboNetConfig) -> dict:
 
 
 def push(repo_id: str, root: Path) -> None:
-    from ..data.lerobot_io import push_dataset
+    from lerobot_advcurio.data.lerobot_io import push_dataset
 
     push_dataset(
         repo_id, root, retry_hint=f"push it later with LeRobotDataset({repo_id!r}, root={str(root)!r}).push_to_hub()"
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
     args = size_flags(sys.argv[1:] if argv is None else argv)
     cfg = parse(ConvertRoboNetConfig, PROG, args, hints={"image_size": SIZE_HINT})
 
-    from ..data.robonet import ConversionError, NothingConvertedError
+    from lerobot_advcurio.data.robonet import ConversionError, NothingConvertedError
 
     try:
         summary = run(cfg)

@@ -13,8 +13,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..state.explore import ExploreError, ExploreSettings
-from ._cli import fail, parse
+from lerobot_advcurio.cli._cli import fail, parse
+from lerobot_advcurio.experiments.state.explore import ExploreError, ExploreSettings
 
 PROG = "advcurio-state-explore"
 
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> None:
     if cfg.output and Path(cfg.output).is_dir():  # checked now, not after the run
         fail(PROG, f"--output {cfg.output} is a folder; give a file path, e.g. {Path(cfg.output) / 'run.json'}")
     try:
-        from ..state.explore import explore
+        from lerobot_advcurio.experiments.state.explore import explore
 
         result = explore(settings, progress=cfg.progress)
     except ExploreError as e:

@@ -30,8 +30,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ..data import annotations as annotations_io
-from ..policy.runner import load_policy  # noqa: F401  (re-exported: evaluation's entry point)
+from lerobot_advcurio.data import annotations as annotations_io
 
 
 def psnr_from_mse(per_step_mse: list[float]) -> float:
@@ -98,7 +97,7 @@ def _mean_or_none(values: list[float | None]) -> float | None:
 
 
 def _dataset_windows(cfg, repo_id: str, root: str | Path, stride: int = 1):
-    from ..data.frames import dataset_windows
+    from lerobot_advcurio.data.frames import dataset_windows
 
     return dataset_windows(cfg, repo_id, root, stride)
 

@@ -13,8 +13,8 @@ Rerun the same command after an interruption: finished runs are skipped.
 
 from __future__ import annotations
 
-from ..state.experiment import StateExperimentConfig, StateExperimentError
-from ._cli import fail, parse
+from lerobot_advcurio.cli._cli import fail, parse
+from lerobot_advcurio.experiments.state.experiment import StateExperimentConfig, StateExperimentError
 
 PROG = "advcurio-state-experiment"
 
@@ -22,7 +22,7 @@ PROG = "advcurio-state-experiment"
 def main(argv: list[str] | None = None) -> None:
     cfg = parse(StateExperimentConfig, PROG, argv)
     try:
-        from ..state.experiment import run_sweep
+        from lerobot_advcurio.experiments.state.experiment import run_sweep
 
         result = run_sweep(cfg)
     except StateExperimentError as e:

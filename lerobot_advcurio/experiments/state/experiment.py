@@ -14,31 +14,15 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..results_io import jsonable, mean_se, write_json
-from .envs import ENVS
-from .explore import ExploreSettings, explore
-from .utilities import METHODS
+from lerobot_advcurio.experiments.results_io import jsonable, mean_se, write_json
+from lerobot_advcurio.experiments.state.envs import ENVS
+from lerobot_advcurio.experiments.state.explore import explore
+from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
+from lerobot_advcurio.experiments.state.objectives import METHODS
 
 
 class StateExperimentError(ValueError):
     """Bad sweep input; the message says what to fix."""
-
-
-@dataclass(frozen=True)
-class StatePreset:
-    """The size of one sweep: what is crossed, and the ``ExploreSettings`` every run shares."""
-
-    envs: tuple[str, ...]
-    methods: tuple[str, ...]
-    ensemble_sizes: tuple[int, ...]
-    seeds: tuple[int, ...]
-    steps: tuple[tuple[str, int], ...]  # per env
-    explore: tuple[tuple[str, object], ...] = ()  # ExploreSettings overrides
-
-    def settings(self, env: str, method: str, k: int, seed: int) -> ExploreSettings:
-        return ExploreSettings(
-            env=env, method=method, ensemble_size=k, seed=seed, steps=dict(self.steps)[env], **dict(self.explore)
-        )
 
 
 _TINY_NETS = (
@@ -81,7 +65,7 @@ _SMALL = (
     ("coverage_every", 100),
 )
 
-PRESETS: dict[str, StatePreset] = {
+STATE_PRESETS: dict[str, StatePreset] = {
     # A test runs this end to end (every method, both envs); the numbers mean nothing.
     "tiny": StatePreset(
         envs=ENVS,
@@ -136,9 +120,9 @@ class StateExperimentConfig:
     progress: bool = False
 
     def resolve(self) -> StatePreset:
-        if self.preset not in PRESETS:
-            raise StateExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(PRESETS)}")
-        p = PRESETS[self.preset]
+        if self.preset not in STATE_PRESETS:
+            raise StateExperimentError(f"unknown preset {self.preset!r}; valid presets: {', '.join(STATE_PRESETS)}")
+        p = STATE_PRESETS[self.preset]
         over: dict = {}
         if self.envs is not None:
             over["envs"] = tuple(self.envs)
@@ -167,10 +151,6 @@ class StateExperimentConfig:
             except ValueError as e:
                 raise StateExperimentError(str(e)) from None
         return p
-
-
-def run_path(out: Path, env: str, method: str, k: int, seed: int) -> Path:
-    return out / "runs" / env / f"{method}_k{k}_s{seed}.json"
 
 
 def run_sweep(cfg: StateExperimentConfig) -> dict:
@@ -215,7 +195,7 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
                         f"({result['timing']['total']:.0f} s)",
                         flush=True,
                     )
-    from .report import write_report
+    from lerobot_advcurio.experiments.state.report import write_report
 
     return write_report(out, p, cfg.preset, sweep_seconds=time.perf_counter() - t0)
 
@@ -227,7 +207,7 @@ def _summary(r: dict) -> str:
 
 
 __all__ = [
-    "PRESETS",
+    "STATE_PRESETS",
     "StateExperimentConfig",
     "StateExperimentError",
     "StatePreset",

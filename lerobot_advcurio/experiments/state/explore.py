@@ -28,10 +28,10 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from .envs import ENVS, TASKS, U_MAZE_CELLS, make_env
-from .models import WorldModel
-from .sac import SAC
-from .utilities import METHODS, PROACTIVE, REACTIVE, imagined_reward, reactive_reward
+from lerobot_advcurio.experiments.state.envs import ENVS, TASKS, U_MAZE_CELLS, make_env
+from lerobot_advcurio.experiments.state.models import WorldModel
+from lerobot_advcurio.experiments.state.sac import SAC
+from lerobot_advcurio.experiments.state.objectives import METHODS, PROACTIVE, REACTIVE, imagined_reward, reactive_reward
 
 
 class ExploreError(ValueError):

@@ -22,8 +22,8 @@ import numpy as np
 from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 
-from ..data.collect import ACTION_NAMES, LEGACY_ACTION_NAMES, STATE_NAMES
-from .domains import check_domain, get_domain
+from lerobot_advcurio.sim.domains import check_domain, get_domain
+from lerobot_advcurio.sim.spec import ACTION_NAMES, LEGACY_ACTION_NAMES, STATE_NAMES
 
 STATE_KEYS = tuple(STATE_NAMES)
 ACTION_KEYS = tuple(ACTION_NAMES)
@@ -77,7 +77,7 @@ class AdvCurioSimRobot(Robot):
         return self.env is not None
 
     def connect(self, calibrate: bool = True) -> None:
-        from .env import BinArmEnv
+        from lerobot_advcurio.sim.env import BinArmEnv
 
         if self.is_connected:  # a second env would leak the first one's GL context
             raise ConnectionError("advcurio_sim is already connected; call disconnect() first")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 CELLS = 10  # per axis over the workspace: 2.6 cm cells
 ENTROPY_CELLS = 20  # the visit entropy's finer grid (1.3 cm cells)
@@ -32,7 +32,7 @@ def dataset_columns(repo_id: str, root: str | Path) -> dict[str, np.ndarray]:
     """``state`` (N, S), ``gripper_force`` (N,), ``grasped`` (N,), ``episode_index`` (N,)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from ..data.lerobot_io import video_backend
+    from lerobot_advcurio.data.lerobot_io import video_backend
 
     table = LeRobotDataset(repo_id, root=root, video_backend=video_backend()).hf_dataset.with_format("numpy")
     columns = {

@@ -9,8 +9,8 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
-from . import GYM_ID
-from .domains import DOMAINS, check_domain
+from lerobot_advcurio.sim import GYM_ID
+from lerobot_advcurio.sim.domains import DOMAINS, check_domain
 
 
 @EnvConfig.register_subclass("advcurio")
@@ -70,8 +70,6 @@ class AdvCurioEnvConfig(EnvConfig):
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False):
         """``{"advcurio": {0: VectorEnv}}`` of ``n_envs`` sims of ``domain``."""
-        import lerobot_advcurio  # noqa: F401  (registers the gym id)
-
         env_cls = gym.vector.AsyncVectorEnv if (use_async_envs and n_envs > 1) else gym.vector.SyncVectorEnv
         kwargs = self.gym_kwargs
 

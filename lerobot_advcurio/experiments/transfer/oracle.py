@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from ..planning.cem import tie_rate
+from lerobot_advcurio.planning.cem import tie_rate
 
 ORACLE_SEED = 800_000  # held-out contexts: disjoint from collection (100_000+) and control (900_000) seeds
 
@@ -77,8 +77,8 @@ def oracle_check(
     seed, so the same seed gives the same contexts. ``keep_frames`` also returns the executed
     candidates' true frames (for tests).
     """
-    from ..data.random_policy import RandomPolicy
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.data.random_policy import RandomPolicy
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     cfg = policy.config
     c, h = cfg.context_frames, cfg.horizon

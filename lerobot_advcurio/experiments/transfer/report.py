@@ -1,7 +1,7 @@
 """The transfer experiment's results: ``metrics.json`` (schema 2), the figures and ``report.md``.
 
 Nothing here is typed in by hand: every number comes from the files the stages wrote, at the paths
-of :mod:`.layout`. :func:`write_report` reads the experiment's datasets and checkpoints (the
+of :mod:`.layout`. The experiment's report stage (``Experiment.report``) reads its datasets and checkpoints (the
 exploration columns, the example predictions) and hands plain data to :func:`write_results`,
 which does the rest and is what the tests drive with a synthetic output folder.
 
@@ -22,11 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results_io import mean_se, replace_block, write_json
-from . import figures, layout
-from .exploration import NONZERO_FORCE_N, exploration_stats, object_displacement, wall_stats
-from .layout import ARMS, BASELINE, HELDOUT_SETS, PLANNING_ARMS
-from .prediction import psnr_from_mse
+from lerobot_advcurio.experiments.results_io import mean_se, replace_block, write_json
+from lerobot_advcurio.experiments.transfer import figures, layout
+from lerobot_advcurio.experiments.transfer.exploration import (
+    NONZERO_FORCE_N,
+    exploration_stats,
+    object_displacement,
+    wall_stats,
+)
+from lerobot_advcurio.experiments.transfer.layout import ARMS, BASELINE, HELDOUT_SETS, PLANNING_ARMS
+from lerobot_advcurio.experiments.transfer.prediction import psnr_from_mse
 
 SCHEMA = 2
 
@@ -100,12 +105,12 @@ def _num(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _load(path: Path) -> dict:
+def load_json(path: Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
 def _load_optional(path: Path) -> dict | None:
-    return _load(path) if Path(path).is_file() else None
+    return load_json(path) if Path(path).is_file() else None
 
 
 def _se_of_mean(values) -> float | None:
@@ -219,9 +224,9 @@ def prediction_section(out: Path, seeds, sample_counts) -> dict:
     arm's improvements over random (``improvement_pct[arm][N][metric]``)."""
     section = {}
     for heldout in HELDOUT_SETS:
-        pre = _load(layout.pretrained_eval(out, heldout))
+        pre = load_json(layout.pretrained_eval(out, heldout))
         evals = {
-            (s, arm, n): _load(layout.arm_eval(out, s, heldout, arm, n))
+            (s, arm, n): load_json(layout.arm_eval(out, s, heldout, arm, n))
             for s in seeds
             for arm in ARMS
             for n in sample_counts
@@ -328,7 +333,7 @@ def control_section(out: Path, seeds, n: int) -> dict:
     """Push-to-goal with each arm's model fine-tuned on N episodes, and each planning arm's
     success (percentage points) and final-distance improvement (%) over random, paired per seed
     (with one seed: per task, matched by task seed and object)."""
-    runs = {arm: [_load(layout.control_file(out, s, arm, n)) for s in seeds] for arm in ARMS}
+    runs = {arm: [load_json(layout.control_file(out, s, arm, n)) for s in seeds] for arm in ARMS}
     section: dict = {"n": n, "arms": {}, "vs_random": {}, "calibration": None}
     for arm in ARMS:
         rates = [r["success_rate"] for r in runs[arm]]
@@ -562,47 +567,6 @@ def write_results(
     write_json(out / "metrics.json", m)
     (out / "report.md").write_text(render_markdown(m))
     return {"report": str(out / "report.md"), "metrics": str(out / "metrics.json")}
-
-
-def write_report(exp, budgets: dict, wall_s: float) -> dict:
-    """The experiment's report stage: reads the arms' datasets and draws example predictions with
-    the checkpoints, then :func:`write_results`. Returns a short summary for the stage marker."""
-    from .exploration import dataset_columns
-    from .prediction import example_predictions, load_policy
-
-    p, out = exp.p, Path(exp.out)
-    columns = {
-        arm: {s: dataset_columns(layout.arm_repo_id(s, arm), layout.arm_dataset(out, s, arm)) for s in p.seeds}
-        for arm in ARMS
-    }
-    seed, n = p.seeds[0], max(p.sample_counts)
-    models = {"pretrained": exp.pretrained(), **{f"{arm} N={n}": exp.finetuned(seed, arm, n) for arm in ARMS}}
-    loaded = {}
-    for name, path in models.items():
-        policy, pre, _ = load_policy(path, device=exp.cfg.device)
-        loaded[name] = (policy, pre)
-    examples = {}
-    for heldout in HELDOUT_SETS:
-        windows = _load(layout.pretrained_eval(out, heldout))["windows"]
-        examples[heldout] = example_predictions(
-            loaded,
-            layout.heldout_repo_id(heldout),
-            layout.heldout_dataset(out, heldout),
-            which=windows // 2,
-            include_context=True,
-        )
-    return write_results(
-        out,
-        preset=exp.cfg.preset,
-        settings=exp.settings,
-        seeds=p.seeds,
-        sample_counts=p.sample_counts,
-        columns=columns,
-        budgets=budgets,
-        timings={**exp.timings, "total_before_report": wall_s},
-        command=reproduce_command(exp.cfg),
-        examples=examples,
-    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1023,16 +987,10 @@ def readme_results_v2(m: dict) -> str:
     return "\n".join(lines)
 
 
-README_START = "<!-- results:start (written by `python -m lerobot_advcurio.evaluation.report`) -->"
+README_START = "<!-- results:start (written by `python tools/write_results.py transfer`) -->"
 README_END = "<!-- results:end -->"
 
 
 def update_readme(readme: Path, metrics_path: Path) -> None:
     """Replace the README's results block with the rendering of ``metrics_path``."""
-    replace_block(readme, README_START, README_END, readme_results(_load(metrics_path)))
-
-
-if __name__ == "__main__":  # python -m lerobot_advcurio.evaluation.report README.md docs/results/small/metrics.json
-    import sys
-
-    update_readme(Path(sys.argv[1]), Path(sys.argv[2]))
+    replace_block(readme, README_START, README_END, readme_results(load_json(metrics_path)))

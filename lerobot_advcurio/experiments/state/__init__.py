@@ -4,5 +4,5 @@ Pure torch + gymnasium + mujoco (no LeRobot): ``models`` (probabilistic MLP ense
 (s, a, s') discriminator), ``utilities`` (JRD, TVAX, JDRX, PERX, adversarial), ``envs``
 (HalfCheetah with action noise, the ant U maze), ``sac`` (the planner in the imagined MDP),
 ``explore`` (MAX's loop), ``experiment`` + ``report`` (the sweep). Modules import lazily: ``import
-lerobot_advcurio.state.models`` pulls in torch only.
+lerobot_advcurio.experiments.state.models`` pulls in torch only.
 """

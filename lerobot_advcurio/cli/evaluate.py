@@ -10,7 +10,7 @@ Prints per-horizon-step L2 (MSE), PSNR and SSIM of the predictor's open-loop rol
 copy-last-frame baseline and D's ROC-AUC real vs predicted, and writes them as JSON.
 
 ``--mode=oracle`` measures instead, in the sim, whether D's realism tracks M's true error on the
-candidates the curiosity planner ranks (Spearman rho per replan, see ``evaluation/oracle.py``)::
+candidates the curiosity planner ranks (Spearman rho per replan, see ``experiments/transfer/oracle.py``)::
 
     advcurio-evaluate --mode=oracle --policy_path=.../pretrained_model --replans=32 --output=oracle.json
 """
@@ -24,10 +24,10 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ._cli import ENVIRONMENT, fail, os_error, parse
+from lerobot_advcurio.cli._cli import ENVIRONMENT, fail, os_error, parse
 
 MODES = ("prediction", "oracle")
-ORACLE_SEED = 800_000  # evaluation.oracle.ORACLE_SEED (not imported: it would load torch for --help)
+ORACLE_SEED = 800_000  # experiments.transfer.oracle.ORACLE_SEED (not imported: it would load torch for --help)
 
 
 @dataclass
@@ -71,9 +71,9 @@ class EvaluateConfig:
 
 
 def run_oracle(cfg: EvaluateConfig, path: Path) -> dict:
-    from ..evaluation.oracle import oracle_check
-    from ..evaluation.prediction import load_policy
-    from ..sim.domains import get_domain
+    from lerobot_advcurio.experiments.transfer.oracle import oracle_check
+    from lerobot_advcurio.policy.runner import load_policy
+    from lerobot_advcurio.sim.domains import get_domain
 
     get_domain(cfg.domain)  # a one-line error for an unknown domain, before the model loads
     policy, pre, post = load_policy(path, device=cfg.device)
@@ -99,8 +99,9 @@ def run_oracle(cfg: EvaluateConfig, path: Path) -> dict:
 
 
 def run(cfg: EvaluateConfig) -> dict:
-    from ..data.collect import is_dataset
-    from ..evaluation.prediction import evaluate_prediction, load_policy
+    from lerobot_advcurio.data.collect import is_dataset
+    from lerobot_advcurio.experiments.transfer.prediction import evaluate_prediction
+    from lerobot_advcurio.policy.runner import load_policy
 
     if cfg.mode not in MODES:
         raise ValueError(f"unknown --mode {cfg.mode!r}: valid modes are {', '.join(MODES)}")

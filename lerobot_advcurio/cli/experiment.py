@@ -3,7 +3,7 @@
 Examples::
 
     advcurio-experiment --preset=tiny --output_dir=outputs/experiment_tiny      # ~3 min
-    advcurio-experiment --preset=small --output_dir=outputs/experiment_small    # < 1 h on 2 cores
+    advcurio-experiment --preset=small --output_dir=outputs/experiment_small    # ~1.5 h on 2 cores
     advcurio-experiment --preset=small --seeds=[0] --sample_counts=[5,20]
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
     advcurio-experiment --domain_a_repo_id=local/robonet_sawyer --domain_a_root=outputs/datasets/robonet_sawyer
@@ -21,15 +21,15 @@ folder): fix that and rerun the same command.
 
 from __future__ import annotations
 
-from ..evaluation.experiment import Experiment, ExperimentConfig, ExperimentError
-from ._cli import ENVIRONMENT, fail, one_line, os_error, parse
+from lerobot_advcurio.cli._cli import ENVIRONMENT, fail, one_line, os_error, parse
+from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig, ExperimentError
 
 PROG = "advcurio-experiment"
 
 
 def main(argv: list[str] | None = None) -> None:
-    from ..data.collect import CollectionError
-    from ..data.folders import FolderError
+    from lerobot_advcurio.data.collect import CollectionError
+    from lerobot_advcurio.data.folders import FolderError
 
     cfg = parse(ExperimentConfig, PROG, argv)
     try:

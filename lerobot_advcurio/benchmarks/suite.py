@@ -1,4 +1,4 @@
-"""``advcurio-benchmark``: speed goals of the project, measured in one run on this machine.
+"""What ``advcurio-benchmark`` runs: the speed goals of the project, measured in one run on this machine.
 
 Examples::
 
@@ -57,7 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._cli import fail, parse
+from lerobot_advcurio.sim.spec import IMAGE_SIZE
 
 SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment")
 
@@ -107,9 +107,9 @@ class BenchmarkConfig:
 
 
 def bench_env(cfg: BenchmarkConfig) -> dict:
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.sim.env import BinArmEnv
 
-    env = BinArmEnv(domain=cfg.domain, image_size=(48, 64))
+    env = BinArmEnv(domain=cfg.domain, image_size=IMAGE_SIZE)
     env.reset(seed=0)  # warm up the GL context
     rng = np.random.default_rng(0)
     steps = 0
@@ -139,9 +139,9 @@ def bench_env(cfg: BenchmarkConfig) -> dict:
 
 
 def bench_collect(cfg: BenchmarkConfig) -> dict:
-    from ..data.collect import CollectionSpec, collect
-    from ..data.random_policy import RandomPolicy
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.data.collect import CollectionSpec, collect
+    from lerobot_advcurio.data.random_policy import RandomPolicy
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     tmp = Path(tempfile.mkdtemp(prefix="advcurio-bench-"))
     try:
@@ -149,7 +149,7 @@ def bench_collect(cfg: BenchmarkConfig) -> dict:
             domain=cfg.domain,
             policy="random",
             seed=0,
-            image_size=(48, 64),
+            image_size=IMAGE_SIZE,
             video=True,
             episode_length=30,
             autograsp=True,
@@ -183,8 +183,8 @@ def _policy(preset: str, device, **overrides):
     """An untrained advcurio policy for 48x64 frames, 5-D state and actions (no dataset needed)."""
     from lerobot.configs import FeatureType, PolicyFeature
 
-    from ..policy.configuration_advcurio import AdvCurioConfig
-    from ..policy.modeling_advcurio import AdvCurioPolicy
+    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+    from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
     # the planning rows keep one CEM budget across presets and history (200 x 3, 10 elites), not
     # the preset defaults
@@ -203,7 +203,7 @@ def _sim_stats() -> dict:
     planning runs with its workspace projection and autograsp rule, as on real data."""
     import numpy as np
 
-    from ..sim.domains import WORKSPACE_HIGH, WORKSPACE_LOW
+    from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
     low, high = np.array([*WORKSPACE_LOW, -1.57, 0.0]), np.array([*WORKSPACE_HIGH, 1.57, 0.09])
     return {
@@ -296,7 +296,7 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
 def _matmul_gflops(device) -> dict:
     import torch
 
-    from ..policy.configuration_advcurio import native_cpu_bf16
+    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
 
     res = {}
     # bf16 only where it is native: emulated, a 2048^3 bf16 matmul takes tens of seconds a round
@@ -366,7 +366,7 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
     """Replan latency per objective; disagreement with K ensemble members (tiny preset)."""
     import torch
 
-    from ..policy.configuration_advcurio import AdvCurioConfig
+    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 
     device = _device(cfg)
     out: dict = {
@@ -439,7 +439,7 @@ def _precisions(cfg: BenchmarkConfig, device) -> tuple[str, ...]:
     """The planning variants ``--precisions`` asks for on ``device``."""
     import torch
 
-    from ..policy.configuration_advcurio import native_cpu_bf16
+    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
 
     valid = ("fp32", "bf16", "bf16_channels_last") if device.type == "cpu" else ("fp32", "bf16")
     if cfg.precisions.strip() == "auto":
@@ -463,7 +463,7 @@ def _bare_rollout(policy, device, bf16: bool):
     context encoded once, in the same chunks and worker threads as planning."""
     import torch
 
-    from ..planning.cem import map_chunks
+    from lerobot_advcurio.planning.cem import map_chunks
 
     c = policy.config
     policy.predictor.set_planning_layout(c.planning_layout(device))  # the layout planning uses
@@ -497,7 +497,7 @@ def _curious_actor(preset: str, device, task: str):
     import torch
     from lerobot.policies.factory import make_pre_post_processors
 
-    from ..policy.runner import EnvPolicy
+    from lerobot_advcurio.policy.runner import EnvPolicy
 
     torch.manual_seed(0)
     policy = _policy(preset, device).eval()
@@ -539,9 +539,9 @@ def _scoring_scaling(policy, device, sizes=(64, 256), repeats: int = 3) -> dict:
 def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
     """Curious collection, ``curious_num_envs`` envs side by side vs one, each run timed whole
     (reset, planning, sim, staging, dataset writing) and its time inside ``AdvCurioPolicy.plan``."""
-    from ..data.collect import CollectionSpec, collect
-    from ..sim.domains import get_domain
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.data.collect import CollectionSpec, collect
+    from lerobot_advcurio.sim.domains import get_domain
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     device = _device(cfg)
     n_envs = cfg.curious_num_envs
@@ -573,7 +573,7 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
                 domain=cfg.domain,
                 policy=f"curious:{preset}",
                 seed=0,
-                image_size=(48, 64),
+                image_size=IMAGE_SIZE,
                 video=True,
                 episode_length=cfg.curious_episode_length,
                 autograsp=True,
@@ -590,7 +590,7 @@ def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
                 envs_n: int, preset=preset, spec=spec, roots=roots, shares=shares, planning=planning, actor=actor
             ):
                 envs = [
-                    BinArmEnv(domain=cfg.domain, image_size=(48, 64), episode_length=cfg.curious_episode_length)
+                    BinArmEnv(domain=cfg.domain, image_size=IMAGE_SIZE, episode_length=cfg.curious_episode_length)
                     for _ in range(envs_n)
                 ]
                 if envs_n in roots:
@@ -683,7 +683,7 @@ def _stage_kind(name: str) -> str:
 
 def _run_tiny_experiment(out: Path, subprocess_training: bool, meter: _ComputeMeter | None = None) -> dict:
     """The tiny experiment into ``out``: its wall time and, with ``meter``, each stage's."""
-    from ..evaluation.experiment import Experiment, ExperimentConfig
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig
 
     exp = Experiment(
         ExperimentConfig(preset="tiny", output_dir=str(out), progress=False, subprocess_training=subprocess_training)
@@ -715,11 +715,11 @@ def bench_experiment(cfg: BenchmarkConfig) -> dict:
 
     import lerobot.scripts.lerobot_train as lerobot_train
 
-    from ..models.discriminator import TrajectoryDiscriminator
-    from ..models.predictor import FlowPredictor
-    from ..policy.modeling_advcurio import AdvCurioPolicy
-    from ..policy.online import OnlineRefit
-    from ..sim.env import BinArmEnv
+    from lerobot_advcurio.models.discriminator import TrajectoryDiscriminator
+    from lerobot_advcurio.models.predictor import FlowPredictor
+    from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
+    from lerobot_advcurio.policy.online import OnlineRefit
+    from lerobot_advcurio.sim.env import BinArmEnv
 
     meter = _ComputeMeter()
     patches = [
@@ -837,7 +837,7 @@ def _machine() -> dict:
     with AVX-512 + AMX)."""
     import torch
 
-    from ..policy.configuration_advcurio import native_cpu_bf16
+    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
 
     return {
         "cpus": os.cpu_count(),
@@ -852,20 +852,3 @@ def _machine() -> dict:
 
 def _short(value):
     return round(value, 4) if isinstance(value, float) else str(value)
-
-
-def main(argv: list[str] | None = None) -> None:
-    cfg = parse(BenchmarkConfig, "advcurio-benchmark", argv)
-    try:
-        results = run(cfg)
-    except ValueError as e:
-        fail("advcurio-benchmark", str(e))
-    text = json.dumps(results, indent=2)
-    if cfg.output:
-        Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.output).write_text(text)
-    print(text)
-
-
-if __name__ == "__main__":
-    main()

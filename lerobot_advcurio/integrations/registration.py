@@ -1,0 +1,56 @@
+"""Registration of the plugin with gymnasium and LeRobot, run on ``import lerobot_advcurio``.
+
+LeRobot's stock CLIs import every installed ``lerobot_policy_*`` distribution before they parse
+their configs (``register_third_party_plugins``); ours imports :mod:`lerobot_advcurio`, which calls
+:func:`register`.
+"""
+
+from __future__ import annotations
+
+import logging
+
+
+def register() -> None:
+    """Register the gym id and, when LeRobot is installed, the policy, env and robot configs."""
+    from lerobot_advcurio.sim import register_gym_id
+
+    register_gym_id()
+    try:
+        from lerobot_advcurio.integrations import (
+            lerobot_env,  # noqa: F401  (registers EnvConfig type "advcurio")
+            lerobot_robot,  # noqa: F401  (registers RobotConfig type "advcurio_sim")
+        )
+        from lerobot_advcurio.policy import (
+            configuration_advcurio,  # noqa: F401  (registers policy type "advcurio")
+            processor_advcurio,  # noqa: F401  (registers the pinned (un)normaliser steps)
+        )
+    except ImportError:  # lerobot not installed: the sim and gym id still work
+        return
+    _shorten_torchcodec_fallback()
+
+
+FALLBACK_LINE = "torchcodec cannot load (no system FFmpeg libraries): LeRobot decodes videos with PyAV"
+
+
+class _TorchcodecFallbackFilter:
+    """Shortens LeRobot's warning that torchcodec is installed but cannot load (a ~110-line
+    traceback of every FFmpeg version it tried) to :data:`FALLBACK_LINE`, once per process; other
+    records pass."""
+
+    said = False
+
+    def filter(self, record) -> bool:
+        if "'torchcodec' is installed but cannot be loaded" in str(record.msg):
+            if self.said:  # LeRobot probes once per config it builds: say it once
+                return False
+            self.said = True
+            record.msg, record.args = FALLBACK_LINE, ()
+        return True
+
+
+def _shorten_torchcodec_fallback() -> None:
+    # LeRobot's video-backend probe logs on this logger; every stock CLI imports this plugin
+    # (register_third_party_plugins) before it parses its config, which runs the probe.
+    logger = logging.getLogger("lerobot.utils.import_utils")
+    if not any(isinstance(f, _TorchcodecFallbackFilter) for f in logger.filters):
+        logger.addFilter(_TorchcodecFallbackFilter())

@@ -1,0 +1,86 @@
+"""The package's rooms import one way: sim < data < models < planning < policy < integrations <
+experiments < benchmarks < cli, and no module imports itself back through others (no circle).
+
+Read from the source with ``ast`` (function-local imports count too), so nothing is imported."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_advcurio"
+# Lowest first. `stock_cli` is a leaf (it imports nothing of the package): every room may use it.
+ROOMS = ["stock_cli", "sim", "data", "models", "planning", "policy", "integrations", "experiments", "benchmarks", "cli"]
+
+
+def _module_name(path: Path) -> str:
+    parts = ("lerobot_advcurio", *path.relative_to(PACKAGE).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path) -> set[str]:
+    """Package modules ``path`` imports (``from a.b import c`` counts as ``a.b.c`` when that is a module)."""
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            found.add(target)
+            found |= {f"{target}.{a.name}" for a in node.names}
+    return {m for m in found if m in MODULES}
+
+
+MODULES = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+
+def _room(module: str) -> str:
+    return module.split(".")[1] if "." in module else "<root>"
+
+
+def test_every_module_lives_in_a_room():
+    assert {_room(m) for m in MODULES} - {"<root>"} <= set(ROOMS), "a new top-level folder: give it a room here"
+
+
+def test_imports_never_reach_a_higher_room():
+    rank = {room: i for i, room in enumerate(ROOMS)}
+    wrong = []
+    for module, path in MODULES.items():
+        if module == "lerobot_advcurio":  # the package root runs the registration (integrations)
+            continue
+        for target in _imports(path):
+            if target == "lerobot_advcurio":
+                wrong.append(f"{module} imports the package root")
+            elif rank[_room(target)] > rank[_room(module)]:
+                wrong.append(f"{module} ({_room(module)}) imports {target} ({_room(target)})")
+    assert not wrong, "imports from a lower room to a higher one:\n" + "\n".join(sorted(wrong))
+
+
+def test_stock_cli_is_a_leaf():
+    assert not _imports(MODULES["lerobot_advcurio.stock_cli"])
+
+
+def test_no_import_circles():
+    graph = {m: {t for t in _imports(p) if t != m and not m.startswith(t + ".")} for m, p in MODULES.items()}
+    # a package's __init__ importing its own submodules is not a circle of concern
+    circles, state = [], {}
+
+    def visit(m, stack):
+        state[m] = "open"
+        for t in sorted(graph[m]):
+            if state.get(t) == "open":
+                circles.append(" -> ".join([*stack[stack.index(t) :], t]))
+            elif t not in state:
+                visit(t, [*stack, t])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    assert not circles, "import circles:\n" + "\n".join(circles)

@@ -1,0 +1,42 @@
+"""Writes the generated result blocks of README.md and docs/results.md from committed metrics.json files.
+
+    python tools/write_results.py transfer README.md docs/results/small/metrics.json
+    python tools/write_results.py state docs/results.md docs/results/state_small/metrics.json
+    python tools/write_results.py curiosity-checks docs/results.md docs/results/curiosity_small/metrics.json
+    python tools/write_results.py curiosity-summary OUTPUT_DIR docs/results/curiosity_small/metrics.json
+
+Each block sits between its ``<!-- ...:start -->`` / ``<!-- ...:end -->`` markers; a test pins every
+block to its metrics file, so rerun this after committing new metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+USAGE = __doc__.split("\n\n")[1]
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 3 or argv[0] not in ("transfer", "state", "curiosity-checks", "curiosity-summary"):
+        print(f"usage:\n{USAGE}", file=sys.stderr)
+        return 2
+    kind, target, source = argv[0], Path(argv[1]), Path(argv[2])
+    if kind == "transfer":
+        from lerobot_advcurio.experiments.transfer.report import update_readme
+    elif kind == "state":
+        from lerobot_advcurio.experiments.state.report import update_readme
+    elif kind == "curiosity-checks":
+        from lerobot_advcurio.experiments.transfer.curiosity_checks import update_readme
+    else:
+        from lerobot_advcurio.experiments.transfer.curiosity_checks import summarise
+
+        source.write_text(json.dumps(summarise(target), indent=2))
+        return 0
+    update_readme(target, source)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
