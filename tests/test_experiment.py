@@ -62,7 +62,9 @@ def experiment(tmp_path_factory):
         os.killpg(first.pid, signal.SIGKILL)  # anything it had started (nothing, normally)
     assert last.is_symlink(), f"pretraining wrote no checkpoint: {first.communicate()[0][-3000:]}"
     killed_at = int(os.readlink(last))  # the step of the checkpoint the rerun resumes from
-    assert not marker.exists() and killed_at < EXPERIMENT_PRESETS["tiny"].pretrain_steps, "killed too late to test a resume"
+    assert not marker.exists() and killed_at < EXPERIMENT_PRESETS["tiny"].pretrain_steps, (
+        "killed too late to test a resume"
+    )
     second = subprocess.run([*CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
     return out, second.stdout, killed_at, second.stderr

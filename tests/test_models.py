@@ -24,6 +24,7 @@ from lerobot_advcurio.models import (
     scheduled_sampling_prob,
     warp,
 )
+from lerobot_advcurio.models.fast import FastFlowPredictor, FastTrajectoryDiscriminator
 
 C, H, IMG = 2, 10, (48, 64)
 A = S = 5
@@ -36,6 +37,11 @@ def _seed():
 
 def tiny_predictor(**overrides) -> FlowPredictor:
     return FlowPredictor(PredictorConfig.from_preset("tiny", **overrides))
+
+
+def fast_predictor(**overrides) -> FastFlowPredictor:
+    """The planning fast-path subclass of the tiny predictor (the policy's class)."""
+    return FastFlowPredictor(PredictorConfig.from_preset("tiny", **overrides))
 
 
 def tiny_discriminator(**overrides) -> TrajectoryDiscriminator:
@@ -54,12 +60,14 @@ def random_inputs(b: int, horizon: int = H):
 # Predictor: shapes and validation
 
 
+@pytest.mark.parametrize("cls", [FlowPredictor, FastFlowPredictor])
 @pytest.mark.parametrize("b", [1, 2])
 @pytest.mark.parametrize("context_frames", [1, 2, 3])
-def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames, b):
-    """Planning encodes each context once (the first prediction step's action-free levels
-    included) and expands it to its candidates (one context: broadcast views): same predictions."""
-    model = tiny_predictor(context_frames=context_frames).eval()
+def test_shared_context_rollout_equals_forward_on_repeated_inputs(context_frames, b, cls):
+    """Planning encodes each context once (the fast path: the first prediction step's action-free
+    levels included) and expands it to its candidates (the fast path, one context: broadcast
+    views): same predictions."""
+    model = cls(PredictorConfig.from_preset("tiny", context_frames=context_frames)).eval()
     n, horizon = 5, 4
     ctx = torch.rand(b, context_frames, 3, *IMG)
     states = torch.randn(b, context_frames, S)
@@ -255,7 +263,7 @@ def test_gradients_reach_every_predictor_parameter():
 
 
 def test_predictor_inference_mode_channels_last_and_bf16_autocast():
-    model = tiny_predictor().eval()
+    model = fast_predictor().eval()  # with autograd the reference's code, without it the fast path
     ctx, actions, states, _ = random_inputs(3, horizon=4)
     train_path = model(ctx, actions, states).detach()
     with torch.inference_mode():
@@ -306,9 +314,7 @@ def _moving_square(n: int, horizon: int, gen: torch.Generator):
             pos = pos + moves[:, t - 1].flip(1)
             pos[:, 0].clamp_(3, h - 4)
             pos[:, 1].clamp_(3, w - 4)
-        inside = ((rows - pos[:, 0, None, None]).abs() <= 3) & (
-            (cols - pos[:, 1, None, None]).abs() <= 3
-        )
+        inside = ((rows - pos[:, 0, None, None]).abs() <= 3) & ((cols - pos[:, 1, None, None]).abs() <= 3)
         frames[:, t, 0][inside] = 1.0
         frames[:, t, 1][inside] = 0.8
         states[:, t, 0], states[:, t, 1] = pos[:, 1] / w, pos[:, 0] / h
@@ -367,7 +373,7 @@ def test_discriminator_planning_path_equals_autograd_path(horizon):
     """Without autograd D folds its input shift into the first conv, computes the tiled actions'
     share of the first 3-D conv from the actions, and sums that conv frame by frame (optionally
     from separate context / future features, the context as a broadcast view): same logits."""
-    disc = TrajectoryDiscriminator(DiscriminatorConfig.from_preset("tiny", horizon=horizon)).eval()
+    disc = FastTrajectoryDiscriminator(DiscriminatorConfig.from_preset("tiny", horizon=horizon)).eval()
     frames = torch.rand(3, C + horizon, 3, *IMG)
     actions = torch.rand(3, C - 1 + horizon, A) * 2 - 1
     ref = disc(frames.clone().requires_grad_(), actions).detach()
@@ -461,12 +467,12 @@ def test_discriminator_trains_in_train_mode_through_spectral_norm():
         losses.append(loss.item())
     assert losses[-1] < 0.5 * losses[0], losses
     # (a layer with one output has a 1-D u: always 1)
-    assert all(not torch.equal(u, m._u) for u, m in zip(u0, norms) if u.numel() > 1)
+    assert all(not torch.equal(u, m._u) for u, m in zip(u0, norms, strict=True) if u.numel() > 1)
     disc.eval()
     u1 = [m._u.clone() for m in norms]
     with torch.no_grad():
         disc(real, acts)
-    assert all(torch.equal(u, m._u) for u, m in zip(u1, norms))
+    assert all(torch.equal(u, m._u) for u, m in zip(u1, norms, strict=True))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -501,9 +507,7 @@ def test_loss_weights_mask_samples():
     fake = torch.tensor([0.0, -100.0, 50.0])
     keep_first = torch.tensor([1.0, 0.0, 0.0])
     for kind in ("log", "lsgan"):
-        masked = discriminator_loss(
-            real, fake, kind, real_weight=keep_first, fake_weight=keep_first
-        )
+        masked = discriminator_loss(real, fake, kind, real_weight=keep_first, fake_weight=keep_first)
         only_first = discriminator_loss(real[:1], fake[:1], kind)
         assert masked.item() == pytest.approx(only_first.item())
         g_masked = generator_adversarial_loss(fake, kind, weight=torch.tensor([0.0, 1.0, 1.0]))
@@ -525,4 +529,5 @@ def test_one_sided_label_smoothing_moves_only_the_real_target():
     fake = -torch.log(1 - torch.sigmoid(logits)).mean()
     assert smooth.item() == pytest.approx((real + fake).item(), rel=1e-6)
     assert discriminator_loss(logits, logits, kind="lsgan", real_target=0.9).item() == pytest.approx(
-        ((logits - 0.9) ** 2).mean().item() + (logits**2).mean().item())
+        ((logits - 0.9) ** 2).mean().item() + (logits**2).mean().item()
+    )

@@ -22,7 +22,6 @@ from lerobot_advcurio.experiments.state import models as models_mod
 from lerobot_advcurio.experiments.state.envs import U_MAZE_CELLS, AntMazeEnv, make_env, maze_cell, u_maze_xml
 from lerobot_advcurio.experiments.state.explore import Explorer, ExploreSettings
 from lerobot_advcurio.experiments.state.models import DynamicsEnsemble, WorldModel, discriminator_metrics
-from lerobot_advcurio.experiments.state.sac import SAC
 from lerobot_advcurio.experiments.state.objectives import (
     adversarial_utility,
     imagined_reward,
@@ -31,6 +30,7 @@ from lerobot_advcurio.experiments.state.objectives import (
     reactive_reward,
     trajectory_variance,
 )
+from lerobot_advcurio.experiments.state.sac import SAC
 
 TINY = {
     "steps": 60,

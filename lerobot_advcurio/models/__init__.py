@@ -1,9 +1,11 @@
 """Pure-PyTorch models: the flow video predictor M and the trajectory discriminator D.
 
+``predictor`` and ``discriminator`` are the reference architectures (and the training code path);
+``fast`` holds their subclasses with the planning fast paths, which the policy instantiates.
 Nothing in this package imports LeRobot; ``lerobot_advcurio.policy`` adapts these modules.
 """
 
-from .discriminator import (
+from lerobot_advcurio.models.discriminator import (
     DISCRIMINATOR_PRESETS,
     DiscriminatorConfig,
     TrajectoryDiscriminator,
@@ -12,7 +14,7 @@ from .discriminator import (
     generator_adversarial_loss,
     realism,
 )
-from .predictor import (
+from lerobot_advcurio.models.predictor import (
     PREDICTOR_PRESETS,
     ContextEncoding,
     FlowPredictor,

@@ -12,6 +12,10 @@ applies a sigmoid before a loss.
 
 Calling D with detached parameters (for the predictor's adversarial loss inside one optimizer
 step) works through the spectral-norm parametrizations; see :func:`call_detached`.
+
+This file is the reference: the architecture and the plain autograd code path.
+``models/fast/discriminator.py`` holds a subclass with faster paths for planning (and for D's
+passes that need no gradient to the frames); it computes the same logits (tests compare the two).
 """
 
 from __future__ import annotations
@@ -64,22 +68,16 @@ class DiscriminatorConfig:
             raise ValueError(f"loss must be one of {LOSS_KINDS}, got {self.loss!r}")
         if self.context_frames < 1 or (self.horizon is not None and self.horizon < 1):
             raise ValueError(
-                f"need context_frames >= 1 and horizon >= 1 (or None), got "
-                f"{self.context_frames}, {self.horizon}"
+                f"need context_frames >= 1 and horizon >= 1 (or None), got {self.context_frames}, {self.horizon}"
             )
         if self.ndf < 1 or self.action_dim < 1:
-            raise ValueError(
-                f"need ndf >= 1 and action_dim >= 1, got {self.ndf}, {self.action_dim}"
-            )
+            raise ValueError(f"need ndf >= 1 and action_dim >= 1, got {self.ndf}, {self.action_dim}")
 
     @classmethod
     def from_preset(cls, name: str, **overrides) -> DiscriminatorConfig:
         """A config from a named preset (``tiny``, ``small``, ``paper``) plus field overrides."""
         if name not in DISCRIMINATOR_PRESETS:
-            raise ValueError(
-                f"unknown discriminator preset {name!r}; valid presets: "
-                f"{sorted(DISCRIMINATOR_PRESETS)}"
-            )
+            raise ValueError(f"unknown discriminator preset {name!r}; valid presets: {sorted(DISCRIMINATOR_PRESETS)}")
         unknown = set(overrides) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"unknown DiscriminatorConfig fields {sorted(unknown)}")
@@ -130,139 +128,39 @@ class TrajectoryDiscriminator(nn.Module):
         self._check_inputs(frames, actions)
         return self.score_features(self.frame_features(frames), actions)
 
-    def frame_features(self, frames: Tensor | list[Tensor]) -> Tensor | list[Tensor]:
+    def frame_features(self, frames: Tensor) -> Tensor:
         """The per-frame first layer: (B, T, 3, h, w) in [0, 1] -> (B, T, ndf, h/2, w/2).
 
-        Frames are independent here, so a planner computes the context frames' features once and
-        joins them with each candidate's (:meth:`score_features`); same logits as forward. A list
-        of such tensors gives a list of features, with the layer's weights prepared once.
+        Frames are independent here, so the features of a clip's parts (e.g. context and
+        predicted frames) can be computed separately and joined in :meth:`score_features`.
         """
-        clips = [frames] if isinstance(frames, Tensor) else list(frames)
         conv = self.frame_conv
         weight = conv.weight[:, :, 0]  # the per-frame conv as a 2-D conv over the B*T frames
-        stride, padding = conv.stride[1:], conv.padding[1:]
-        if torch.is_grad_enabled() and any(c.requires_grad for c in clips):
-            out = [
-                F.leaky_relu(F.conv2d(c.flatten(0, 1) * 2.0 - 1.0, weight, conv.bias, stride=stride,
-                                      padding=padding), 0.2).unflatten(0, c.shape[:2])
-                for c in clips
-            ]
-            return out[0] if isinstance(frames, Tensor) else out
-        # Without gradients to the frames, the shift [0, 1] -> [-1, 1] is folded into the conv
-        # instead of making a pass over the frames: conv(2x - 1) = conv(x, 2W) - sum(W) + conv(P, W),
-        # where P marks the zero padding (it pads the shifted frame with 0, i.e. x with 1/2).
-        # float32 and the default layout even under autocast: on the 3-channel frames a bf16 conv
-        # saves less than casting the frames costs (measured on CPU)
-        with torch.autocast(weight.device.type, enabled=False):
-            weight = weight.float()
-            folded_weight, folded_bias = weight * 2.0, self._folded_bias(weight, stride, padding)
-            out = []
-            for c in clips:
-                x = F.conv2d(c.flatten(0, 1).float(), folded_weight, None, stride=stride, padding=padding)
-                out.append(F.leaky_relu_(x.add_(folded_bias), 0.2).unflatten(0, c.shape[:2]))
-        return out[0] if isinstance(frames, Tensor) else out
-
-    def _folded_bias(self, weight: Tensor, stride, padding) -> Tensor:
-        """``bias - sum(W) + conv(P, W)`` (ndf, h/2, w/2) for :meth:`frame_features`' folded shift."""
-        h, w = self.cfg.image_size
-        pad = F.pad(weight.new_zeros(1, 3, h, w), (padding[1], padding[1], padding[0], padding[0]), value=1.0)
-        bias = -weight.sum(dim=(1, 2, 3))
-        if self.frame_conv.bias is not None:
-            bias = bias + self.frame_conv.bias
-        return (F.conv2d(pad, weight, None, stride=stride) + bias[:, None, None])[0]
+        x = frames.flatten(0, 1) * 2.0 - 1.0  # [0, 1] -> [-1, 1]
+        x = F.conv2d(x, weight, conv.bias, stride=conv.stride[1:], padding=conv.padding[1:])
+        return F.leaky_relu(x, 0.2).unflatten(0, frames.shape[:2])
 
     def score_features(self, features: Tensor | list[Tensor], actions: Tensor) -> Tensor:
         """Logits (B,) from :meth:`frame_features` (B, T, ndf, h/2, w/2) and actions (B, T - 1, A).
 
-        ``features`` may be a list of such tensors to join along time (e.g. the context frames'
-        and the predicted frames' features): without autograd they are never joined (the first
-        3-D conv is summed frame by frame), a part may be a broadcast view of one sample
-        (``expand``; it is then convolved once), and the actions are not tiled at all (their share
-        of that conv is computed from the actions directly).
+        ``features`` may be a list of such tensors, joined along time.
         """
         parts = [features] if isinstance(features, Tensor) else list(features)
-        first = parts[0]
-        b, ndf, a = first.shape[0], first.shape[2], actions.shape[2]
-        if torch.is_grad_enabled():
-            x = torch.cat(parts, dim=1).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
-            last = actions.new_zeros(b, 1, a)
-            per_frame_actions = torch.cat((actions, last), dim=1).to(x.dtype).transpose(1, 2)  # (B, A, T)
-            tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])
-            x = torch.cat((x, tiled), dim=1)
-            for conv in self.convs:
-                x = F.leaky_relu(conv(x), 0.2)
-            return self._logit(x)
-        # Without autograd the first 3-D conv is computed frame by frame, as 2-D convs of each
-        # frame's features with the temporal taps that frame meets, summed into the output: no
-        # (B, ndf, T, h/2, w/2) buffer of all the features, and a part given as a broadcast view
-        # of one sample (the context of every candidate of a replan) is convolved once. The tiled
-        # actions are never built: they are constant over space, so their share of the conv is a
-        # small product of the actions with its spatially summed action weights (_action_term),
-        # which with the bias starts the sum.
-        conv = self.convs[0]
-        weight = conv.weight
-        (st, sh, sw), (pt, ph, pw) = conv.stride, conv.padding
-        o, kt = weight.shape[0], weight.shape[2]
-        term = self._action_term(weight[:, ndf:], actions, first.shape[3:])  # (B, o, T', h', w')
-        x = torch.add(term, conv.bias[:, None, None, None], out=term.new_empty(term.shape))
-        t_out = x.shape[2]
-        features_weight = weight[:, :ndf]
-        stacked: dict[tuple[int, ...], Tensor] = {}  # the taps' weights as one 2-D conv's
-        frame = 0
-        for part in parts:
-            if part.shape[0] > 1 and part.stride(0) == 0:
-                part = part[:1]  # the same sample for all: convolve it once, broadcast the sum
-            for j in range(part.shape[1]):
-                # output step u reads frames st * u - pt + k for the taps k
-                taps = [(k, (frame + pt - k) // st) for k in range(kt)
-                        if (frame + pt - k) % st == 0 and 0 <= (frame + pt - k) // st < t_out]
-                frame += 1
-                if not taps:
-                    continue
-                key = tuple(k for k, _ in taps)
-                if key not in stacked:
-                    stacked[key] = torch.cat([features_weight[:, :, k] for k in key])
-                y = F.conv2d(part[:, j], stacked[key], None, (sh, sw), (ph, pw))
-                for n, (_, u) in enumerate(taps):
-                    x[:, :, u] += y[:, n * o : (n + 1) * o]
-        x = F.leaky_relu_(x, 0.2)
-        for conv in self.convs[1:]:
+        x = torch.cat(parts, dim=1).transpose(1, 2)  # (B, ndf, T, h/2, w/2)
+        b, a = x.shape[0], actions.shape[2]
+        # action t tiled over frame t's map; the last frame has no outgoing action (zeros)
+        per_frame_actions = torch.cat((actions, actions.new_zeros(b, 1, a)), dim=1).to(x.dtype).transpose(1, 2)
+        tiled = per_frame_actions[:, :, :, None, None].expand(-1, -1, -1, *x.shape[3:])  # (B, A, T, h/2, w/2)
+        x = torch.cat((x, tiled), dim=1)
+        for conv in self.convs:
             x = F.leaky_relu(conv(x), 0.2)
-        return self._logit(x)
+        return self._logit(x)  # x: (B, 8 ndf, T', h', w')
 
     def _logit(self, x: Tensor) -> Tensor:
         """Pool and the linear head, in fp32 even under autocast: a planner ranks candidates by
         small differences of this logit, which bf16 would round to ties (resolution ~0.03 at 4-16)."""
         with torch.autocast(x.device.type, enabled=False):
             return self.head(x.float().mean(dim=(2, 3, 4))).squeeze(1)
-
-    def _action_term(self, weight: Tensor, actions: Tensor, in_hw) -> Tensor:
-        """The tiled actions' part of the first 3-D conv, (B, out, T', h', w'), without tiling.
-
-        ``weight`` (out, A, kt, kh, kw) are the conv's action-channel weights, ``in_hw`` the size
-        of its input maps. Action ``a_c(t)`` is constant over space, so its part of output
-        (t', y, x) is ``sum_{c, k} a_c(s t' + k - p) * S[c, k](y, x)``, where ``S[c, k]`` sums the
-        spatial taps of ``weight[:, c, k]`` that land inside the map (the zero padding drops the
-        others): a 2-D conv of a ones map. Frames past either end (the temporal zero padding) and
-        the last frame (no outgoing action) contribute 0.
-        """
-        conv = self.convs[0]
-        (st, sh, sw), (pt, ph, pw) = conv.stride, conv.padding
-        o, a, kt, kh, kw = weight.shape
-        b, steps = actions.shape[0], actions.shape[1] + 1  # T frames, T - 1 actions
-        t_out = (steps + 2 * pt - kt) // st + 1
-        with torch.autocast(actions.device.type, enabled=False):
-            ones = weight.new_ones(1, 1, *in_hw, dtype=torch.float32)
-            taps = weight.float().reshape(o * a * kt, 1, kh, kw)
-            spatial = F.conv2d(ones, taps, stride=(sh, sw), padding=(ph, pw))  # (1, o A kt, h', w')
-            out_hw = spatial.shape[2:]
-            spatial = spatial.view(o, a * kt, -1).transpose(0, 1).reshape(a * kt, -1)  # (A kt, o h'w')
-            padded = actions.new_zeros(b, a, pt + steps + pt + st, dtype=torch.float32)
-            padded[:, :, pt : pt + steps - 1] = actions.transpose(1, 2)
-            windows = padded.unfold(2, kt, st)[:, :, :t_out]  # (B, A, T', kt): the taps of output t'
-            windows = windows.permute(0, 2, 1, 3).reshape(b * t_out, a * kt)
-            term = windows @ spatial  # (B T', o h' w')
-        return term.view(b, t_out, o, *out_hw).transpose(1, 2)
 
     def _check_inputs(self, frames: Tensor, actions: Tensor) -> None:
         cfg = self.cfg
@@ -271,8 +169,7 @@ class TrajectoryDiscriminator(nn.Module):
         b, t = frames.shape[:2]
         if tuple(frames.shape[3:]) != cfg.image_size:
             raise ValueError(
-                f"frames are {tuple(frames.shape[3:])} but the discriminator was built for "
-                f"image size {cfg.image_size}"
+                f"frames are {tuple(frames.shape[3:])} but the discriminator was built for image size {cfg.image_size}"
             )
         expected_t = None if cfg.horizon is None else cfg.context_frames + cfg.horizon
         if expected_t is not None and t != expected_t:
@@ -282,8 +179,7 @@ class TrajectoryDiscriminator(nn.Module):
             )
         if t <= cfg.context_frames:
             raise ValueError(
-                f"got {t} frames: need the {cfg.context_frames} context frames plus at least one "
-                "future frame"
+                f"got {t} frames: need the {cfg.context_frames} context frames plus at least one future frame"
             )
         if actions.ndim != 3 or actions.shape[0] != b or actions.shape[1] != t - 1:
             raise ValueError(
@@ -292,8 +188,7 @@ class TrajectoryDiscriminator(nn.Module):
             )
         if actions.shape[2] != cfg.action_dim:
             raise ValueError(
-                f"actions have dimension {actions.shape[2]} but the discriminator was built for "
-                f"{cfg.action_dim}"
+                f"actions have dimension {actions.shape[2]} but the discriminator was built for {cfg.action_dim}"
             )
 
 
@@ -350,18 +245,14 @@ def discriminator_loss(
         real = F.binary_cross_entropy_with_logits(
             real_logits, torch.full_like(real_logits, real_target), reduction="none"
         )
-        fake = F.binary_cross_entropy_with_logits(
-            fake_logits, torch.zeros_like(fake_logits), reduction="none"
-        )
+        fake = F.binary_cross_entropy_with_logits(fake_logits, torch.zeros_like(fake_logits), reduction="none")
     else:
         real = (real_logits - real_target).square()
         fake = fake_logits.square()
     return _weighted_mean(real, real_weight) + _weighted_mean(fake, fake_weight)
 
 
-def generator_adversarial_loss(
-    fake_logits: Tensor, kind: str = "log", weight: Tensor | None = None
-) -> Tensor:
+def generator_adversarial_loss(fake_logits: Tensor, kind: str = "log", weight: Tensor | None = None) -> Tensor:
     """Adversarial loss that the predictor minimises (it tries to make D call its output real).
 
     ``log``: the non-saturating BCE-with-logits(fake, 1) = -log D(fake). ``lsgan``:
@@ -369,9 +260,7 @@ def generator_adversarial_loss(
     """
     _check_kind(kind)
     if kind == "log":
-        per_sample = F.binary_cross_entropy_with_logits(
-            fake_logits, torch.ones_like(fake_logits), reduction="none"
-        )
+        per_sample = F.binary_cross_entropy_with_logits(fake_logits, torch.ones_like(fake_logits), reduction="none")
     else:
         per_sample = (fake_logits - 1.0).square()
     return _weighted_mean(per_sample, weight)

@@ -6,6 +6,10 @@ The next frame is a per-pixel convex combination of the current frame warped by 
 the first context frame (the extra mask lets the model copy back pixels that were occluded, e.g.
 background behind the arm). Predictions are fed back as the next input over the horizon.
 
+This file is the reference: the architecture and the only code path autograd (training) runs.
+``models/fast/predictor.py`` holds a subclass with faster no-autograd paths for planning; it
+computes the same function (tests compare the two).
+
 Pure PyTorch: nothing in this module knows about LeRobot.
 
 Shapes (``C`` context frames, ``H`` predicted frames, ``A`` action dim, ``S`` state dim)::
@@ -83,9 +87,7 @@ class PredictorConfig:
         if self.context_frames < 1:
             raise ValueError(f"context_frames must be >= 1, got {self.context_frames}")
         if self.action_dim < 1 or self.state_dim < 0:
-            raise ValueError(
-                f"need action_dim >= 1 and state_dim >= 0, got {self.action_dim}, {self.state_dim}"
-            )
+            raise ValueError(f"need action_dim >= 1 and state_dim >= 0, got {self.action_dim}, {self.state_dim}")
         if self.num_flows < 1:
             raise ValueError(f"num_flows must be >= 1, got {self.num_flows}")
         if self.lstm_kernel % 2 != 1:
@@ -95,9 +97,7 @@ class PredictorConfig:
     def from_preset(cls, name: str, **overrides) -> PredictorConfig:
         """A config from a named preset (``tiny``, ``small``, ``paper``) plus field overrides."""
         if name not in PREDICTOR_PRESETS:
-            raise ValueError(
-                f"unknown predictor preset {name!r}; valid presets: {sorted(PREDICTOR_PRESETS)}"
-            )
+            raise ValueError(f"unknown predictor preset {name!r}; valid presets: {sorted(PREDICTOR_PRESETS)}")
         valid = {f.name for f in fields(cls)}
         unknown = set(overrides) - valid
         if unknown:
@@ -105,305 +105,8 @@ class PredictorConfig:
         return cls(**{**PREDICTOR_PRESETS[name], **overrides})
 
 
-def scheduled_sampling_prob(step: int | float, k: float = 900.0) -> float:
-    """Probability of feeding the ground-truth frame at training ``step`` (inverse sigmoid decay).
-
-    ``k / (k + exp(step / k))``: starts near 1 and decays to 0 after a few ``k * log(k)`` steps.
-    Computed as ``sigmoid(log k - step / k)`` so that huge steps give 0.0 instead of overflowing.
-    """
-    if k <= 0:
-        raise ValueError(f"k must be positive, got {k}")
-    z = math.log(k) - float(step) / k
-    if z >= 0:
-        return 1.0 / (1.0 + math.exp(-z))
-    ez = math.exp(z)  # z < 0: no overflow
-    return ez / (1.0 + ez)
-
-
-# --------------------------------------------------------------------------------------------
-# Warping
-
-
-def make_base_grid(height: int, width: int) -> Tensor:
-    """Normalised (x, y) sampling coordinates of the pixel centres, shape (1, h, w, 2).
-
-    Matches ``F.grid_sample(..., align_corners=False)``: pixel ``i`` sits at ``(2 i + 1) / n - 1``.
-    """
-    ys = (torch.arange(height, dtype=torch.float32) * 2 + 1) / height - 1
-    xs = (torch.arange(width, dtype=torch.float32) * 2 + 1) / width - 1
-    grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
-    return torch.stack((grid_x, grid_y), dim=-1).unsqueeze(0)
-
-
-def warp(image: Tensor, flow: Tensor, base_grid: Tensor | None = None) -> Tensor:
-    """Backward-warp ``image`` (N, ch, h, w) by ``flow`` (N, 2, h, w) given in pixels.
-
-    ``out[y, x] = image[y + flow_y, x + flow_x]`` (bilinear, borders repeated). So a constant
-    flow of ``(+1, 0)`` moves the content one pixel to the left.
-    """
-    n, _, h, w = image.shape
-    if base_grid is None:
-        base_grid = make_base_grid(h, w).to(image.device)
-    # pixels -> normalised units (the image spans 2 units along each axis)
-    scale = torch.tensor((2.0 / w, 2.0 / h), device=flow.device)
-    grid = base_grid.float() + flow.permute(0, 2, 3, 1).float() * scale
-    # Sample in float32 (sub-pixel coordinates need the precision; autocast does the same).
-    out = F.grid_sample(
-        image.float(), grid, mode="bilinear", padding_mode="border", align_corners=False
-    )
-    return out.to(image.dtype)
-
-
-# --------------------------------------------------------------------------------------------
-# Building blocks
-
-
-class GroupNorm32(nn.GroupNorm):
-    """GroupNorm computed in float32 whatever the input dtype or layout; the output is float32 in
-    the default (contiguous) layout.
-
-    Per-sample normalisation (no running statistics), so batch elements stay independent.
-    Float32 statistics are the usual mixed-precision practice. Under bf16 autocast only the
-    convolutions run in bf16: the gate and activation math after the norm stays float32 and in
-    the default layout, which is faster on CPU than bf16 or channels-last elementwise ops (torch's
-    CPU group norm is also slow on channels-last tensors with few channels per group). The inputs
-    of the next convolution are written in the conv's format (:func:`_cat_for_conv`).
-    """
-
-    def forward(self, x: Tensor) -> Tensor:
-        weight = None if self.weight is None else self.weight.float()
-        bias = None if self.bias is None else self.bias.float()
-        x = x.to(torch.float32, memory_format=torch.contiguous_format)
-        return F.group_norm(x, self.num_groups, weight, bias, self.eps)
-
-
-def _conv_format(conv: nn.Conv2d, like: Tensor) -> tuple[torch.dtype, torch.memory_format] | None:
-    """(dtype, layout) in which ``conv`` reads its input while planning, or None to leave it as is.
-
-    Without autograd, an activation that only a convolution reads can be written directly in the
-    dtype the conv computes in (the autocast dtype) and in the conv's layout: channels-last if
-    :meth:`FlowPredictor.set_planning_layout` chose it for this conv or its weights are
-    channels-last (a channels-last input makes oneDNN run channels-last): the same values the
-    conv's own cast and reorder would give, without their extra passes over the tensor. With
-    autograd: None (plain ops).
-    """
-    if torch.is_grad_enabled():
-        return None
-    device = like.device.type
-    dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else like.dtype
-    channels_last = getattr(conv, "channels_last_input", False) or _channels_last(conv.weight)
-    return dtype, torch.channels_last if channels_last else torch.contiguous_format
-
-
-def _to_conv_format(x: Tensor, conv: nn.Conv2d) -> Tensor:
-    """``x`` in ``conv``'s input format (see :func:`_conv_format`), in one pass (or none)."""
-    fmt = _conv_format(conv, x)
-    return x if fmt is None else x.to(fmt[0], memory_format=fmt[1])
-
-
-def _cat_for_conv(tensors: list[Tensor], conv: nn.Conv2d) -> Tensor:
-    """``torch.cat(tensors, dim=1)`` as ``conv``'s input, written in its input format."""
-    first = tensors[0]
-    fmt = _conv_format(conv, first)
-    plain = fmt is None or (
-        fmt[1] == torch.contiguous_format and all(t.dtype == fmt[0] for t in tensors)
-    )
-    if plain:
-        return torch.cat([t.to(first.dtype) for t in tensors], dim=1)
-    shape = (first.shape[0], sum(t.shape[1] for t in tensors), *first.shape[2:])
-    out = torch.empty(shape, dtype=fmt[0], device=first.device, memory_format=fmt[1])
-    return torch.cat(tensors, dim=1, out=out)
-
-
-def _group_norm(channels: int, groups: int = 4) -> GroupNorm32:
-    return GroupNorm32(math.gcd(channels, groups), channels)
-
-
-class ConvBlock(nn.Module):
-    """3x3 conv (optionally stride 2) -> GroupNorm -> LeakyReLU."""
-
-    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
-        super().__init__()
-        self.conv = nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)
-        self.norm = _group_norm(out_channels)
-
-    def forward(self, x: Tensor) -> Tensor:
-        return F.leaky_relu(self.norm(self.conv(x)), 0.2)
-
-    def forward_fp32(self, x: Tensor) -> Tensor:
-        """:meth:`forward` in float32 and the default layout whatever the autocast / weight format.
-
-        For the first layer while planning: on its 3-channel frame a bf16 / channels-last conv
-        saves less than the reorder of the frame costs.
-        """
-        if torch.is_grad_enabled():
-            return self(x)
-        with torch.autocast(x.device.type, enabled=False):
-            conv = self.conv
-            y = F.conv2d(x.float().contiguous(), conv.weight.float().contiguous(), conv.bias.float(),
-                         conv.stride, conv.padding)
-            return F.leaky_relu(self.norm(y), 0.2)
-
-
-class ConvLSTMCell(nn.Module):
-    """A convolutional LSTM cell: one conv over ``[x, h]`` gives the four gates.
-
-    The gate pre-activations are normalised per gate (GroupNorm with 4 groups = layer norm per
-    gate, as SAVP normalises its conv-LSTMs); the forget gate starts biased open.
-    """
-
-    def __init__(self, in_channels: int, hidden_channels: int, kernel_size: int = 3):
-        super().__init__()
-        self.hidden_channels = hidden_channels
-        self.conv = nn.Conv2d(
-            in_channels + hidden_channels,
-            4 * hidden_channels,
-            kernel_size,
-            padding=kernel_size // 2,
-        )
-        self.norm = GroupNorm32(4, 4 * hidden_channels)
-        with torch.no_grad():  # gate order: input, forget, output, candidate
-            self.norm.bias[hidden_channels : 2 * hidden_channels].fill_(1.0)
-
-    def forward(self, x: Tensor, state: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor]:
-        """One step; ``state`` is ``(h, c)`` or None (zeros). Returns the new ``(h, c)``."""
-        if state is None:
-            zeros = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[2:], dtype=torch.float32)
-            state = (zeros, zeros)
-        h, c = state
-        pre = self.conv(_cat_for_conv([x, h], self.conv))
-        n = self.hidden_channels
-        if _sigmoid_tanh(pre):
-            return self._planning_gates(pre, c)
-        gates = self.norm(pre)
-        # One sigmoid over the three sigmoid gates at once (one kernel instead of three).
-        sig = torch.sigmoid(gates[:, : 3 * n])
-        i, f, o = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n :]
-        g = torch.tanh(gates[:, 3 * n :])
-        c = f * c + i * g
-        return self._write_h(o, torch.tanh(c), c), c
-
-    def _write_h(self, o: Tensor, tanh_c: Tensor, c: Tensor) -> Tensor:
-        """``h = o * tanh(c)``. h is read only by convolutions (this cell's next step, the next
-        encoder level, the decoder): without autograd it is written in their input format (the
-        convs share one format)."""
-        fmt = _conv_format(self.conv, c)
-        if fmt is None or fmt == (c.dtype, torch.contiguous_format):
-            return o * tanh_c
-        h = torch.empty_like(c, dtype=fmt[0], memory_format=fmt[1])
-        return torch.mul(o, tanh_c, out=h)
-
-    def _planning_gates(self, pre: Tensor, c: Tensor) -> tuple[Tensor, Tensor]:
-        """The gate math of :meth:`forward` without autograd on a CPU, with every tanh computed as
-        ``tanh(z) = 2 sigmoid(2 z) - 1``: torch's CPU tanh is ~3x slower than its sigmoid, and the
-        candidate gate's factor 2 is folded into the norm's affine, so one sigmoid gives all four
-        gates. Same values up to float rounding (~1e-7)."""
-        n = self.hidden_channels
-        norm = self.norm
-        scale = pre.new_ones(4 * n, dtype=torch.float32)
-        scale[3 * n :] = 2.0
-        pre = pre.to(torch.float32, memory_format=torch.contiguous_format)
-        sig = torch.sigmoid_(F.group_norm(pre, 4, norm.weight.float() * scale, norm.bias.float() * scale, norm.eps))
-        i, f, o, s = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n : 3 * n], sig[:, 3 * n :]
-        # c' = f c + i g with g = 2 s - 1
-        c = torch.mul(f, c).addcmul_(i, s, value=2.0).sub_(i)
-        t = torch.mul(c, 2.0).sigmoid_().mul_(2.0).sub_(1.0)  # tanh(c')
-        return self._write_h(o, t, c), c
-
-
-def _sigmoid_tanh(x: Tensor) -> bool:
-    """Whether gate math on ``x`` computes tanh through sigmoid: a CPU without autograd (on a GPU
-    torch's tanh is as fast as its sigmoid, and the extra passes would cost)."""
-    return x.device.type == "cpu" and not torch.is_grad_enabled()
-
-
-def _channels_last(x: Tensor) -> bool:
-    """Whether ``x`` is laid out channels-last (and not also plain contiguous, as 1x1 maps are)."""
-    return x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
-
-
-def _upsample(x: Tensor) -> Tensor:
-    """Nearest-neighbour x2. ``repeat_interleave`` is ~2x faster than ``F.interpolate`` on CPU
-    for these small maps (same values); channels-last tensors keep ``interpolate`` (keeps the layout)."""
-    if _channels_last(x):
-        return F.interpolate(x, scale_factor=2.0, mode="nearest")
-    return x.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
-
-
-def bilinear_upsample_matrix(n: int) -> Tensor:
-    """The (2n, n) matrix of x2 bilinear upsampling along one axis (``align_corners=False``).
-
-    Same values as ``F.interpolate(..., mode="bilinear", align_corners=False)`` with scale 2:
-    output ``2i`` is ``0.75 x[i] + 0.25 x[i - 1]``, output ``2i + 1`` is ``0.75 x[i] + 0.25 x[i + 1]``,
-    with the borders clamped. A 2-D upsampling is ``U_h @ x @ U_w.T``.
-    """
-    eye = torch.eye(n, dtype=torch.float32).unsqueeze(0)  # (1, n, n): row j is the j-th unit vector
-    return F.interpolate(eye, size=2 * n, mode="linear", align_corners=False)[0].T.contiguous()
-
-
 # --------------------------------------------------------------------------------------------
 # The predictor
-
-# Convolution layouts for planning (see FlowPredictor.set_planning_layout).
-PLANNING_LAYOUTS = ("default", "channels_last", "mixed")
-# "mixed": the convs whose inputs are concatenations written for them anyway (the decoder, the
-# conv-LSTMs) and whose outputs are small enough to convert back cheaply (not the h/2 conv-LSTM's
-# gates). Measured on 2 AVX2 cores in fp32 (AMD EPYC): tiny replans 0.91x, small 0.94x of the
-# default layout; every conv channels-last gave 0.96x and 0.99x.
-_MIXED_CHANNELS_LAST = ("dec1", "dec2", "lstm2", "lstm3")
-
-
-@dataclass
-class LowerLevels:
-    """The action-independent part of one predictor step: the two lower conv-LSTM levels' new
-    ``(h, c)`` and the bottleneck features before the action is tiled in."""
-
-    lstm1: tuple[Tensor, Tensor]
-    lstm2: tuple[Tensor, Tensor]
-    x3: Tensor
-
-    def map(self, fn) -> LowerLevels:
-        """``fn`` applied to every tensor."""
-        return LowerLevels(
-            lstm1=(fn(self.lstm1[0]), fn(self.lstm1[1])), lstm2=(fn(self.lstm2[0]), fn(self.lstm2[1])),
-            x3=fn(self.x3),
-        )
-
-
-@dataclass
-class ContextEncoding:
-    """The predictor's recurrent state after the context frames (see ``encode_context``).
-
-    ``first_step`` is the action-independent part of the first prediction step (the encoder levels
-    below the action input, run on ``frame``): the same for every rollout from this context, so
-    :meth:`FlowPredictor.rollout` reuses it instead of recomputing it per rollout.
-    """
-
-    lstm_states: list  # per conv-LSTM level (h, c), or None before any step (C = 1)
-    frame: Tensor  # the last context frame: the input of the first prediction step
-    first_frame: Tensor  # the frame the extra mask copies from
-    last_state: Tensor  # robot state of the last context frame (B, S)
-    first_step: LowerLevels | None = None  # FlowPredictor.lower(frame, lstm_states)
-
-    def select(self, index: Tensor) -> ContextEncoding:
-        """The encoding of batch elements ``index`` (repeats allowed): one per rollout.
-
-        With a single encoded context (B = 1) and no autograd, the rollouts share it as broadcast
-        views (no copies); every consumer (convolution inputs, gate math) only reads them.
-        """
-        n = index.shape[0]
-
-        def pick(t: Tensor) -> Tensor:
-            if self.frame.shape[0] == 1 and not torch.is_grad_enabled():
-                return t.expand(n, *t.shape[1:])
-            return t[index]
-
-        lstm = [None if s is None else (pick(s[0]), pick(s[1])) for s in self.lstm_states]
-        return ContextEncoding(
-            lstm_states=lstm, frame=pick(self.frame), first_frame=pick(self.first_frame),
-            last_state=pick(self.last_state),
-            first_step=None if self.first_step is None else self.first_step.map(pick),
-        )
 
 
 class FlowPredictor(nn.Module):
@@ -469,36 +172,12 @@ class FlowPredictor(nn.Module):
         self.register_buffer("flow_cols", flow_cols.reshape(w, 2 * w), persistent=False)
         # the base grid repeated for the K flows, side by side along the width: (h, K * w * 2)
         self.register_buffer(
-            "base_grid_k", base.unsqueeze(1).expand(h, k, w, 2).reshape(h, k * w * 2).contiguous(),
+            "base_grid_k",
+            base.unsqueeze(1).expand(h, k, w, 2).reshape(h, k * w * 2).contiguous(),
             persistent=False,
         )
 
-    def set_planning_layout(self, layout: str) -> None:
-        """Which convolutions run channels-last without autograd (planning, evaluation).
-
-        ``"default"``: none (torch's default layout); ``"channels_last"``: all but the first,
-        3-channel one; ``"mixed"``: the decoder's and the two lower conv-LSTMs'. Only the layout
-        in which activations are written changes (oneDNN runs a conv channels-last when its input
-        is), not the parameters: saving and training are unaffected. Outputs are the same up to
-        float rounding.
-        """
-        if layout not in PLANNING_LAYOUTS:
-            raise ValueError(f"unknown planning layout {layout!r}; valid: {', '.join(PLANNING_LAYOUTS)}")
-        for name, module in self.named_modules():
-            if isinstance(module, nn.Conv2d):
-                top = name.split(".")[0]
-                module.channels_last_input = layout == "channels_last" or (
-                    layout == "mixed" and top in _MIXED_CHANNELS_LAST
-                )
-
     # ---- one step ---------------------------------------------------------------------------
-
-    def lower(self, frame: Tensor, states: list[tuple[Tensor, Tensor] | None]) -> LowerLevels:
-        """The part of :meth:`step` that does not depend on the action: encoder levels 1, 2 and
-        the bottleneck convolution, for input frame ``frame`` (B, 3, h, w)."""
-        h1, c1 = self.lstm1(self.enc1.forward_fp32(frame), states[0])
-        h2, c2 = self.lstm2(self.enc2(h1), states[1])
-        return LowerLevels(lstm1=(h1, c1), lstm2=(h2, c2), x3=self.enc3(h2))
 
     def step(
         self,
@@ -506,23 +185,27 @@ class FlowPredictor(nn.Module):
         cond: Tensor,
         first_frame: Tensor,
         states: list[tuple[Tensor, Tensor] | None],
-        lower: LowerLevels | None = None,
     ) -> tuple[Tensor, list[tuple[Tensor, Tensor]]]:
-        """Predict the frame after ``frame`` (B, 3, h, w); ``cond`` is (B, A + S).
+        """Predict the frame after ``frame`` (B, 3, h, w) and the new conv-LSTM states.
 
-        ``lower``: :meth:`lower` of ``frame`` and ``states`` if already computed.
+        ``cond`` (B, A + S) is the action that drives this step and the last context state;
+        ``states`` has one ``(h, c)`` per conv-LSTM level, or None before the first step.
+        Shapes below for widths ``(w1, w2, w3)``.
         """
-        if lower is None:
-            lower = self.lower(frame, states)
-        (h1, c1), (h2, c2), x3 = lower.lstm1, lower.lstm2, lower.x3
-        tiled = cond[:, :, None, None].expand(-1, -1, *x3.shape[2:]).to(x3.dtype)
-        h3, c3 = self.lstm3(_cat_for_conv([x3, tiled], self.lstm3.conv), states[2])
+        h1, c1 = self.lstm1(self.enc1(frame), states[0])  # (B, w1, h/2, w/2)
+        h2, c2 = self.lstm2(self.enc2(h1), states[1])  # (B, w2, h/4, w/4)
+        x3 = self.enc3(h2)  # (B, w3, h/8, w/8)
+        tiled = cond[:, :, None, None].expand(-1, -1, *x3.shape[2:]).to(x3.dtype)  # (B, A + S, h/8, w/8)
+        h3, c3 = self.lstm3(torch.cat([x3, tiled], dim=1), states[2])  # (B, w3, h/8, w/8)
 
-        d2 = self.dec2(_cat_for_conv([_upsample(h3), h2], self.dec2.conv))
-        d1 = self.dec1(_cat_for_conv([_upsample(d2), h1], self.dec1.conv))
+        d2 = self.dec2(torch.cat([upsample_nearest2x(h3), h2], dim=1))  # (B, w2, h/4, w/4)
+        d1 = self.dec1(torch.cat([upsample_nearest2x(d2), h1], dim=1))  # (B, w1, h/2, w/2)
+        head = self.head(d1)  # (B, 3K + 1, h/2, w/2): K (x, y) flows, K + 1 mask logits
+        return self._next_frame(head, frame, first_frame), [(h1, c1), (h2, c2), (h3, c3)]
 
-        # float32 from here: sub-pixel sampling coordinates and the composite need the precision
-        head = self.head(_to_conv_format(d1, self.head))
+    def _next_frame(self, head: Tensor, frame: Tensor, first_frame: Tensor) -> Tensor:
+        """:meth:`_composite` in float32 (sub-pixel sampling coordinates and the composite need
+        the precision, also under autocast), returned in ``frame``'s dtype and memory format."""
         head = head.to(torch.float32, memory_format=torch.contiguous_format)
         if torch.is_autocast_enabled(frame.device.type):
             with torch.autocast(frame.device.type, enabled=False):
@@ -532,17 +215,18 @@ class FlowPredictor(nn.Module):
         next_frame = next_frame.to(frame.dtype)
         if frame.is_contiguous(memory_format=torch.channels_last):
             next_frame = next_frame.contiguous(memory_format=torch.channels_last)
-        return next_frame, [(h1, c1), (h2, c2), (h3, c3)]
+        return next_frame
 
     def _composite(self, head: Tensor, frame: Tensor, first_frame: Tensor) -> Tensor:
         """The next frame from the half-resolution head output (B, 3K + 1, h/2, w/2), float32.
 
-        Same function as: upsample ``head`` bilinearly to (h, w); warp ``frame`` by each flow
+        The function: upsample ``head`` bilinearly to (h, w); warp ``frame`` by each flow
         (:func:`warp`); softmax over the K + 1 mask logits; composite the K warped frames and
-        ``first_frame``; clamp to [0, 1]. Computed with fewer passes over full-resolution tensors:
-        the upsampling is ``U_h @ x @ U_w.T`` (two small GEMMs); the flows' GEMMs write the sampling
-        grid directly, in grid units, with the K grids side by side along the width so that one
-        ``grid_sample`` call warps the frame by all K flows (no K copies of the frame).
+        ``first_frame``; clamp to [0, 1] (``tests/test_models.py`` checks it against exactly
+        that). Computed with fewer passes over full-resolution tensors: the upsampling is
+        ``U_h @ x @ U_w.T`` (two small GEMMs); the flows' GEMMs write the sampling grid directly,
+        in grid units, with the K grids side by side along the width so that one ``grid_sample``
+        call warps the frame by all K flows (no K copies of the frame).
         """
         b, k = head.shape[0], self.cfg.num_flows
         h, w = self.cfg.image_size
@@ -552,7 +236,10 @@ class FlowPredictor(nn.Module):
         cols = (flows @ self.flow_cols).view(b, h2, k * w * 2)
         grid = torch.baddbmm(self.base_grid_k, self.up_rows.expand(b, h, h2), cols)
         warped = F.grid_sample(
-            frame.float(), grid.view(b, h, k * w, 2), mode="bilinear", padding_mode="border",
+            frame.float(),
+            grid.view(b, h, k * w, 2),
+            mode="bilinear",
+            padding_mode="border",
             align_corners=False,
         ).unflatten(3, (k, w))  # (B, 3, h, K, w)
         masks = torch.softmax(torch.matmul(self.up_rows, head[:, 2 * k :] @ self.up_cols_t), dim=1)
@@ -565,14 +252,13 @@ class FlowPredictor(nn.Module):
 
     # ---- rollout ----------------------------------------------------------------------------
 
-    def encode_context(self, context_frames: Tensor, past_actions: Tensor, states: Tensor | None = None) -> ContextEncoding:
+    def encode_context(
+        self, context_frames: Tensor, past_actions: Tensor, states: Tensor | None = None
+    ) -> ContextEncoding:
         """Run the model over the context: everything a rollout needs before its first new action.
 
-        Planning rolls out hundreds of candidate action sequences from the same context; encoding
-        it once per batch element and expanding it (:meth:`rollout` with ``index``) gives exactly
-        the outputs of :meth:`forward` on the repeated inputs, with one model step less per
-        candidate and, of the first prediction step, only the levels the action reaches (the
-        encoder below the action input is the context's: ``first_step``).
+        :meth:`forward` is this followed by :meth:`rollout`. A planner encodes a context once
+        and rolls out many candidate action sequences from it (:meth:`rollout` with ``index``).
 
         Args:
             context_frames: (B, C, 3, h, w) in [0, 1].
@@ -583,9 +269,7 @@ class FlowPredictor(nn.Module):
         c = cfg.context_frames
         b = context_frames.shape[0]
         if past_actions.ndim != 3 or tuple(past_actions.shape[:2]) != (b, c - 1):
-            raise ValueError(
-                f"past_actions must be (B={b}, C - 1={c - 1}, A), got {tuple(past_actions.shape)}"
-            )
+            raise ValueError(f"past_actions must be (B={b}, C - 1={c - 1}, A), got {tuple(past_actions.shape)}")
         # one dummy future action makes the shared shape checks apply to the context inputs
         dummy = past_actions.new_zeros(b, 1, past_actions.shape[2])
         self._check_inputs(context_frames, torch.cat((past_actions, dummy), dim=1), states, None, 0.0)
@@ -595,10 +279,11 @@ class FlowPredictor(nn.Module):
         for t in range(c - 1):
             cond = torch.cat((past_actions[:, t], last_state), dim=1)
             _, lstm_states = self.step(context_frames[:, t], cond, first_frame, lstm_states)
-        frame = context_frames[:, -1]
         return ContextEncoding(
-            lstm_states=lstm_states, frame=frame, first_frame=first_frame, last_state=last_state,
-            first_step=self.lower(frame, lstm_states),
+            lstm_states=lstm_states,
+            frame=context_frames[:, -1],
+            first_frame=first_frame,
+            last_state=last_state,
         )
 
     def rollout(
@@ -642,9 +327,7 @@ class FlowPredictor(nn.Module):
                     truth = future_frames[:, t - 1].to(frame.dtype)
                     frame = torch.where(use_truth[t - 1][:, None, None, None], truth, frame)
             cond = torch.cat((future_actions[:, t], encoding.last_state), dim=1)
-            # the first step's input frame and states are the context's: its lower levels too
-            lower = encoding.first_step if t == 0 else None
-            prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states, lower)
+            prediction, lstm_states = self.step(frame, cond, encoding.first_frame, lstm_states)
             predictions.append(prediction)
         return torch.stack(predictions, dim=1) if stack else predictions
 
@@ -694,25 +377,19 @@ class FlowPredictor(nn.Module):
         c = cfg.context_frames
         h, w = cfg.image_size
         if context_frames.ndim != 5 or context_frames.shape[2] != 3:
-            raise ValueError(
-                f"context_frames must be (B, C, 3, h, w), got {tuple(context_frames.shape)}"
-            )
+            raise ValueError(f"context_frames must be (B, C, 3, h, w), got {tuple(context_frames.shape)}")
         b = context_frames.shape[0]
         if context_frames.shape[1] != c:
-            raise ValueError(
-                f"got {context_frames.shape[1]} context frames but the predictor was built for {c}"
-            )
+            raise ValueError(f"got {context_frames.shape[1]} context frames but the predictor was built for {c}")
         if tuple(context_frames.shape[3:]) != (h, w):
             raise ValueError(
-                f"frames are {tuple(context_frames.shape[3:])} but the predictor was built for "
-                f"image size {(h, w)}"
+                f"frames are {tuple(context_frames.shape[3:])} but the predictor was built for image size {(h, w)}"
             )
         if actions.ndim != 3 or actions.shape[0] != b:
             raise ValueError(f"actions must be (B={b}, C - 1 + H, A), got {tuple(actions.shape)}")
         if actions.shape[2] != cfg.action_dim:
             raise ValueError(
-                f"actions have dimension {actions.shape[2]} but the predictor was built for "
-                f"{cfg.action_dim}"
+                f"actions have dimension {actions.shape[2]} but the predictor was built for {cfg.action_dim}"
             )
         horizon = actions.shape[1] - (c - 1)
         if horizon < 1:
@@ -722,24 +399,178 @@ class FlowPredictor(nn.Module):
             )
         if cfg.state_dim > 0:
             if states is None:
-                raise ValueError(
-                    f"the predictor was built for state_dim={cfg.state_dim}; pass states"
-                )
+                raise ValueError(f"the predictor was built for state_dim={cfg.state_dim}; pass states")
             if tuple(states.shape) != (b, c, cfg.state_dim):
-                raise ValueError(
-                    f"states must be (B, C, S) = {(b, c, cfg.state_dim)}, got {tuple(states.shape)}"
-                )
+                raise ValueError(f"states must be (B, C, S) = {(b, c, cfg.state_dim)}, got {tuple(states.shape)}")
         if not 0.0 <= sample_prob <= 1.0:
             raise ValueError(f"sample_prob must be in [0, 1], got {sample_prob}")
         if future_frames is not None:
             if tuple(future_frames.shape) != (b, horizon, 3, h, w):
                 raise ValueError(
-                    f"future_frames must be (B, H, 3, h, w) = {(b, horizon, 3, h, w)}, got "
-                    f"{tuple(future_frames.shape)}"
+                    f"future_frames must be (B, H, 3, h, w) = {(b, horizon, 3, h, w)}, got {tuple(future_frames.shape)}"
                 )
         elif sample_prob > 0.0:
             raise ValueError("sample_prob > 0 needs future_frames (the ground truth to sample)")
         return horizon
+
+
+@dataclass
+class ContextEncoding:
+    """The predictor's recurrent state after the context frames (see ``encode_context``)."""
+
+    lstm_states: list  # per conv-LSTM level (h, c), or None before any step (C = 1)
+    frame: Tensor  # the last context frame: the input of the first prediction step
+    first_frame: Tensor  # the frame the extra mask copies from
+    last_state: Tensor  # robot state of the last context frame (B, S)
+
+    def select(self, index: Tensor) -> ContextEncoding:
+        """The encoding of batch elements ``index`` (repeats allowed): one per rollout."""
+        lstm = [None if s is None else (s[0][index], s[1][index]) for s in self.lstm_states]
+        return ContextEncoding(
+            lstm_states=lstm,
+            frame=self.frame[index],
+            first_frame=self.first_frame[index],
+            last_state=self.last_state[index],
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Building blocks
+
+
+class ConvBlock(nn.Module):
+    """3x3 conv (optionally stride 2) -> GroupNorm -> LeakyReLU."""
+
+    def __init__(self, in_channels: int, out_channels: int, stride: int = 1):
+        super().__init__()
+        self.conv = nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1)
+        self.norm = _group_norm(out_channels)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.leaky_relu(self.norm(self.conv(x)), 0.2)
+
+
+class ConvLSTMCell(nn.Module):
+    """A convolutional LSTM cell: one conv over ``[x, h]`` gives the four gates.
+
+    The gate pre-activations are normalised per gate (GroupNorm with 4 groups = layer norm per
+    gate, as SAVP normalises its conv-LSTMs); the forget gate starts biased open.
+    """
+
+    def __init__(self, in_channels: int, hidden_channels: int, kernel_size: int = 3):
+        super().__init__()
+        self.hidden_channels = hidden_channels
+        self.conv = nn.Conv2d(
+            in_channels + hidden_channels,
+            4 * hidden_channels,
+            kernel_size,
+            padding=kernel_size // 2,
+        )
+        self.norm = GroupNorm32(4, 4 * hidden_channels)
+        with torch.no_grad():  # gate order: input, forget, output, candidate
+            self.norm.bias[hidden_channels : 2 * hidden_channels].fill_(1.0)
+
+    def forward(self, x: Tensor, state: tuple[Tensor, Tensor] | None) -> tuple[Tensor, Tensor]:
+        """One step; ``state`` is ``(h, c)`` or None (zeros). Returns the new ``(h, c)``."""
+        if state is None:
+            zeros = x.new_zeros(x.shape[0], self.hidden_channels, *x.shape[2:], dtype=torch.float32)
+            state = (zeros, zeros)
+        h, c = state
+        n = self.hidden_channels
+        gates = self.norm(self.conv(torch.cat([x, h], dim=1)))  # (B, 4n, ...)
+        sig = torch.sigmoid(gates[:, : 3 * n])  # input, forget and output gates in one call
+        i, f, o = sig[:, :n], sig[:, n : 2 * n], sig[:, 2 * n :]
+        g = torch.tanh(gates[:, 3 * n :])
+        c = f * c + i * g
+        return o * torch.tanh(c), c
+
+
+class GroupNorm32(nn.GroupNorm):
+    """GroupNorm computed in float32; the output is float32 in the default memory format.
+
+    Per-sample normalisation (no running statistics), so batch elements stay independent.
+    Float32 statistics are the usual mixed-precision practice: under bf16 autocast only the
+    convolutions run in bf16, and the gate and activation math after each norm stays float32.
+    """
+
+    def forward(self, x: Tensor) -> Tensor:
+        weight = None if self.weight is None else self.weight.float()
+        bias = None if self.bias is None else self.bias.float()
+        x = x.to(torch.float32, memory_format=torch.contiguous_format)
+        return F.group_norm(x, self.num_groups, weight, bias, self.eps)
+
+
+def _group_norm(channels: int, groups: int = 4) -> GroupNorm32:
+    return GroupNorm32(math.gcd(channels, groups), channels)
+
+
+# --------------------------------------------------------------------------------------------
+# Warping and upsampling
+
+
+def make_base_grid(height: int, width: int) -> Tensor:
+    """Normalised (x, y) sampling coordinates of the pixel centres, shape (1, h, w, 2).
+
+    Matches ``F.grid_sample(..., align_corners=False)``: pixel ``i`` sits at ``(2 i + 1) / n - 1``.
+    """
+    ys = (torch.arange(height, dtype=torch.float32) * 2 + 1) / height - 1
+    xs = (torch.arange(width, dtype=torch.float32) * 2 + 1) / width - 1
+    grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
+    return torch.stack((grid_x, grid_y), dim=-1).unsqueeze(0)
+
+
+def warp(image: Tensor, flow: Tensor, base_grid: Tensor | None = None) -> Tensor:
+    """Backward-warp ``image`` (N, ch, h, w) by ``flow`` (N, 2, h, w) given in pixels.
+
+    ``out[y, x] = image[y + flow_y, x + flow_x]`` (bilinear, borders repeated). So a constant
+    flow of ``(+1, 0)`` moves the content one pixel to the left. The definition of the warp in
+    :meth:`FlowPredictor._composite`, which computes it for all K flows at once.
+    """
+    n, _, h, w = image.shape
+    if base_grid is None:
+        base_grid = make_base_grid(h, w).to(image.device)
+    # pixels -> normalised units (the image spans 2 units along each axis)
+    scale = torch.tensor((2.0 / w, 2.0 / h), device=flow.device)
+    grid = base_grid.float() + flow.permute(0, 2, 3, 1).float() * scale
+    # Sample in float32 (sub-pixel coordinates need the precision; autocast does the same).
+    out = F.grid_sample(image.float(), grid, mode="bilinear", padding_mode="border", align_corners=False)
+    return out.to(image.dtype)
+
+
+def bilinear_upsample_matrix(n: int) -> Tensor:
+    """The (2n, n) matrix of x2 bilinear upsampling along one axis (``align_corners=False``).
+
+    Same values as ``F.interpolate(..., mode="bilinear", align_corners=False)`` with scale 2:
+    output ``2i`` is ``0.75 x[i] + 0.25 x[i - 1]``, output ``2i + 1`` is ``0.75 x[i] + 0.25 x[i + 1]``,
+    with the borders clamped. A 2-D upsampling is ``U_h @ x @ U_w.T``.
+    """
+    eye = torch.eye(n, dtype=torch.float32).unsqueeze(0)  # (1, n, n): row j is the j-th unit vector
+    return F.interpolate(eye, size=2 * n, mode="linear", align_corners=False)[0].T.contiguous()
+
+
+def upsample_nearest2x(x: Tensor) -> Tensor:
+    """Nearest-neighbour x2 upsampling of (B, ch, h, w) maps (same values as
+    ``F.interpolate(x, scale_factor=2, mode="nearest")``, ~2x faster on CPU for these maps)."""
+    return x.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
+
+
+# --------------------------------------------------------------------------------------------
+# Training schedule and utilities
+
+
+def scheduled_sampling_prob(step: int | float, k: float = 900.0) -> float:
+    """Probability of feeding the ground-truth frame at training ``step`` (inverse sigmoid decay).
+
+    ``k / (k + exp(step / k))``: starts near 1 and decays to 0 after a few ``k * log(k)`` steps.
+    Computed as ``sigmoid(log k - step / k)`` so that huge steps give 0.0 instead of overflowing.
+    """
+    if k <= 0:
+        raise ValueError(f"k must be positive, got {k}")
+    z = math.log(k) - float(step) / k
+    if z >= 0:
+        return 1.0 / (1.0 + math.exp(-z))
+    ez = math.exp(z)  # z < 0: no overflow
+    return ez / (1.0 + ez)
 
 
 def count_parameters(module: nn.Module) -> int:
@@ -748,16 +579,17 @@ def count_parameters(module: nn.Module) -> int:
 
 
 __all__ = [
-    "PLANNING_LAYOUTS",
     "PREDICTOR_PRESETS",
     "ContextEncoding",
+    "ConvBlock",
     "ConvLSTMCell",
-    "LowerLevels",
     "FlowPredictor",
+    "GroupNorm32",
     "PredictorConfig",
-    "count_parameters",
     "bilinear_upsample_matrix",
+    "count_parameters",
     "make_base_grid",
     "scheduled_sampling_prob",
+    "upsample_nearest2x",
     "warp",
 ]

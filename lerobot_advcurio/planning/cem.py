@@ -37,7 +37,9 @@ class CEMConfig:
     samples: int = 200
     iterations: int = 3
     elites: int = 10
-    init_std: float = 0.5
+    # the random-collection spread in [-1, 1] action units: visual_foresight starts CEM from the
+    # random-collection distribution, so curiosity chooses among random-like candidates
+    init_std: float = 1.0
     min_std: float = 0.05
     repeat: int = 1
     chunk_size: int = 256
@@ -78,7 +80,9 @@ def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: 
     return map_jobs([(fn, n)], chunk_size, workers)[0]
 
 
-def map_jobs(jobs: Sequence[tuple[Callable[[slice], Tensor], int]], chunk_size: int, workers: int = 1) -> list[list[Tensor]]:
+def map_jobs(
+    jobs: Sequence[tuple[Callable[[slice], Tensor], int]], chunk_size: int, workers: int = 1
+) -> list[list[Tensor]]:
     """:func:`map_chunks` of several ``(fn, n)`` jobs at once, one list of outputs per job.
 
     Every job is cut exactly as ``map_chunks(fn, n, chunk_size, workers)`` alone cuts it, and each
@@ -86,6 +90,7 @@ def map_jobs(jobs: Sequence[tuple[Callable[[slice], Tensor], int]], chunk_size: 
     or the caller's thread where that job gets one worker), so each job's outputs do not depend on
     the other jobs; the shares of all jobs run in one pool of ``workers`` threads.
     """
+
     def chunks(start: int, stop: int) -> list[slice]:
         return [slice(i, min(i + chunk_size, stop)) for i in range(start, stop, chunk_size)]
 
@@ -125,9 +130,7 @@ def map_jobs(jobs: Sequence[tuple[Callable[[slice], Tensor], int]], chunk_size: 
             future.cancel()
 
 
-def score_chunked(
-    objective: Objective, candidates: Tensor, index: Tensor, chunk_size: int, workers: int = 1
-) -> Tensor:
+def score_chunked(objective: Objective, candidates: Tensor, index: Tensor, chunk_size: int, workers: int = 1) -> Tensor:
     """Score (N, H, A) candidates in pieces of ``chunk_size`` (in ``workers`` threads)."""
     scores = map_chunks(lambda s: objective(candidates[s], index[s]), candidates.shape[0], chunk_size, workers)
     return torch.cat(scores).float()
@@ -199,14 +202,17 @@ def cem_plan_each(
     would get alone, whatever else is planned with it (floats of a batched convolution can depend
     on its batch; a problem's candidates never share a chunk with another's).
     """
-    searches = [_search(1, horizon, action_dim, config, low, high, device, dtype, p.generator, p.feasible)
-                for p in problems]
+    searches = [
+        _search(1, horizon, action_dim, config, low, high, device, dtype, p.generator, p.feasible) for p in problems
+    ]
     requests: list = [next(search) for search in searches]
     results: list = [None] * len(problems)
     while any(r is None for r in results):
         live = [k for k, r in enumerate(results) if r is None]
-        jobs = [((lambda sl, f=problems[k].objective, r=requests[k]: f(r[0][sl], r[1][sl])), requests[k][0].shape[0])
-                for k in live]
+        jobs = [
+            ((lambda sl, f=problems[k].objective, r=requests[k]: f(r[0][sl], r[1][sl])), requests[k][0].shape[0])
+            for k in live
+        ]
         for k, outputs in zip(live, map_jobs(jobs, config.chunk_size, config.workers), strict=True):
             try:
                 requests[k] = searches[k].send(torch.cat(outputs).float())
@@ -261,8 +267,11 @@ def _search(batch_size, horizon, action_dim, config, low, high, device, dtype, g
         elite_idx = scores.topk(config.elites, dim=1, largest=False).indices
         elites = torch.gather(samples, 1, elite_idx[:, :, None, None].expand(-1, -1, blocks, action_dim))
         if it == config.iterations - 1 and config.execute == "best":
-            plan = flat.view(batch_size, n, *flat.shape[1:]).gather(
-                1, elite_idx[:, :1, None, None].expand(-1, -1, *flat.shape[1:])).squeeze(1)
+            plan = (
+                flat.view(batch_size, n, *flat.shape[1:])
+                .gather(1, elite_idx[:, :1, None, None].expand(-1, -1, *flat.shape[1:]))
+                .squeeze(1)
+            )
             info["plan_score"] = torch.gather(scores, 1, elite_idx[:, :1]).squeeze(1)
             break
         mean = elites.mean(dim=1)

@@ -10,7 +10,7 @@ candidates into what the robot will do:
 - :func:`autograsp_grip` is the gripper the autograsp rule gives along each candidate's targets
   (visual_foresight's autograsp sampler derives it from the cumulative height the same way).
 
-The defaults are the bin-arm sim's units (a test pins them to ``sim.env``).
+The defaults are the bin-arm sim's units (``sim.spec``).
 """
 
 from __future__ import annotations
@@ -18,9 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-XYZ_PER_UNIT = 0.03  # metres one action unit moves the target in x, y, z
-YAW_PER_UNIT = 0.1  # radians one action unit turns the wrist
-AUTOGRASP_Z = 0.045  # target height below which autograsp closes the gripper
+from lerobot_advcurio.sim.spec import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT  # noqa: F401  (the defaults)
 
 
 def project_motion(motion: Tensor, start: Tensor, low: Tensor, high: Tensor) -> tuple[Tensor, Tensor]:

@@ -9,8 +9,8 @@ from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamConfig
 
 from lerobot_advcurio.planning.cem import CEMConfig
-from lerobot_advcurio.planning.feasible import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
 from lerobot_advcurio.planning.objectives import OBJECTIVES
+from lerobot_advcurio.sim.spec import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
 
 POLICY_PRESETS = ("tiny", "small", "paper")
 # (samples, iterations, elites) per preset: a replan of tiny takes well under a second on 2 CPU
@@ -86,15 +86,14 @@ class AdvCurioConfig(PreTrainedConfig):
         action_repeat: each sampled action is held this many steps (H must be a multiple).
         replan_interval: actions executed from each plan before replanning.
         cem_chunk_size: candidates scored per forward pass (bounds memory; same result as one batch).
-            64 keeps the activations of a CPU chunk in cache (measured fastest on 2 cores); raise it
-            on a GPU.
+            The default keeps a CPU chunk's activations in cache; raise it on a GPU
+            (docs/benchmarks.md has the measurements).
         cem_workers: threads that score the candidates, each its own share with one torch thread
             (whole rollouts per core scale better on a CPU than splitting every small op across
             cores; same scores). 0 = one per torch CPU thread, 1 on a GPU.
         cem_bf16: score candidates under bf16 autocast. None (default) = where the hardware computes
-            bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (measured on 2 such cores:
-            small replans ~1.6x faster, tiny ~1.1x; on a trained small model the top-10 candidates
-            agree 94 % with fp32 scoring, scores correlate 0.999). Only the convolutions run in
+            bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (speed-ups and how often
+            bf16 and fp32 pick the same elites: docs/benchmarks.md). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
         normalization_mapping: LeRobot's own (un)normaliser steps: identities, because
             ``lerobot-train --policy.path`` replaces their stats with the fine-tuning data's.
@@ -114,10 +113,9 @@ class AdvCurioConfig(PreTrainedConfig):
             (visual_foresight's autograsp sampler). None: the gripper is sampled like the rest.
         channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
             on a CPU scoring in fp32, the decoder's and the two lower conv-LSTMs' convolutions run
-            channels-last (``"mixed"`` in ``FlowPredictor.set_planning_layout``; measured on 2 AVX2
-            cores: tiny replans 0.91x, small 0.94x), elsewhere the default layout. True = every
-            convolution channels-last (measured with bf16 on an AMX CPU: slower, tiny +15 %, small +3 %);
-            false = the default layout. Same plans up to float rounding.
+            channels-last (``"mixed"`` in ``FastFlowPredictor.set_planning_layout``; faster there),
+            elsewhere the default layout. True = every convolution channels-last; false = the
+            default layout. Same plans up to float rounding (measurements: docs/benchmarks.md).
     """
 
     # Inputs / normalisation
@@ -167,9 +165,9 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_samples: int | None = None
     cem_iterations: int | None = None
     cem_elites: int | None = None
-    cem_init_std: float = 1.0
+    cem_init_std: float = CEMConfig.init_std
     cem_min_std: float = 0.05
-    cem_execute: str = "best"
+    cem_execute: str = CEMConfig.execute
     cem_noise_correlation: float = 0.0
     action_repeat: int = 2
     replan_interval: int = 2

@@ -27,32 +27,37 @@ from pathlib import Path
 import torch
 from lerobot.configs import NormalizationMode
 from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
 
-from ..models import (
+from lerobot_advcurio.models import (
     DISCRIMINATOR_PRESETS,
     ContextEncoding,
     DiscriminatorConfig,
-    FlowPredictor,
     PredictorConfig,
-    TrajectoryDiscriminator,
     call_detached,
     discriminator_loss,
     generator_adversarial_loss,
     realism,
     scheduled_sampling_prob,
 )
-from ..planning import cem_plan, curiosity, disagreement, goal_distance, random_scores
-from ..planning.cem import Problem, cem_plan_each
-from ..planning.feasible import autograsp_grip, project_motion
-from .configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.models.fast import FastFlowPredictor, FastTrajectoryDiscriminator
+from lerobot_advcurio.planning import cem_plan, curiosity, disagreement, goal_distance, random_scores
+from lerobot_advcurio.planning.cem import Problem, cem_plan_each
+from lerobot_advcurio.planning.feasible import autograsp_grip, project_motion
+from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 
-STATE_KEY = "observation.state"
-ACTION_KEY = "action"
+STATE_KEY = OBS_STATE  # LeRobot's batch keys
+ACTION_KEY = ACTION
 # the training data's stats the planner reads states and actions with (pinned at pretraining)
-STAT_BUFFERS = {"stats_state_mean": (STATE_KEY, "mean"), "stats_state_std": (STATE_KEY, "std"),
-                "stats_state_min": (STATE_KEY, "min"), "stats_state_max": (STATE_KEY, "max"),
-                "stats_action_min": (ACTION_KEY, "min"), "stats_action_max": (ACTION_KEY, "max")}
+STAT_BUFFERS = {
+    "stats_state_mean": (STATE_KEY, "mean"),
+    "stats_state_std": (STATE_KEY, "std"),
+    "stats_state_min": (STATE_KEY, "min"),
+    "stats_state_max": (STATE_KEY, "max"),
+    "stats_action_min": (ACTION_KEY, "min"),
+    "stats_action_max": (ACTION_KEY, "max"),
+}
 EPS = 1e-8  # LeRobot's normaliser's
 # what reset clears: one episode's frames, states, past actions and queued actions
 HISTORY = ("_frames", "_states", "_past_actions", "_queue")
@@ -71,6 +76,16 @@ def _normalise(x: Tensor, mode: NormalizationMode, lo: Tensor, hi: Tensor, inver
 
 
 class AdvCurioPolicy(PreTrainedPolicy):
+    """M (the action-conditioned video predictor) and D (the trajectory discriminator), trained
+    jointly by ``lerobot-train`` (:meth:`forward`: M's L1 + the GAN terms, D's loss), and a CEM
+    planner that acts with them (:meth:`select_action`: the action sequence minimising the
+    configured ``planning_objective``, curiosity = D's realism of M's predicted future).
+
+    ``pin_stats`` keeps the normalisation of the data M was first trained on through fine-tunes;
+    ``set_goal`` sets the goal image of the ``goal_distance`` objective. See :class:`AdvCurioConfig`
+    for every setting.
+    """
+
     config_class = AdvCurioConfig
     name = "advcurio"
 
@@ -91,14 +106,16 @@ class AdvCurioPolicy(PreTrainedPolicy):
             context_frames=config.context_frames,
             **overrides,
         )
-        self.predictor = FlowPredictor(predictor_cfg)
+        # The fast-path subclasses: the reference modules (same parameters and checkpoint keys) whose
+        # calls without autograd (planning, evaluation) take the faster code of models/fast/.
+        self.predictor = FastFlowPredictor(predictor_cfg)
         # Further ensemble members (differently initialised); empty for ensemble_size=1.
-        self.extra_predictors = nn.ModuleList(FlowPredictor(predictor_cfg) for _ in range(config.ensemble_size - 1))
+        self.extra_predictors = nn.ModuleList(FastFlowPredictor(predictor_cfg) for _ in range(config.ensemble_size - 1))
         d_kwargs = dict(DISCRIMINATOR_PRESETS[config.preset])
         if config.discriminator_ndf is not None:
             d_kwargs["ndf"] = config.discriminator_ndf
         d_kwargs["loss"] = config.gan_loss
-        self.discriminator = TrajectoryDiscriminator(
+        self.discriminator = FastTrajectoryDiscriminator(
             DiscriminatorConfig(
                 image_size=config.image_size,
                 action_dim=config.action_dim,
@@ -120,7 +137,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         self.reset()
 
     @property
-    def ensemble(self) -> list[FlowPredictor]:
+    def ensemble(self) -> list[FastFlowPredictor]:
         return [self.predictor, *self.extra_predictors]
 
     def set_goal(self, goal_image: Tensor | None) -> None:
@@ -173,17 +190,26 @@ class AdvCurioPolicy(PreTrainedPolicy):
         device = "cpu" if map_location in (None, "mps") else map_location
         missing, unexpected = model.load_state_dict(load_file(model_file, device=str(device)), strict=False)
         if unexpected or set(missing) - set(STAT_BUFFERS):
-            raise ValueError(f"checkpoint {model_file} does not fit this policy: missing {missing}, "
-                             f"unexpected {unexpected}")
+            raise ValueError(
+                f"checkpoint {model_file} does not fit this policy: missing {missing}, unexpected {unexpected}"
+            )
         return model
 
     def get_optim_params(self) -> list[dict]:
         c = self.config
         return [
-            {"params": [p for m in self.ensemble for p in m.parameters()], "lr": c.predictor_lr,
-             "betas": tuple(c.predictor_betas), "name": "predictor"},
-            {"params": list(self.discriminator.parameters()), "lr": c.discriminator_lr,
-             "betas": tuple(c.discriminator_betas), "name": "discriminator"},
+            {
+                "params": [p for m in self.ensemble for p in m.parameters()],
+                "lr": c.predictor_lr,
+                "betas": tuple(c.predictor_betas),
+                "name": "predictor",
+            },
+            {
+                "params": list(self.discriminator.parameters()),
+                "lr": c.discriminator_lr,
+                "betas": tuple(c.discriminator_betas),
+                "name": "discriminator",
+            },
         ]
 
     def reset(self) -> None:
@@ -213,7 +239,8 @@ class AdvCurioPolicy(PreTrainedPolicy):
             states = frames.new_zeros(b, n_frames, 0)
         future_pad = batch.get(f"{c.image_key}_is_pad")
         future_valid = (
-            ~future_pad[:, c.context_frames :] if future_pad is not None
+            ~future_pad[:, c.context_frames :]
+            if future_pad is not None
             else torch.ones(b, c.horizon, dtype=torch.bool, device=frames.device)
         )
         action_pad = batch.get(f"{ACTION_KEY}_is_pad")
@@ -255,11 +282,18 @@ class AdvCurioPolicy(PreTrainedPolicy):
         step = int(self.train_steps)
         sample_prob = (
             scheduled_sampling_prob(step, c.scheduled_sampling_k)
-            if self.training and c.scheduled_sampling_k > 0 else 0.0
+            if self.training and c.scheduled_sampling_k > 0
+            else 0.0
         )
         preds = [
-            member(x["context"], x["actions"], x["states"], future_frames=x["future"], sample_prob=sample_prob,
-                   generator=generator)
+            member(
+                x["context"],
+                x["actions"],
+                x["states"],
+                future_frames=x["future"],
+                sample_prob=sample_prob,
+                generator=generator,
+            )
             for member in self.ensemble
         ]
         pred = preds[0]
@@ -284,7 +318,11 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 )
                 real_logits, fake_logits = logits.chunk(2)
                 d_loss = discriminator_loss(
-                    real_logits, fake_logits, kind=c.gan_loss, real_weight=traj_weight, fake_weight=traj_weight,
+                    real_logits,
+                    fake_logits,
+                    kind=c.gan_loss,
+                    real_weight=traj_weight,
+                    fake_weight=traj_weight,
                     real_target=1.0 - c.d_label_smoothing,
                 )
                 with torch.no_grad():
@@ -294,14 +332,22 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 k = len(preds)
                 all_fake = torch.cat([torch.cat([x["context"], p], dim=1) for p in preds])
                 g_adv = generator_adversarial_loss(
-                    self._d_detached(self._d_noise(all_fake, generator), x["actions"].repeat(k, 1, 1)), kind=c.gan_loss,
+                    self._d_detached(self._d_noise(all_fake, generator), x["actions"].repeat(k, 1, 1)),
+                    kind=c.gan_loss,
                     weight=traj_weight.repeat(k),
                 )
         # summed over members, so each member gets the gradient it would get alone
         predictor_loss = len(preds) * (c.l1_weight * l1 + c.adv_weight * g_adv)
         return {
-            "l1": l1, "mse": mse, "d_loss": d_loss, "g_adv": g_adv, "d_real": d_real, "d_fake": d_fake,
-            "predictor_loss": predictor_loss, "sample_prob": sample_prob, "pred": pred,
+            "l1": l1,
+            "mse": mse,
+            "d_loss": d_loss,
+            "g_adv": g_adv,
+            "d_real": d_real,
+            "d_fake": d_fake,
+            "predictor_loss": predictor_loss,
+            "sample_prob": sample_prob,
+            "pred": pred,
         }
 
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
@@ -316,7 +362,10 @@ class AdvCurioPolicy(PreTrainedPolicy):
         loss = self.config.discriminator_weight * losses["d_loss"] + losses["predictor_loss"]
         if self.training:
             self.train_steps += 1
-        info = {k: float(torch.as_tensor(losses[k]).detach()) for k in ("l1", "mse", "d_loss", "g_adv", "d_real", "d_fake", "sample_prob")}
+        info = {
+            k: float(torch.as_tensor(losses[k]).detach())
+            for k in ("l1", "mse", "d_loss", "g_adv", "d_real", "d_fake", "sample_prob")
+        }
         return loss, info
 
     # ------------------------------------------------------------------ scoring
@@ -435,8 +484,9 @@ class AdvCurioPolicy(PreTrainedPolicy):
         return self.plan(context, states, past)
 
     @torch.no_grad()
-    def plan(self, context: Tensor, states: Tensor, past: Tensor,
-             generators: Sequence[torch.Generator | None] | None = None) -> Tensor:
+    def plan(
+        self, context: Tensor, states: Tensor, past: Tensor, generators: Sequence[torch.Generator | None] | None = None
+    ) -> Tensor:
         """CEM plan (B, H, A), normalised, from context frames (B, C, 3, H, W), states (B, C, S)
         and the C - 1 actions between the frames (B, C - 1, A); diagnostics in ``last_plan_info``.
 
@@ -462,28 +512,39 @@ class AdvCurioPolicy(PreTrainedPolicy):
         feasible = self.feasible_candidates(states[:, -1], past[:, -1] if past.shape[1] else None)
         sampled_dims = c.action_dim - 1 if feasible is not None and c.autograsp_z is not None else c.action_dim
         plan, info = cem_plan(
-            objective, batch_size=b, horizon=c.horizon, action_dim=sampled_dims, config=cem,
-            low=-1.0, high=1.0, device=context.device, dtype=context.dtype, feasible=feasible,
+            objective,
+            batch_size=b,
+            horizon=c.horizon,
+            action_dim=sampled_dims,
+            config=cem,
+            low=-1.0,
+            high=1.0,
+            device=context.device,
+            dtype=context.dtype,
+            feasible=feasible,
         )
         self.last_plan_info = info
         return plan
 
-    def _plan_each(self, context: Tensor, states: Tensor, past: Tensor,
-                   generators: Sequence[torch.Generator | None]) -> Tensor:
+    def _plan_each(
+        self, context: Tensor, states: Tensor, past: Tensor, generators: Sequence[torch.Generator | None]
+    ) -> Tensor:
         """:meth:`plan` of each batch element alone, all in one ``cem_plan_each`` call."""
         c = self.config
         if len(generators) != context.shape[0]:
             raise ValueError(f"got {len(generators)} generators for {context.shape[0]} contexts")
         if c.planning_objective == "goal_distance" and self._goal is not None and self._goal.shape[0] > 1:
-            raise ValueError("planning each context alone takes one goal image for all of them, got "
-                             f"{self._goal.shape[0]}")
+            raise ValueError(
+                f"planning each context alone takes one goal image for all of them, got {self._goal.shape[0]}"
+            )
         problems, sampled_dims = [], c.action_dim
         for b, generator in enumerate(generators):
             ctx, st, pa = context[b : b + 1], states[b : b + 1], past[b : b + 1]  # a batch of one, as plan gets
             encodings = self.encode_context(ctx, pa, st)
 
-            def objective(candidates: Tensor, index: Tensor, encodings=encodings, ctx=ctx, pa=pa,
-                          generator=generator) -> Tensor:
+            def objective(
+                candidates: Tensor, index: Tensor, encodings=encodings, ctx=ctx, pa=pa, generator=generator
+            ) -> Tensor:
                 if c.planning_objective == "random":  # alone it draws from the global generator
                     return random_scores(candidates.shape[0], device=candidates.device, generator=generator)
                 return self.score_candidates(encodings, ctx, pa, candidates, index)
@@ -492,8 +553,14 @@ class AdvCurioPolicy(PreTrainedPolicy):
             sampled_dims = c.action_dim - 1 if feasible is not None and c.autograsp_z is not None else c.action_dim
             problems.append(Problem(objective, feasible, generator))
         plan, info = cem_plan_each(
-            problems, horizon=c.horizon, action_dim=sampled_dims, config=c.cem_config(context.device),
-            low=-1.0, high=1.0, device=context.device, dtype=context.dtype,
+            problems,
+            horizon=c.horizon,
+            action_dim=sampled_dims,
+            config=c.cem_config(context.device),
+            low=-1.0,
+            high=1.0,
+            device=context.device,
+            dtype=context.dtype,
         )
         self.last_plan_info = info
         return plan
@@ -508,8 +575,11 @@ class AdvCurioPolicy(PreTrainedPolicy):
         out = []
         if state is not None:
             mode = self._stats_mode("STATE")
-            lo, hi = (self.stats_state_mean, self.stats_state_std) if mode is NormalizationMode.MEAN_STD else (
-                self.stats_state_min, self.stats_state_max)
+            lo, hi = (
+                (self.stats_state_mean, self.stats_state_std)
+                if mode is NormalizationMode.MEAN_STD
+                else (self.stats_state_min, self.stats_state_max)
+            )
             out.append(_normalise(state, mode, lo.to(state), hi.to(state), inverse=True))
         if actions is not None:
             out.append(self._action_units(actions, inverse=True))
@@ -548,7 +618,9 @@ class AdvCurioPolicy(PreTrainedPolicy):
             return None
         k = len(c.motion_per_action)
         if c.autograsp_z is not None and c.action_dim < k + 1:
-            raise ValueError(f"autograsp_z needs a gripper action after the {k} motion dims, got {c.action_dim}-D actions")
+            raise ValueError(
+                f"autograsp_z needs a gripper action after the {k} motion dims, got {c.action_dim}-D actions"
+            )
         device, dtype = state.device, torch.float32
         low, high = box[0].to(device, dtype), box[1].to(device, dtype)
         scale = torch.tensor(c.motion_per_action, device=device, dtype=dtype)
@@ -612,8 +684,12 @@ class AdvCurioPolicy(PreTrainedPolicy):
             self._set_history(saved)
 
     @torch.no_grad()
-    def select_actions(self, batches: Sequence[dict[str, Tensor]], histories: Sequence[dict],
-                       generators: Sequence[torch.Generator | None]) -> list[Tensor]:
+    def select_actions(
+        self,
+        batches: Sequence[dict[str, Tensor]],
+        histories: Sequence[dict],
+        generators: Sequence[torch.Generator | None],
+    ) -> list[Tensor]:
         """One step of several episodes side by side: the next action (1, A) of each.
 
         ``batches[k]`` is episode ``k``'s observation (a batch of one), ``histories[k]`` its
@@ -632,8 +708,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
             parts = []
             for k in due:  # the inputs predict_action_chunk stacks for one episode
                 with self._history(histories[k]):
-                    parts.append((torch.stack(list(self._frames), dim=1), torch.stack(list(self._states), dim=1),
-                                  torch.stack(list(self._past_actions), dim=1)[:, : self.config.context_frames - 1]))
+                    parts.append(
+                        (
+                            torch.stack(list(self._frames), dim=1),
+                            torch.stack(list(self._states), dim=1),
+                            torch.stack(list(self._past_actions), dim=1)[:, : self.config.context_frames - 1],
+                        )
+                    )
             context, states, past = (torch.cat(p) for p in zip(*parts, strict=True))
             plan = self.plan(context, states, past, generators=[generators[k] for k in due])
             for j, k in enumerate(due):

@@ -48,6 +48,18 @@ SETTLE_SUBSTEPS = 150
 
 
 class BinArmEnv(gym.Env):
+    """The bin-arm sim of one domain (see the module docstring for actions and observations).
+
+    Args:
+        domain: ``A`` (Sawyer-like, the pretraining robot) or ``B`` (Baxter-like, the new robot);
+            ``domain_spec`` holds its arm, camera and scene (``sim/domains.py``).
+        image_size: (height, width) of the camera image (RoboNet: 48 x 64).
+        autograsp: RoboNet's autograsp primitive (the gripper follows the grasp point's height).
+        episode_length: steps before ``truncated`` (RoboNet: 30).
+        render_mode: ``rgb_array`` (camera images in the observation) or None (no rendering: black
+            ``pixels``, physics only, for fast scripted checks).
+    """
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
 
     def __init__(

@@ -28,10 +28,11 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from lerobot_advcurio.experiments.state.checks import simulated_next_states, utility_check
 from lerobot_advcurio.experiments.state.envs import ENVS, TASKS, U_MAZE_CELLS, make_env
 from lerobot_advcurio.experiments.state.models import WorldModel
-from lerobot_advcurio.experiments.state.sac import SAC
 from lerobot_advcurio.experiments.state.objectives import METHODS, PROACTIVE, REACTIVE, imagined_reward, reactive_reward
+from lerobot_advcurio.experiments.state.sac import SAC
 
 
 class ExploreError(ValueError):
@@ -40,7 +41,39 @@ class ExploreError(ValueError):
 
 @dataclass
 class ExploreSettings:
-    """One exploration run (the defaults are MAX's scale; presets in ``state.experiment`` shrink it)."""
+    """One exploration run (the defaults are MAX's scale; the presets of ``experiments.state.experiment``
+    shrink it).
+
+    Args:
+        env: ``half_cheetah`` or ``ant_maze`` (``envs.ENVS``).
+        method: the exploration utility (``objectives.METHODS``): ``adversarial`` (ours), ``max``,
+            ``tvax``, ``jdrx``, ``perx`` or ``random``.
+        ensemble_size: K, the dynamics ensemble's members.
+        seed: seeds the env, the networks and every sample of the run.
+        steps: real environment steps of exploration.
+        warmup_steps: first steps taken with random actions before any model exists.
+        episode_length: real steps before the env is reset.
+        train_every: real steps between model refits (and replans) after the warm-up.
+        model_iters / model_batch: gradient steps and batch size of each ensemble (and D) refit.
+        hidden / layers: width and depth of each ensemble member's MLP.
+        disc_hidden / disc_layers: width and depth of the discriminator's MLP.
+        adv_weight: weight of the adversarial term in the ensemble's loss (the ensemble is also
+            trained to fool D); 0 trains the ensemble on likelihood alone.
+        n_actors: imagined trajectories started in parallel from buffered states when planning.
+        horizon: steps of each imagined trajectory.
+        plan_rounds: rounds of imagined rollouts and SAC updates per replan (proactive methods); for
+            the reactive ones, ``plan_rounds * sac_updates`` SAC updates on buffered transitions.
+        sac_updates / sac_batch / sac_hidden: SAC updates per round, their batch size, network width.
+        task_plan_rounds: rounds a fresh SAC trains on the task reward in the final model
+            (exploitation) before its return in the real env is measured.
+        eval_steps: real steps of that exploitation evaluation.
+        cell_size: side of a maze cell (``ant_maze``); coverage counts the cells the torso visited.
+        coverage_every: real steps between two records of the coverage curve.
+        check_size: transitions of each utility check (before every refit but the first: the
+            newest real transitions, not yet trained on, and the same states with the explorer's
+            own action, simulated); 0 turns the checks off. They neither draw random numbers nor
+            count towards the run's timings.
+    """
 
     env: str = "half_cheetah"
     method: str = "adversarial"
@@ -67,6 +100,7 @@ class ExploreSettings:
     eval_steps: int = 100
     cell_size: float = 2.5
     coverage_every: int = 100
+    check_size: int = 256
 
     def validate(self) -> None:
         if self.env not in ENVS:
@@ -99,6 +133,8 @@ class ExploreSettings:
                 raise ExploreError(f"--{name} must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
             raise ExploreError(f"--seed must be >= 0, got {self.seed}")
+        if self.check_size < 0:
+            raise ExploreError(f"--check_size must be >= 0, got {self.check_size}")
         if not self.cell_size > 0:
             raise ExploreError(f"--cell_size must be > 0, got {self.cell_size}")
 
@@ -151,6 +187,10 @@ class Explorer:
         self.buffer = Buffer(settings.steps, self.obs_dim, self.act_dim)
         self.timing = {"env": 0.0, "model_fit": 0.0, "planning": 0.0, "exploitation": 0.0}
         self.counts = {"utility_evaluations": 0, "model_iterations": 0, "sac_updates": 0}
+        self.checks: list[dict] = []
+        self._fitted_n: int | None = None  # buffer size at the last refit
+        self._check_env = None
+        self._check_seconds = 0.0
 
     def _new_sac(self) -> SAC:
         return SAC(self.obs_dim, self.act_dim, hidden=self.cfg.sac_hidden)
@@ -258,7 +298,7 @@ class Explorer:
                 episode += 1
                 obs, info = self.env.reset(seed=cfg.seed + 1000 * episode)
             if t + 1 >= cfg.warmup_steps and (t + 1) % cfg.train_every == 0 and t + 1 < cfg.steps:
-                self._fit()
+                self._fit(t + 1)
                 model_metrics = self._last_metrics
                 if cfg.method != "random":
                     t0 = time.perf_counter()
@@ -268,10 +308,10 @@ class Explorer:
                 bar.update(1)
         if bar is not None:
             bar.close()
-        self._fit()  # the final model, on all the data
+        self._fit(cfg.steps)  # the final model, on all the data
         model_metrics = self._last_metrics
         d_after = torch.cat([p.detach().flatten() for p in self.world.discriminator.parameters()])
-        explore_s = time.perf_counter() - t_start
+        explore_s = time.perf_counter() - t_start - self._check_seconds  # the checks are not exploration
 
         result = {
             "settings": dataclasses.asdict(cfg),
@@ -280,6 +320,7 @@ class Explorer:
             "model": model_metrics,
             "discriminator_param_change": float((d_after - d_before).norm()),
             "counts": dict(self.counts),
+            "utility_check": self.check_summary(),
         }
         if cfg.env == "ant_maze":
             result["coverage"] = len(cells - {-1})
@@ -288,17 +329,68 @@ class Explorer:
         t0 = time.perf_counter()
         result["tasks"] = {name: self.exploit(fn, name) for name, fn in TASKS[cfg.env].items()}
         self.timing["exploitation"] = time.perf_counter() - t0
-        result["timing"] = {**self.timing, "explore_total": explore_s, "total": time.perf_counter() - t_start}
+        result["timing"] = {
+            **self.timing,
+            "explore_total": explore_s,
+            "utility_check": self._check_seconds,
+            "total": time.perf_counter() - t_start,
+        }
         result["flops"] = self.measure_flops()
         self.env.close()
+        if self._check_env is not None:
+            self._check_env.close()
         return result
 
-    def _fit(self) -> None:
+    def _fit(self, step: int) -> None:
+        self._check(step)
         t0 = time.perf_counter()
         s, a, s2 = self.buffer.data()
         self._last_metrics = self.world.fit(s, a, s2, self.cfg.model_iters, self.cfg.model_batch, generator=self.gen)
         self.counts["model_iterations"] += self.cfg.model_iters
         self.timing["model_fit"] += time.perf_counter() - t0
+        self._fitted_n = self.buffer.n
+
+    # -- the utility check ------------------------------------------------------------------------
+    def _check(self, step: int) -> None:
+        """Before a refit: the current model on the newest real transitions it was not trained on,
+        and on the same states with the explorer's own (deterministic) action, simulated."""
+        cfg = self.cfg
+        if self._fitted_n is None or cfg.check_size == 0 or self.buffer.n <= self._fitted_n:
+            return
+        t0 = time.perf_counter()
+        s_all, a_all, s2_all = self.buffer.data()
+        lo = max(self._fitted_n, self.buffer.n - cfg.check_size)
+        s, a, s2 = s_all[lo:], a_all[lo:], s2_all[lo:]
+        record = {"step": step, **utility_check(cfg.method, self.world, s, a, s2)}
+        if cfg.method != "random":
+            if self._check_env is None:
+                kwargs = {"cell_size": cfg.cell_size} if cfg.env == "ant_maze" else {}
+                self._check_env = make_env(cfg.env, max_episode_steps=cfg.episode_length, **kwargs)
+            with torch.no_grad():
+                a_own = self._to_env_t(self.sac.act(s, deterministic=True))
+            s2_own = simulated_next_states(self._check_env, s.double().numpy(), a_own.double().numpy())
+            own = utility_check(cfg.method, self.world, s, a_own, torch.as_tensor(s2_own, dtype=torch.float32))
+            record.update(rho_own_action=own["rho"], error_mean_own_action=own["error_mean"])
+        self.checks.append(record)
+        self._check_seconds += time.perf_counter() - t0
+
+    def check_summary(self) -> dict:
+        """The run's checks and their means (None where no check had a defined value)."""
+
+        def mean(key):
+            values = [c[key] for c in self.checks if c.get(key) is not None]
+            return float(np.mean(values)) if values else None
+
+        aucs = [c["d_auc"] for c in self.checks if c.get("d_auc") is not None]
+        return {
+            "checks": self.checks,
+            "rho_mean": mean("rho"),
+            "rho_own_action_mean": mean("rho_own_action"),
+            "d_auc_mean": mean("d_auc"),
+            "d_auc_first": aucs[0] if aucs else None,
+            "d_auc_last": aucs[-1] if aucs else None,
+            "seconds": self._check_seconds,
+        }
 
     # -- exploitation -------------------------------------------------------------------------------
     def exploit(self, task_fn, name: str) -> dict:

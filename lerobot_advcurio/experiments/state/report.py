@@ -5,6 +5,12 @@
 - ``figures/ant_coverage_vs_ensemble.png`` (Fig. 5 style): U-maze cells covered against K.
 - compute: wall-clock and FLOPs per method and K (the compute-constraint claim).
 - the paper's claim, checked as stated: adversarial ahead of MAX at small K, MAX ahead at K >= 16.
+- the utility check: Spearman rho of each method's utility with the model's true error on
+  transitions it was not trained on (real ones, and the explorer's own actions simulated from
+  the same states), and D's AUC (real vs predicted next states) over the run.
+
+Verdicts follow the transfer experiment's rule: "yes" / "no" only where the difference is beyond
+2 standard errors across seeds, otherwise "inconclusive".
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
 
 SMALL_K = 4  # "small K": K <= 4
 LARGE_K = 16  # the paper: MAX ahead at K >= 16
+D_SATURATED_AUC = 0.99  # D tells (nearly) every prediction from the real next state
 
 
 def collect_runs(out: Path, p: StatePreset) -> dict:
@@ -66,7 +73,47 @@ def aggregate(runs: dict, p: StatePreset) -> dict:
                     "utility_flops_total": avg(lambda r: r["flops"]["utility_total"]),
                     "model_fit_flops_total": avg(lambda r: r["flops"]["model_fit_total"]),
                 }
-    return {"scores": scores, "compute": compute, "claim": check_claim(scores, p)}
+    return {
+        "scores": scores,
+        "compute": compute,
+        "claim": check_claim(scores, p),
+        "utility_check": utility_checks(runs, p),
+    }
+
+
+def sign_verdict(mean: float | None, se: float | None) -> str:
+    """``positive`` / ``negative`` where ``mean`` is beyond 2 SE from 0, else ``inconclusive``."""
+    if mean is None or se is None or not math.isfinite(se):
+        return "inconclusive"
+    if mean - 2 * se > 0:
+        return "positive"
+    if mean + 2 * se < 0:
+        return "negative"
+    return "inconclusive"
+
+
+def utility_checks(runs: dict, p: StatePreset) -> dict:
+    """env -> method -> K -> per-seed means of the runs' checks, with mean, SE and the rho verdicts."""
+    out: dict = {}
+    for env in p.envs:
+        for method in p.methods:
+            for k in p.ensemble_sizes:
+                checks = [
+                    runs[(env, method, k, s)].get("utility_check")
+                    for s in p.seeds
+                    if (env, method, k, s) in runs and runs[(env, method, k, s)].get("utility_check")
+                ]
+                if not checks:
+                    continue
+                row = {}
+                for key in ("rho_mean", "rho_own_action_mean", "d_auc_first", "d_auc_last", "d_auc_mean"):
+                    values = [c[key] for c in checks if c.get(key) is not None]
+                    row[key.removesuffix("_mean") if key.startswith("rho") else key] = _stat(values)
+                for key in ("rho", "rho_own_action"):
+                    row[f"{key}_verdict"] = sign_verdict(row[key]["mean"], row[key]["se"]) if row[key]["n"] else "n/a"
+                row["d_saturated"] = bool(row["d_auc_last"]["n"]) and row["d_auc_last"]["mean"] >= D_SATURATED_AUC
+                out.setdefault(env, {}).setdefault(method, {})[str(k)] = row
+    return out
 
 
 def check_claim(scores: dict, p: StatePreset) -> dict:
@@ -110,12 +157,16 @@ def _average(diffs: list[dict]) -> dict | None:
 
 def claim_verdict(c: dict, which: str) -> str:
     """``which`` = ``small_k`` (adversarial ahead?) or ``large_k`` (MAX ahead?) of one claim row:
-    yes / **no** on the sign of the averaged difference, flagged when within one SE of zero."""
+    **yes** / **no** where the averaged difference is beyond 2 SE in the claimed / the other
+    direction, else inconclusive."""
     avg = c[which]
     if avg is None:
         return "not tested"
-    ok = c["adversarial_ahead_at_small_k"] if which == "small_k" else c["max_ahead_at_large_k"]
-    return ("yes" if ok else "**no**") + (" (within 1 SE)" if abs(avg["mean"]) <= avg["se"] else "")
+    sign = sign_verdict(avg["mean"], avg["se"])
+    if sign == "inconclusive":
+        return "inconclusive"
+    claimed = "positive" if which == "small_k" else "negative"  # adversarial − MAX
+    return "**yes**" if sign == claimed else "**no**"
 
 
 def plot(agg: dict, p: StatePreset, figures: Path) -> list[str]:

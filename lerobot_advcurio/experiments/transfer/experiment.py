@@ -56,8 +56,6 @@ CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes: CONTROL_TASK_SEED + 100
 VALIDATION_TASK_SEED = 950_000  # the scenes that calibrate the push task (never evaluated on)
 DOMAIN_A_HELDOUT_SEED = 500_000  # held-out domain-A episodes (domain A collects from seed 0)
 CALIBRATION_BAND = (0.2, 0.6)  # pretrained-only success wanted from the calibrated push task
-CEM_INIT_STD = 1.0
-CEM_EXECUTE = "best"
 # What domain-A data must hold to pretrain the model that is then fine-tuned on the domain-B sim data
 # (collected at 48 x 64 with the sim's 5-D state and action: see Experiment.collect)
 DOMAIN_A_FEATURES = {
@@ -603,8 +601,10 @@ class Experiment:
             env.close()
 
     def _cem_overrides(self) -> dict:
+        from lerobot_advcurio.planning.cem import CEMConfig
+
         p = self.p
-        # The planner's sampling settings are the policy defaults (visual_foresight's: start from the
+        # The planner's sampling settings are the planner's defaults (visual_foresight's: start from the
         # random-collection spread, execute the best candidate), set here so a checkpoint trained with
         # other values plans the same way.
         return {
@@ -613,8 +613,8 @@ class Experiment:
             "cem_elites": p.cem_elites,
             "replan_interval": p.replan_interval,
             "cem_bf16": p.cem_bf16,
-            "cem_init_std": CEM_INIT_STD,
-            "cem_execute": CEM_EXECUTE,
+            "cem_init_std": CEMConfig.init_std,
+            "cem_execute": CEMConfig.execute,
         }
 
     def train(self, output_dir: Path, args: list[str], steps: int, name: str = "train") -> dict:
