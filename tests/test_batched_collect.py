@@ -127,6 +127,7 @@ def reference(actor, tmp_path_factory) -> dict[str, bytes]:
     return files(root)
 
 
+@pytest.mark.slow
 def test_three_envs_give_the_bytes_of_one(actor, reference, tmp_path, monkeypatch):
     run([EndsEarly()], actor, tmp_path / "one")  # one env through the batched planner
     assert files(tmp_path / "one") == reference
@@ -144,6 +145,7 @@ def test_three_envs_give_the_bytes_of_one(actor, reference, tmp_path, monkeypatc
     assert planned[0] == 3 and 1 in planned
 
 
+@pytest.mark.slow
 def test_a_killed_side_by_side_run_resumes_to_the_same_dataset(actor, reference, tmp_path, monkeypatch):
     real, staged = collect_module._write_atomic, []
 

@@ -99,6 +99,7 @@ def checkpoint(dataset, tmp_path_factory) -> Path:
 # advcurio-collect
 
 
+@pytest.mark.slow
 def test_collect_into_finished_dataset_without_resume_is_refused(dataset):
     before = snapshot(dataset.parent)
     out = cli("collect", *DATASET_FLAGS, "--episodes=2", f"--root={dataset}")
@@ -117,6 +118,7 @@ def test_collect_into_finished_dataset_without_resume_is_refused(dataset):
     ],
     ids=["domain", "image_size"],
 )
+@pytest.mark.slow
 def test_resume_with_other_settings_is_refused(dataset, flags, phrases):
     before = snapshot(dataset.parent)
     # the flags that differ come last: draccus takes the last value of a repeated flag
@@ -132,6 +134,7 @@ def test_resume_with_other_settings_is_refused(dataset, flags, phrases):
     assert snapshot(dataset.parent) == before
 
 
+@pytest.mark.slow
 def test_resume_of_a_dataset_without_a_recorded_spec_checks_the_robot(dataset, tmp_path):
     root = tmp_path / "ds"
     shutil.copytree(dataset, root)
@@ -148,6 +151,7 @@ def test_resume_of_a_dataset_without_a_recorded_spec_checks_the_robot(dataset, t
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_resume_with_another_episode_length_is_refused(dataset, tmp_path):
     root = tmp_path / "ds"
     shutil.copytree(dataset, root)  # were it extended, the shared one stays intact
@@ -157,6 +161,7 @@ def test_resume_with_another_episode_length_is_refused(dataset, tmp_path):
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_resume_of_a_dataset_that_holds_the_episodes_has_nothing_to_do(dataset):
     before = snapshot(dataset.parent)
     out = cli("collect", *DATASET_FLAGS, "--episodes=1", "--resume=true", f"--root={dataset}")
@@ -169,6 +174,7 @@ def test_resume_of_a_dataset_that_holds_the_episodes_has_nothing_to_do(dataset):
 
 
 @pytest.mark.parametrize("inside", [False, True], ids=["root-is-a-file", "root-inside-a-file"])
+@pytest.mark.slow
 def test_root_that_is_or_is_inside_a_regular_file_is_refused(tmp_path, inside):
     file = tmp_path / "ds"
     file.write_text("keep me")
@@ -185,6 +191,7 @@ def test_root_that_is_or_is_inside_a_regular_file_is_refused(tmp_path, inside):
 # advcurio-evaluate
 
 
+@pytest.mark.slow
 def test_evaluate_missing_dataset_root_is_refused(checkpoint, tmp_path):
     missing = tmp_path / "no_such_dataset"
     output = tmp_path / "eval" / "metrics.json"
@@ -201,6 +208,7 @@ def test_evaluate_missing_dataset_root_is_refused(checkpoint, tmp_path):
     assert list(tmp_path.iterdir()) == []  # neither the dataset folder nor the output's
 
 
+@pytest.mark.slow
 def test_evaluate_episodes_too_short_for_a_window_is_refused(checkpoint, dataset, tmp_path):
     before = snapshot(dataset.parent)
     output = tmp_path / "eval" / "metrics.json"
@@ -250,6 +258,7 @@ def test_experiment_valid_seeds_and_pretrain_steps_override_the_preset():
     assert p.pretrain_steps == 1
 
 
+@pytest.mark.slow
 def test_experiment_cli_bad_seeds_is_one_line_and_writes_nothing(tmp_path):
     out_dir = tmp_path / "exp"
     out = cli("experiment", "--preset=tiny", "--seeds=[0,0]", f"--output_dir={out_dir}")
@@ -592,6 +601,7 @@ def test_image_size_takes_the_same_forms_in_every_command(module, form):
     ],
     ids=["train-preset", "eval-domain"],
 )
+@pytest.mark.slow
 def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message):
     """Through lerobot-train / lerobot-eval a refused value reaches the user as the plugin's one line,
     before draccus' own report (which hides the reason or buries it in a traceback)."""

@@ -39,6 +39,7 @@ def b_dataset(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_collect_b_random_loads_in_lerobot(b_dataset):
     ds = load(b_dataset)
     assert ds.num_episodes == 3 and ds.num_frames == 90 and ds.fps == 10
@@ -74,6 +75,7 @@ def test_context_and_future_frames_load_with_delta_timestamps(b_dataset):
     assert last["observation.images.top_is_pad"][-1]
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_actions_and_states(b_dataset, tmp_path):
     again = tmp_path / "again"
     collect("--domain=B", "--episodes=3", "--repo_id=local/test", f"--root={again}", "--seed=5", "--video=false")
@@ -89,6 +91,7 @@ def test_same_seed_gives_identical_actions_and_states(b_dataset, tmp_path):
     assert float((img - vid).abs().mean()) < 0.05
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_holds_exactly_the_requested_episodes(tmp_path):
     root = tmp_path / "killed"
     staging = tmp_path / "killed.partial"
@@ -136,6 +139,7 @@ def test_sigkill_then_resume_holds_exactly_the_requested_episodes(tmp_path):
         (["--image_size=[4,4]"], "image_size must be at least"),
     ],
 )
+@pytest.mark.slow
 def test_bad_input_one_line_error_nothing_written(tmp_path, flags, message):
     root = tmp_path / "ds"
     out = collect("--episodes=2", f"--root={root}", *flags, check=False)
@@ -145,6 +149,7 @@ def test_bad_input_one_line_error_nothing_written(tmp_path, flags, message):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_root_that_is_not_a_dataset_is_refused(tmp_path):
     folder = tmp_path / "mine"
     folder.mkdir()
@@ -155,6 +160,7 @@ def test_root_that_is_not_a_dataset_is_refused(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
 
 
+@pytest.mark.slow
 def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(tmp_path):
     root = tmp_path / "ds"
     out = collect(
@@ -171,6 +177,7 @@ def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(tmp_p
     assert load(root, repo_id="someone/advcurio_test").num_episodes == 1
 
 
+@pytest.mark.slow
 def test_recipes_load_with_config_path(tmp_path):
     seeds = {}
     for recipe in ("domain_a_random", "domain_b_random", "domain_b_control"):

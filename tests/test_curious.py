@@ -57,6 +57,7 @@ def actions_of(root, repo_id="local/b"):
     return ds, np.asarray(ds.hf_dataset.with_format("numpy")["action"])
 
 
+@pytest.mark.slow
 def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkpoint, tmp_path):
     args = [
         "--domain=B",
@@ -100,6 +101,7 @@ def test_curious_collection_writes_the_dataset_schema_and_is_reproducible(checkp
     assert not np.allclose(actions_of(tmp_path / "random")[1][:, :4], first[:, :4])
 
 
+@pytest.mark.slow
 def test_curious_needs_a_checkpoint(tmp_path):
     out = run(
         "lerobot_advcurio.cli.collect",
@@ -123,6 +125,7 @@ def test_curious_needs_a_checkpoint(tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_policy_in_the_sim(checkpoint, tmp_path):
     run(
         "lerobot.scripts.lerobot_eval",
@@ -142,6 +145,7 @@ def test_lerobot_eval_runs_the_policy_in_the_sim(checkpoint, tmp_path):
     assert info["overall"]["pc_success"] == 0.0  # exploration env: no success criterion (documented)
 
 
+@pytest.mark.slow
 def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path):
     spec = CollectionSpec("B", "random", 3, (48, 64), False, 30, True, "local/b")
     env = BinArmEnv("B")
@@ -170,6 +174,7 @@ def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path)
         assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
+@pytest.mark.slow
 def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
     root = tmp_path / "rollout"
     run(
@@ -268,6 +273,7 @@ def test_lerobot_replay_replays_a_collected_episode_on_the_sim_robot(tmp_path, m
     np.testing.assert_allclose(_replay(monkeypatch, tmp_path / "b", episode=1, seed=6), recorded, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, tmp_path):
     spec = CollectionSpec("B", "random", 11, (48, 64), True, 30, True, "local/control")
     env = BinArmEnv("B")
@@ -330,6 +336,7 @@ def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkp
     assert rec["scores"] == sorted(rec["scores"])
 
 
+@pytest.mark.slow
 def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
     out = tmp_path / "oracle.json"
     run(
@@ -397,6 +404,7 @@ ONLINE = [
 ]
 
 
+@pytest.mark.slow
 def test_online_refit_updates_m_and_d_and_resumes_after_sigkill_to_the_same_result(checkpoint, tmp_path):
     import os
     import signal
@@ -457,6 +465,7 @@ def torch_equal(a, b) -> bool:
         (["--policy=curious", "--online_update_every=0"], "--online_update_every must be >= 1"),
     ],
 )
+@pytest.mark.slow
 def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
     out = run(
         "lerobot_advcurio.cli.collect",
@@ -470,6 +479,7 @@ def test_online_refit_bad_input_is_one_line(flags, message, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_online_refit_mixes_in_the_pretraining_data(checkpoint, tmp_path):
     """--online_pretrain_share draws that share of each refit batch from the checkpoint's training data."""
     args = [a for a in ONLINE if not a.startswith("--episodes")] + [

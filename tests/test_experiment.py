@@ -23,8 +23,6 @@ from lerobot_advcurio.experiments.transfer.experiment import (
     ExperimentError,
 )
 
-pytestmark = pytest.mark.slow
-
 CMD = [sys.executable, "-m", "lerobot_advcurio.cli.experiment", "--preset=tiny", "--progress=false"]
 
 
@@ -70,6 +68,7 @@ def experiment(tmp_path_factory):
     return out, second.stdout, killed_at, second.stderr
 
 
+@pytest.mark.slow
 def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
     out, log, killed_at, err = experiment
     assert "[collect_a] done earlier" in log
@@ -82,6 +81,7 @@ def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
     assert "step/s" not in err and "s/step" not in err  # --progress=false: no training bars
 
 
+@pytest.mark.slow
 def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     """The tiny run exercises every held-out set, arm and metric the report has."""
     from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS, PLANNING_ARMS
@@ -156,6 +156,7 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
     assert "2 standard errors" in report and "disjoint" in report
 
 
+@pytest.mark.slow
 def test_every_arm_gets_the_same_budget(experiment):
     out = experiment[0]
     p = EXPERIMENT_PRESETS["tiny"]
@@ -203,6 +204,7 @@ def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(prese
         assert stages.index(heldout) < first_arm, heldout
 
 
+@pytest.mark.slow
 def test_heldout_sets_were_written_before_the_arms_collected(experiment):
     out = experiment[0]
     marks = {p.stem: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
@@ -221,6 +223,7 @@ def test_experiment_config_bad_input():
         ExperimentConfig(preset="tiny", domain_a_repo_id="local/x").resolve()
 
 
+@pytest.mark.slow
 def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     out = tmp_path / "exp"
     proc = subprocess.run([*CMD[:-2], "--preset=huge", f"--output_dir={out}"], capture_output=True, text=True)
@@ -235,6 +238,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 2 and "not a LeRobotDataset" in proc.stderr and not out.exists()
 
 
+@pytest.mark.slow
 def test_resume_with_other_settings_is_refused(experiment, tmp_path):
     out = experiment[0]
     proc = subprocess.run([*CMD, f"--output_dir={out}", "--finetune_steps=3"], capture_output=True, text=True)
@@ -329,6 +333,7 @@ def _wait_gone(pid: int, seconds: float) -> bool:
     return _gone(pid)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_training_child_dies_with_the_experiment(tmp_path, sig):
     parent, child = _start_parent(tmp_path, "-")
@@ -346,6 +351,7 @@ def test_training_child_dies_with_the_experiment(tmp_path, sig):
             parent.kill()
 
 
+@pytest.mark.slow
 def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypatch, capsys):
     import fcntl
 
@@ -372,6 +378,7 @@ def test_a_second_experiment_on_a_busy_output_dir_is_refused(tmp_path, monkeypat
     assert [p.name for p in out.iterdir()] == [".lock"]  # nothing written
 
 
+@pytest.mark.slow
 def test_a_killed_experiment_frees_its_output_dir_and_its_training_holds_it_meanwhile(tmp_path, monkeypatch, capsys):
     import fcntl
 
@@ -418,6 +425,7 @@ def _fake_dataset(root: Path, features: dict) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, monkeypatch, capsys):
     from lerobot_advcurio.cli.experiment import main
     from lerobot_advcurio.data.collect import dataset_features
@@ -466,6 +474,7 @@ def test_domain_a_data_without_images_is_refused_at_config_resolution(tmp_path, 
     ],
     ids=["CollectionError", "ENOSPC", "EROFS"],
 )
+@pytest.mark.slow
 def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, words):
     import errno
 
@@ -493,6 +502,7 @@ def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, w
     assert str(where) in err  # names the path
 
 
+@pytest.mark.slow
 def test_the_stage_bar_counts_exactly_the_stages_that_run(experiment):
     """The experiment's overall bar (and its ETA) is sized by planned_stages: the stages run() wrote."""
     out = experiment[0]
@@ -501,6 +511,7 @@ def test_the_stage_bar_counts_exactly_the_stages_that_run(experiment):
     assert len(planned) == len(set(planned)) and planned[-1] == "report"
 
 
+@pytest.mark.slow
 def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(experiment):
     from lerobot_advcurio.data.frames import dataset_windows, forget
     from lerobot_advcurio.policy.runner import load_policy

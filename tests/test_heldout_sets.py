@@ -148,6 +148,7 @@ def replay(seed: int, steps: int):
         env.close()
 
 
+@pytest.mark.slow
 def test_scripted_collection_stores_the_replayed_episodes_masks_and_contacts(scripted):
     ds = load_ds(scripted)
     assert ds.num_episodes == 3 and ds.num_frames == 3 * EPISODE_LENGTH
@@ -177,6 +178,7 @@ def test_scripted_collection_stores_the_replayed_episodes_masks_and_contacts(scr
     assert contacts > 0  # the scripts touch objects
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_annotation_bytes(scripted, tmp_path):
     again = tmp_path / "again"
     collect_cli(*SCRIPTED, "--episodes=3", f"--root={again}", "--num_envs=2")  # side by side: same episodes
@@ -191,6 +193,7 @@ def test_same_seed_gives_the_same_annotation_bytes(scripted, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_and_extend_give_the_uninterrupted_dataset(scripted, tmp_path):
     root, staging = tmp_path / "killed", tmp_path / "killed.partial"
     args = [*SCRIPTED, f"--root={root}"]
@@ -208,6 +211,7 @@ def test_sigkill_then_resume_and_extend_give_the_uninterrupted_dataset(scripted,
     assert np.array_equal(columns(load_ds(root))["action"], columns(load_ds(scripted))["action"])
 
 
+@pytest.mark.slow
 def test_annotation_flags_are_checked_in_one_line(tmp_path):
     out = collect_cli(*SCRIPTED, "--episodes=1", f"--root={tmp_path / 'a'}", "--autograsp=false", check=False)
     assert out.returncode == 2 and "--policy=scripted leaves the gripper to autograsp" in out.stderr
@@ -232,6 +236,7 @@ def test_annotation_flags_are_checked_in_one_line(tmp_path):
     assert load_ds(plain).num_episodes == 1
 
 
+@pytest.mark.slow
 def test_interaction_recipe_seeds_are_disjoint_from_every_other_recipe_and_the_experiment(tmp_path):
     from lerobot_advcurio.experiments.transfer.experiment import B_SEED_BASE, CONTROL_SEED
 

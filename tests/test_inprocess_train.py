@@ -22,8 +22,6 @@ from lerobot_advcurio.data.lerobot_io import video_backend
 from lerobot_advcurio.data.random_policy import RandomPolicy
 from lerobot_advcurio.sim.env import BinArmEnv
 
-pytestmark = pytest.mark.slow
-
 HORIZON = 4  # a 2 + 4-frame window: short episodes, quick steps
 TOL = 1e-5  # float tolerance between two runs of the same training (thread counts may differ)
 
@@ -166,6 +164,7 @@ def _runs(data, pretrained, tmp: Path, train):
     return tmp, summary, resumed
 
 
+@pytest.mark.slow
 def test_stock_lerobot_train_says_the_pyav_fallback_in_one_line(runs):
     """Without system FFmpeg, LeRobot's probe of torchcodec would log a ~110-line traceback in every
     stock CLI; with the plugin imported it is one line."""
@@ -178,6 +177,7 @@ def test_stock_lerobot_train_says_the_pyav_fallback_in_one_line(runs):
     assert "Traceback" not in log and "libtorchcodec" not in log, log[:3000]
 
 
+@pytest.mark.slow
 def test_in_process_fine_tune_equals_stock_lerobot_train(runs):
     from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
@@ -200,6 +200,7 @@ def test_in_process_fine_tune_equals_stock_lerobot_train(runs):
     assert not [o for o in gc.get_objects() if type(o) is AdvCurioPolicy]
 
 
+@pytest.mark.slow
 def test_checkpoints_resume_both_ways_to_the_same_weights(runs):
     """Stock lerobot-train resumes an in-process checkpoint, and this process resumes it too: both end
     where the uninterrupted run ended."""
@@ -225,6 +226,7 @@ def _assert_same_samples(ours, theirs, indices):
                 assert a[k] == b[k], (i, k)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("video", [True, False], ids=["video", "png"])
 def test_cached_frames_dataset_yields_lerobot_samples(data, tmp_path, video):
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata

@@ -321,6 +321,7 @@ def _moving_square(n: int, horizon: int, gen: torch.Generator):
     return frames[:, :C], actions, states[:, :C], frames[:, C:]
 
 
+@pytest.mark.slow
 def test_tiny_predictor_learns_moving_square(one_torch_thread):
     """150 Adam steps beat the copy-last-frame baseline on held-out clips."""
     horizon = 4

@@ -6,6 +6,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 
 def test_distribution_name_is_lerobot_plugin():
     dist = importlib.metadata.distribution("lerobot_policy_advcurio")
@@ -17,6 +19,7 @@ def test_distribution_name_is_lerobot_plugin():
         assert callable(ep.load()), name  # each command's module imports and has its entry point
 
 
+@pytest.mark.slow
 def test_import_is_light():
     code = (
         "import sys, lerobot_advcurio; "
@@ -27,6 +30,7 @@ def test_import_is_light():
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+@pytest.mark.slow
 def test_lerobot_plugin_discovery_registers_env_type_and_gym_id():
     code = (
         "import gymnasium as gym\n"

@@ -80,6 +80,7 @@ def test_config_delta_indices_and_optimizer_groups():
         AdvCurioConfig(horizon=9, action_repeat=2, device="cpu")
 
 
+@pytest.mark.slow
 def test_optimizer_groups_partition_every_parameter(data_a):
     _, policy, _, _ = setup(data_a, tiny_config(ensemble_size=2, predictor_lr=3e-4, discriminator_lr=1e-4))
     groups = policy.get_optim_params()
@@ -94,6 +95,7 @@ def test_optimizer_groups_partition_every_parameter(data_a):
     assert {id(p) for p in policy.ensemble[1].parameters()} <= set(ids[0])
 
 
+@pytest.mark.slow
 def test_lerobot_train_cli_checkpoints_resumes_and_finetunes(data_a, tmp_path):
     out = tmp_path / "pretrain"
     lerobot_train(
@@ -226,6 +228,7 @@ def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a):
     assert any(g.abs().sum() > 0 for g in total_d.values()) and any(g.abs().sum() > 0 for g in total_m.values())
 
 
+@pytest.mark.slow
 def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a, one_torch_thread):
     """250 steps of the policy's own loss (L1 + GAN, SAVP weights) on 20 episodes: held-out L2 at
     least 5 % below copying the last frame, and D ranks real clips above predicted ones.
@@ -263,6 +266,7 @@ def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a, one_torch
     assert auc > 0.6, auc
 
 
+@pytest.mark.slow
 def test_select_action_batches_bounds_and_lowers_realism(data_a):
     ds, policy, pre, post = setup(data_a, tiny_config(cem_samples=32, cem_elites=4, cem_iterations=3))
     policy.eval()

@@ -216,6 +216,7 @@ def episodes(ds):
     return out
 
 
+@pytest.mark.slow
 def test_cli_converts_reports_skipped_files_and_filters_by_robot(converted):
     root, out = converted
     summary = json.loads(out.stdout.strip().splitlines()[-1])
@@ -386,6 +387,7 @@ def test_push_to_hub_offline_fails_clearly_after_local_dataset_is_complete(robon
     assert load(root, "someone/robonet_test").num_episodes == 1
 
 
+@pytest.mark.slow
 def test_converted_dataset_trains_with_lerobot_train(converted, tmp_path):
     out_dir = tmp_path / "train"
     cmd = [

@@ -452,7 +452,8 @@ def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())
-    assert metrics["runs"] == 120 and len(metrics["seeds"]) >= 3
+    crossed = len(metrics["envs"]) * len(metrics["methods"]) * len(metrics["ensemble_sizes"]) * len(metrics["seeds"])
+    assert metrics["runs"] == crossed and len(metrics["seeds"]) >= 3
     assert read_block(root / "docs" / "results.md", README_START, README_END) == readme_block(metrics).strip()
 
 
@@ -481,3 +482,134 @@ def test_same_seed_gives_the_same_run_and_another_seed_another(env, method, one_
     assert all(other["tasks"][k]["return"] != first["tasks"][k]["return"] for k in first["tasks"])
     if env == "ant_maze":
         assert len(first["coverage_curve"]) == TINY["steps"] // TINY["coverage_every"]
+
+
+# -- the utility check and D's health ----------------------------------------------------------------
+
+
+def test_spearman_of_a_utility_equal_to_the_error_is_1():
+    from lerobot_advcurio.experiments.state.checks import spearman
+
+    error = np.random.default_rng(0).random(50)
+    assert spearman(error, error) == pytest.approx(1.0)
+    assert spearman(error**2 + 3, error) == pytest.approx(1.0)  # any increasing function: ranks only
+    assert spearman(-error, error) == pytest.approx(-1.0)
+    assert spearman(np.zeros(50), error) is None  # a constant utility (MAX at K = 1) ranks nothing
+    assert spearman([1, 2, 2, 3], [1, 2, 3, 4]) == pytest.approx(0.9486833)  # ties share their mean rank
+    assert spearman([1, 2], [2, 1]) is None
+
+
+def test_auc_of_d_on_a_separable_toy_case_is_1():
+    """A discriminator trained on next states that differ from the real ones by a clear offset
+    ranks every real transition above every fake one: AUC 1; chance-level scores give 0.5."""
+    from lerobot_advcurio.experiments.state.checks import auc
+    from lerobot_advcurio.experiments.state.models import Discriminator
+
+    g = torch.Generator().manual_seed(0)
+    s, a = torch.randn(256, 3, generator=g), torch.randn(256, 2, generator=g)
+    real = torch.cat([s, a, s + 0.1 * a.sum(-1, keepdim=True)], -1)
+    fake = torch.cat([s, a, s + 2.0], -1)
+    torch.manual_seed(0)
+    d = Discriminator(3, 2, hidden=32, layers=2)
+    opt = torch.optim.Adam(d.parameters(), lr=1e-2)
+    for _ in range(200):
+        loss = F.binary_cross_entropy_with_logits(d(real), torch.ones(256)) + F.binary_cross_entropy_with_logits(
+            d(fake), torch.zeros(256)
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        assert auc(d(real).numpy(), d(fake).numpy()) == 1.0
+        assert auc(d(fake).numpy(), d(real).numpy()) == 0.0
+    assert auc(np.ones(10), np.ones(10)) == 0.5
+    assert auc([], [1.0]) is None
+
+
+@pytest.mark.parametrize("env_name", ["half_cheetah", "ant_maze"])
+def test_simulated_next_states_are_what_the_env_does_from_that_state(env_name):
+    """The check's simulator: set to a buffered state and given an action, it ends where the env
+    itself went (HalfCheetah without its action noise; its x position is not in the state and does
+    not change the dynamics)."""
+    from lerobot_advcurio.experiments.state.checks import simulated_next_states
+
+    env = make_env(env_name).unwrapped  # no action noise: the transitions are deterministic
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    states, actions, nexts = [], [], []
+    for _ in range(12):
+        action = rng.uniform(env.action_space.low, env.action_space.high)
+        nxt, *_ = env.step(action)
+        states.append(obs), actions.append(action), nexts.append(nxt)
+        obs = nxt
+    sim = make_env(env_name)
+    got = simulated_next_states(sim, np.array(states), np.array(actions))
+    np.testing.assert_allclose(got, np.array(nexts), atol=1e-8)
+    with pytest.raises(ValueError, match="not a MuJoCo state"):
+        simulated_next_states(sim, np.zeros((1, 3)), np.zeros((1, env.action_space.shape[0])))
+
+
+def test_runs_check_their_utility_without_changing_the_run(one_torch_thread):
+    """Before each refit but the first the run records rho (PERX's utility is the error itself:
+    rho = 1), D's AUC and the own-action rho; the checks draw no random numbers, so the run is the
+    same with and without them, and their time is kept out of the exploration's."""
+
+    def run(method, check_size):
+        settings = ExploreSettings(env="half_cheetah", method=method, ensemble_size=2, check_size=check_size, **TINY)
+        r = Explorer(settings).run()
+        timing = r.pop("timing")
+        return r, timing
+
+    perx, timing = run("perx", 16)
+    checks = perx["utility_check"]["checks"]
+    assert [c["step"] for c in checks] == [40, 60]  # refits at 40 and the final one; none before the first model
+    assert all(c["rho"] == pytest.approx(1.0) and c["rho_own_action"] == pytest.approx(1.0) for c in checks)
+    assert all(0.0 <= c["d_auc"] <= 1.0 and c["n"] == 16 for c in checks)
+    assert timing["utility_check"] > 0 and timing["explore_total"] < timing["total"] - timing["utility_check"] + 1e-9
+    adv, _ = run("adversarial", 16)
+    assert all(c["rho"] is not None and -1 <= c["rho"] <= 1 for c in adv["utility_check"]["checks"])
+    unchecked, _ = run("adversarial", 0)
+    assert unchecked["utility_check"]["checks"] == []
+    for r in (adv, unchecked):
+        r.pop("utility_check"), r["settings"].pop("check_size")
+    assert adv == unchecked
+    random_run, _ = run("random", 16)
+    assert all(c["rho"] is None and c["d_auc"] is not None for c in random_run["utility_check"]["checks"])
+
+
+def test_verdicts_need_two_standard_errors():
+    from lerobot_advcurio.experiments.state.report import claim_verdict, sign_verdict
+
+    assert sign_verdict(1.0, 0.4) == "positive" and sign_verdict(-1.0, 0.4) == "negative"
+    assert sign_verdict(1.0, 0.6) == "inconclusive" and sign_verdict(None, None) == "inconclusive"
+
+    def claim(mean, se):
+        return {"small_k": {"mean": mean, "se": se}, "large_k": {"mean": mean, "se": se}}
+
+    assert claim_verdict(claim(3.0, 1.0), "small_k") == "**yes**"  # adversarial ahead beyond 2 SE
+    assert claim_verdict(claim(3.0, 1.0), "large_k") == "**no**"  # MAX was to be ahead
+    assert claim_verdict(claim(-3.0, 1.0), "large_k") == "**yes**"
+    assert claim_verdict(claim(1.5, 1.0), "small_k") == "inconclusive"
+
+
+@pytest.mark.slow
+def test_state_sweep_runs_side_by_side_and_resumes(tmp_path, capsys):
+    from lerobot_advcurio.cli.state_experiment import main
+
+    out = tmp_path / "sweep"
+    flags = [
+        "--preset=tiny",
+        f"--output_dir={out}",
+        "--envs=[ant_maze]",
+        "--methods=[adversarial,max]",
+        "--ensemble_sizes=[2]",
+    ]
+    main([*flags, "--workers=2"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["runs"] == 2
+    row = metrics["utility_check"]["ant_maze"]["adversarial"]["2"]
+    assert row["rho"]["n"] == 1 and row["rho_verdict"] in ("positive", "negative", "inconclusive")
+    assert "Does the utility track the model's error?" in (out / "report.md").read_text()
+    capsys.readouterr()
+    main([*flags, "--workers=2"])
+    assert capsys.readouterr().out.count("done earlier") == 2

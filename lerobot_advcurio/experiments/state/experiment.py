@@ -75,13 +75,14 @@ STATE_PRESETS: dict[str, StatePreset] = {
         steps=(("half_cheetah", 80), ("ant_maze", 80)),
         explore=_TINY_NETS,
     ),
-    # The README's sweep on 2 CPU cores (~1.5-2.5 h): small nets and budgets, both ends of the K range,
-    # one reactive baseline (perx); 120 runs of 15-90 s.
+    # The committed sweep on 2 CPU cores (~1 h with --workers=2): small nets and budgets, K from 1 to
+    # 16 (K = 32 cut: the most expensive runs), one reactive baseline (perx), MAX's 5 trials; 150
+    # runs of 15-60 s.
     "small": StatePreset(
         envs=ENVS,
         methods=("adversarial", "max", "tvax", "perx", "random"),
-        ensemble_sizes=(1, 4, 16, 32),
-        seeds=(0, 1, 2),
+        ensemble_sizes=(1, 4, 16),
+        seeds=(0, 1, 2, 3, 4),
         steps=(("half_cheetah", 2000), ("ant_maze", 2000)),
         explore=_SMALL,
     ),
@@ -107,7 +108,9 @@ class StateExperimentConfig:
         output_dir: everything goes here; rerunning with the same folder resumes.
         envs / methods / ensemble_sizes / seeds: override what the preset crosses.
         steps: override the preset's real-env steps (every env).
-        progress: tqdm progress bar per run.
+        progress: tqdm progress bar per run (only with ``workers=1``).
+        workers: runs side by side, each in its own process with one torch thread (2 on 2 cores:
+            the sweep takes about half the time; every run's wall-clock then counts one core).
     """
 
     preset: str = "small"
@@ -118,6 +121,7 @@ class StateExperimentConfig:
     seeds: list[int] | None = None
     steps: int | None = None
     progress: bool = False
+    workers: int = 1
 
     def resolve(self) -> StatePreset:
         if self.preset not in STATE_PRESETS:
@@ -145,6 +149,8 @@ class StateExperimentConfig:
             raise StateExperimentError(f"--ensemble_sizes must be positive, got {list(p.ensemble_sizes)}")
         if not p.seeds or len(set(p.seeds)) != len(p.seeds) or min(p.seeds) < 0:
             raise StateExperimentError(f"--seeds must be distinct non-negative integers, got {list(p.seeds)}")
+        if self.workers < 1:
+            raise StateExperimentError(f"--workers must be >= 1, got {self.workers}")
         for env in p.envs:  # fail before the first run, not in the middle of the sweep
             try:
                 p.settings(env, p.methods[0], p.ensemble_sizes[0], p.seeds[0]).validate()
@@ -177,27 +183,66 @@ def run_sweep(cfg: StateExperimentConfig) -> dict:
     else:
         write_json(spath, settings)
     t0 = time.perf_counter()
-    total = len(p.envs) * len(p.methods) * len(p.ensemble_sizes) * len(p.seeds)
-    done = 0
-    for seed in p.seeds:  # seed-major: an interrupted sweep still holds complete seeds
-        for env in p.envs:
-            for k in p.ensemble_sizes:
-                for method in p.methods:
-                    done += 1
-                    path = run_path(out, env, method, k, seed)
-                    if path.exists():
-                        print(f"[{done}/{total}] {env} {method} K={k} seed={seed}: done earlier, skipped", flush=True)
-                        continue
-                    result = explore(p.settings(env, method, k, seed), progress=cfg.progress)
-                    write_json(path, result)
-                    print(
-                        f"[{done}/{total}] {env} {method} K={k} seed={seed}: {_summary(result)} "
-                        f"({result['timing']['total']:.0f} s)",
-                        flush=True,
-                    )
+    # seed-major: an interrupted sweep still holds complete seeds
+    jobs = [
+        (env, method, k, seed) for seed in p.seeds for env in p.envs for k in p.ensemble_sizes for method in p.methods
+    ]
+    todo = []
+    for i, (env, method, k, seed) in enumerate(jobs, 1):
+        if run_path(out, env, method, k, seed).exists():
+            print(f"[{i}/{len(jobs)}] {env} {method} K={k} seed={seed}: done earlier, skipped", flush=True)
+        else:
+            todo.append((env, method, k, seed))
+    done = len(jobs) - len(todo)
+
+    def report(job, line):
+        nonlocal done
+        done += 1
+        env, method, k, seed = job
+        print(f"[{done}/{len(jobs)}] {env} {method} K={k} seed={seed}: {line}", flush=True)
+
+    if cfg.workers == 1:
+        for job in todo:
+            report(job, _run_one(p.settings(*job), run_path(out, *job), cfg.progress))
+    else:
+        _run_side_by_side(p, out, todo, cfg.workers, report)
     from lerobot_advcurio.experiments.state.report import write_report
 
     return write_report(out, p, cfg.preset, sweep_seconds=time.perf_counter() - t0)
+
+
+def _run_one(settings, path: Path, progress: bool = False) -> str:
+    """One run, its result written to ``path``; returns the progress line's summary."""
+    result = explore(settings, progress=progress)
+    write_json(path, result)
+    return f"{_summary(result)} ({result['timing']['total']:.0f} s)"
+
+
+def _one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _run_side_by_side(p: StatePreset, out: Path, todo: list, workers: int, report) -> None:
+    """The runs in ``workers`` spawned processes of one torch thread each, in ``todo``'s order."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    before = os.environ.get("OMP_NUM_THREADS")
+    os.environ["OMP_NUM_THREADS"] = "1"  # read by the children's torch at import
+    try:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
+            futures = {pool.submit(_run_one, p.settings(*job), run_path(out, *job)): job for job in todo}
+            for future in as_completed(futures):
+                report(futures[future], future.result())
+    finally:
+        if before is None:
+            os.environ.pop("OMP_NUM_THREADS", None)
+        else:
+            os.environ["OMP_NUM_THREADS"] = before
 
 
 def _summary(r: dict) -> str:

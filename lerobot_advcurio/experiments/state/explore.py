@@ -389,7 +389,6 @@ class Explorer:
             "d_auc_mean": mean("d_auc"),
             "d_auc_first": aucs[0] if aucs else None,
             "d_auc_last": aucs[-1] if aucs else None,
-            "seconds": self._check_seconds,
         }
 
     # -- exploitation -------------------------------------------------------------------------------

@@ -217,6 +217,77 @@ def _fmt(s: dict, digits: int = 1) -> str:
     return f"{s['mean']:.{digits}f} ± {s['se']:.{digits}f}" if s["n"] > 1 else f"{s['mean']:.{digits}f}"
 
 
+def _rho_cell(row: dict, key: str) -> str:
+    s = row[key]
+    if not s["n"]:
+        return "n/a"
+    verdict = row[f"{key}_verdict"]
+    return f"{_fmt(s, 2)} ({verdict})" if verdict != "inconclusive" else _fmt(s, 2)
+
+
+def utility_check_lines(checks: dict, ks: list) -> list[str]:
+    """report.md's section on whether the utilities track the model's true error, and D's health."""
+    lines = [
+        "## Does the utility track the model's error?",
+        "",
+        "Before every refit but the first, on the newest real transitions (not yet trained on): "
+        "Spearman rho between the run's utility and the ensemble-mean model's true error "
+        "||ŝ' − s'|| (normalised units); *own action*: the same states with the explorer's own "
+        "(deterministic) action, its true outcome simulated from the state. A run's value is the "
+        "mean over its checks; mean ± SE over seeds, (positive) / (negative) where beyond 2 SE. "
+        "PERX's utility is the squared error itself (rho = 1 by construction); random has none.",
+        "",
+    ]
+    for env, table in checks.items():
+        lines += [
+            f"### {env}",
+            "",
+            "| method | "
+            + " | ".join(f"K={k}" for k in ks)
+            + " | "
+            + " | ".join(f"own action K={k}" for k in ks)
+            + " |",
+            "|---|" + "---|" * (2 * len(ks)),
+        ]
+        for method, row in table.items():
+            if method == "random":
+                continue
+            cells = [_rho_cell(row[str(k)], "rho") if str(k) in row else "-" for k in ks]
+            cells += [_rho_cell(row[str(k)], "rho_own_action") if str(k) in row else "-" for k in ks]
+            lines.append(f"| {method} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += [
+        "### D's health",
+        "",
+        "D's AUC, real next states vs the ensemble's predictions, on the same held-out transitions "
+        f"(0.5: chance; >= {D_SATURATED_AUC}: saturated, D recognises every prediction). First / last "
+        "check of the run, mean ± SE over seeds.",
+        "",
+        "| env | method | " + " | ".join(f"K={k}" for k in ks) + " |",
+        "|---|---|" + "---|" * len(ks),
+    ]
+    saturated = []
+    for env, table in checks.items():
+        for method, row in table.items():
+            cells = []
+            for k in ks:
+                r = row.get(str(k))
+                if r is None or not r["d_auc_last"]["n"]:
+                    cells.append("-")
+                    continue
+                cells.append(f"{_fmt(r['d_auc_first'], 2)} → {_fmt(r['d_auc_last'], 2)}")
+                if r["d_saturated"]:
+                    saturated.append(f"{env} {method} K={k}")
+            lines.append(f"| {env} | {method} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"D saturated (last-check AUC >= {D_SATURATED_AUC}) in: {', '.join(saturated)}."
+        if saturated
+        else f"D saturated (last-check AUC >= {D_SATURATED_AUC}) nowhere.",
+    ]
+    return lines
+
+
 def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -> dict:
     runs = collect_runs(out, p)
     agg = aggregate(runs, p)
@@ -280,6 +351,7 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
         lines.append(
             f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
         )
+    lines += ["", *utility_check_lines(agg["utility_check"], ks)]
     lines += [
         "",
         "## Compute per method and K",
@@ -356,6 +428,28 @@ def readme_block(m: dict) -> str:
         lines.append(
             f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
         )
+    checks = m.get("utility_check", {})
+    if checks:
+        lines += [
+            "",
+            "Does the utility track the model's true error? Spearman rho on held-out real transitions "
+            "(mean over each run's checks; mean ± SE over seeds) and D's AUC at the last check:",
+            "",
+            "| env | method | "
+            + " | ".join(f"rho K={k}" for k in ks)
+            + " | "
+            + " | ".join(f"D AUC K={k}" for k in ks)
+            + " |",
+            "|---|---|" + "---|" * (2 * len(ks)),
+        ]
+        for env, table in checks.items():
+            for method in ("adversarial", "max", "tvax"):
+                row = table.get(method)
+                if row is None:
+                    continue
+                cells = [_rho_cell(row[k], "rho") if k in row else "-" for k in ks]
+                cells += [_fmt(row[k]["d_auc_last"], 2) if k in row else "-" for k in ks]
+                lines.append(f"| {env} | {method} | " + " | ".join(cells) + " |")
     wall = {
         method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
         for method in m["methods"]
