@@ -613,3 +613,45 @@ def test_state_sweep_runs_side_by_side_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     main([*flags, "--workers=2"])
     assert capsys.readouterr().out.count("done earlier") == 2
+
+
+@pytest.mark.slow
+def test_a_killed_side_by_side_sweep_leaves_no_worker_running(tmp_path):
+    """The workers watch the sweep: SIGKILL the sweep and its runs stop with it (no orphan keeps
+    a core busy or writes into the output folder afterwards)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.state_experiment", "--preset=tiny", "--steps=4000"]
+    proc = subprocess.Popen(
+        [*cmd, "--workers=2", f"--output_dir={out}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+
+    def children() -> list[int]:
+        path = Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+        return [int(p) for p in path.read_text().split()] if path.exists() else []
+
+    deadline = time.time() + 120
+    workers: list[int] = []
+    while time.time() < deadline and len(workers) < 2:  # the two workers (and the resource tracker)
+        workers = [p for p in children() if "spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes().decode()]
+        time.sleep(0.2)
+    assert len(workers) == 2, "the sweep never started its two workers"
+    time.sleep(3.0)  # the workers are inside their first runs
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 15
+    while time.time() < deadline and any(Path(f"/proc/{p}").exists() for p in workers):
+        time.sleep(0.2)
+    alive = [
+        p
+        for p in workers
+        if Path(f"/proc/{p}").exists() and "spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes().decode()
+    ]
+    for p in alive:
+        os.kill(p, signal.SIGKILL)
+    assert not alive, "sweep workers outlived the killed sweep"

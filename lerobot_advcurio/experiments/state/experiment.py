@@ -218,10 +218,21 @@ def _run_one(settings, path: Path, progress: bool = False) -> str:
     return f"{_summary(result)} ({result['timing']['total']:.0f} s)"
 
 
-def _one_thread() -> None:
+def _worker_start(parent: int) -> None:
+    """A sweep worker: one torch thread, and gone as soon as the sweep is (killed or not)."""
+    import os
+    import threading
+
     import torch
 
     torch.set_num_threads(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)  # the sweep died: its runs are redone when it is resumed
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _run_side_by_side(p: StatePreset, out: Path, todo: list, workers: int, report) -> None:
@@ -234,7 +245,9 @@ def _run_side_by_side(p: StatePreset, out: Path, todo: list, workers: int, repor
     os.environ["OMP_NUM_THREADS"] = "1"  # read by the children's torch at import
     try:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_worker_start, initargs=(os.getpid(),)
+        ) as pool:
             futures = {pool.submit(_run_one, p.settings(*job), run_path(out, *job)): job for job in todo}
             for future in as_completed(futures):
                 report(futures[future], future.result())
