@@ -75,12 +75,12 @@ STATE_PRESETS: dict[str, StatePreset] = {
         steps=(("half_cheetah", 80), ("ant_maze", 80)),
         explore=_TINY_NETS,
     ),
-    # The committed sweep on 2 CPU cores (~1 h with --workers=2): small nets and budgets, K from 1 to
-    # 16 (K = 32 cut: the most expensive runs), one reactive baseline (perx), MAX's 5 trials; 150
-    # runs of 15-60 s.
+    # The committed sweep on 2 CPU cores (~75 min with --workers=2): small nets and budgets, K from 1
+    # to 16, one reactive baseline (perx), MAX's 5 trials; cut for time: K = 32 and TVAX (MAX's
+    # variance proxy). 120 runs of 45-100 s on one thread.
     "small": StatePreset(
         envs=ENVS,
-        methods=("adversarial", "max", "tvax", "perx", "random"),
+        methods=("adversarial", "max", "perx", "random"),
         ensemble_sizes=(1, 4, 16),
         seeds=(0, 1, 2, 3, 4),
         steps=(("half_cheetah", 2000), ("ant_maze", 2000)),
