@@ -402,7 +402,8 @@ def readme_block(m: dict) -> str:
     ks = [str(k) for k in m["ensemble_sizes"]]
     lines = [
         f"From `advcurio-state-experiment --preset={m['preset']}` ({m['runs']} runs, seeds {m['seeds']}, "
-        f"{m['runs_total_seconds'] / 3600:.1f} h of runs on 2 CPU cores; mean ± standard error across seeds; "
+        f"{m['runs_total_seconds'] / 3600:.1f} h of runs, {m['sweep_seconds'] / 60:.0f} min of sweep on 2 CPU cores; "
+        f"mean ± standard error across seeds; verdicts yes / no only beyond 2 SE; "
         f"full report with compute tables: [report.md](results/state_{m['preset']}/report.md)).",
         "",
         "| env / metric | method | " + " | ".join(f"K={k}" for k in ks) + " |",
