@@ -59,6 +59,7 @@ def test_collect_b_random_loads_in_lerobot(b_dataset):
     assert np.bincount(cols["episode_index"]).tolist() == [30, 30, 30]
 
 
+@pytest.mark.slow
 def test_context_and_future_frames_load_with_delta_timestamps(b_dataset):
     fps = 10
     delta = {

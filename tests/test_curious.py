@@ -27,6 +27,16 @@ def run(module, *args, check=True, timeout=600):
 
 
 @pytest.fixture(scope="module")
+def committed_checkpoint(tmp_path_factory):
+    """A copy of the committed tiny checkpoint (tests/data): for tests that need any trained model."""
+    import shutil
+
+    return shutil.copytree(
+        Path(__file__).parent / "data" / "tiny_checkpoint_2026_12", tmp_path_factory.mktemp("c") / "ckpt"
+    )
+
+
+@pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     """A tiny advcurio model pretrained for a few steps on domain A with stock lerobot-train."""
     tmp = tmp_path_factory.mktemp("ckpt")
@@ -310,14 +320,14 @@ def test_advcurio_evaluate_reports_metrics_against_copy_last_frame(checkpoint, t
     assert bad.returncode == 2 and "is not a saved policy" in bad.stderr
 
 
-def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(checkpoint, tmp_path):
+def test_oracle_true_errors_are_a_direct_execution_of_the_same_candidates(committed_checkpoint, tmp_path):
     """The oracle's restored-state rollouts give exactly the frames of a fresh run of the same actions."""
     import torch
 
     from lerobot_advcurio.experiments.transfer.oracle import oracle_check
     from lerobot_advcurio.policy.runner import load_policy
 
-    policy, pre, post = load_policy(checkpoint)
+    policy, pre, post = load_policy(committed_checkpoint)
     policy.config.cem_samples, policy.config.cem_elites, policy.config.cem_iterations = 8, 2, 1
     result = oracle_check(policy, pre, post, replans=2, candidates=4, seed=123, keep_frames=True, progress=False)
     assert result["rho"]["n"] <= 2 and len(result["records"]) == 2
@@ -358,7 +368,7 @@ def test_evaluate_oracle_mode_writes_json(checkpoint, tmp_path):
     assert bad.returncode == 2 and "valid modes are prediction, oracle" in bad.stderr
 
 
-def test_pinned_stats_can_be_refreshed_as_the_readme_shows(checkpoint, tmp_path):
+def test_pinned_stats_can_be_refreshed_as_the_readme_shows(committed_checkpoint, tmp_path):
     """README: rebuild the processors and the policy's stats from another dataset and save them."""
     import shutil
 
@@ -373,7 +383,7 @@ def test_pinned_stats_can_be_refreshed_as_the_readme_shows(checkpoint, tmp_path)
     collect(env, RandomPolicy(21), spec, tmp_path / "fresh", 2, progress=False)
     env.close()
     ckpt = tmp_path / "ckpt"
-    shutil.copytree(checkpoint, ckpt)
+    shutil.copytree(committed_checkpoint, ckpt)
     policy = AdvCurioPolicy.from_pretrained(ckpt)
     stats = LeRobotDataset("local/fresh", root=tmp_path / "fresh", video_backend="pyav").meta.stats
     policy.pin_stats(stats)
