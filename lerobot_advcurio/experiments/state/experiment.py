@@ -75,7 +75,7 @@ STATE_PRESETS: dict[str, StatePreset] = {
         steps=(("half_cheetah", 80), ("ant_maze", 80)),
         explore=_TINY_NETS,
     ),
-    # The committed sweep on 2 CPU cores (~75 min with --workers=2): small nets and budgets, K from 1
+    # The committed sweep on 2 CPU cores (48 min with --workers=2): small nets and budgets, K from 1
     # to 16, one reactive baseline (perx), MAX's 5 trials; cut for time: K = 32 and TVAX (MAX's
     # variance proxy). 120 runs of 45-100 s on one thread.
     "small": StatePreset(
@@ -103,7 +103,7 @@ class StateExperimentConfig:
     """``advcurio-state-experiment`` settings.
 
     Args:
-        preset: ``tiny`` (a test: minutes), ``small`` (2 CPU cores, hours; the README's numbers) or
+        preset: ``tiny`` (a test: minutes), ``small`` (2 CPU cores, ~50 min with ``workers=2``; the committed sweep) or
             ``paper`` (MAX's scale).
         output_dir: everything goes here; rerunning with the same folder resumes.
         envs / methods / ensemble_sizes / seeds: override what the preset crosses.
