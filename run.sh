@@ -9,7 +9,6 @@ cd "$(dirname "${BASH_SOURCE[0]}")"
 export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"   # nothing is downloaded at run time
 export MUJOCO_GL="${MUJOCO_GL:-egl}"           # headless rendering
 export SVT_LOG="${SVT_LOG:-1}"
-export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"  # no spinning OpenMP threads (see lerobot_advcurio/__init__.py)
 
 find_python() {
   for cand in python3.12 "$(command -v pyenv >/dev/null 2>&1 && pyenv prefix 3.12 2>/dev/null)/bin/python3.12" \
@@ -27,6 +26,7 @@ setup() {
     py=$(find_python)
     echo "[setup] creating .venv with $py"
     "$py" -m venv .venv
+    touch .venv/.advcurio-created  # this script made the environment: setup may remove packages from it
   fi
   # Reinstall only when the project's dependencies changed.
   stamp=".venv/.advcurio-installed"
@@ -37,6 +37,26 @@ setup() {
     .venv/bin/python -m pip install --quiet -e ".[test]" 2>&1 | grep -v "^WARNING: Location" || true
     .venv/bin/python -c 'import lerobot_advcurio, lerobot, mujoco, torch' || { echo "run.sh: error: install failed" >&2; exit 1; }
     echo "$want" > "$stamp"
+  fi
+  codec_stamp=".venv/.advcurio-codec-checked"
+  if [ ! -f "$codec_stamp" ] || [ "$(cat "$codec_stamp")" != "$want" ]; then
+    check_torchcodec
+    echo "$want" > "$codec_stamp"
+  fi
+}
+
+# torchcodec (pulled in by lerobot[dataset]) needs system FFmpeg libraries; without them it cannot load,
+# LeRobot falls back to PyAV, and `lerobot-info` (which does not load plugins) crashes on it. In an
+# environment this script created it is removed (LeRobot then uses PyAV everywhere); in one it did not
+# create, nothing is uninstalled: it says what to do.
+check_torchcodec() {
+  .venv/bin/python -c 'import importlib.util, sys; sys.exit(0 if importlib.util.find_spec("torchcodec") else 1)' || return 0
+  if .venv/bin/python -c 'import torchcodec' >/dev/null 2>&1; then return 0; fi
+  if [ -f .venv/.advcurio-created ]; then
+    echo "[setup] torchcodec cannot load (no system FFmpeg libraries): removing it from .venv; LeRobot decodes videos with PyAV"
+    .venv/bin/python -m pip uninstall --yes --quiet torchcodec
+  else
+    echo "run.sh: note: torchcodec cannot load (no system FFmpeg libraries), so lerobot-info crashes: install FFmpeg, or run '.venv/bin/python -m pip uninstall torchcodec' (LeRobot then decodes videos with PyAV)"
   fi
 }
 

@@ -11,11 +11,10 @@ import os
 
 __version__ = "0.1.0"
 
-# OpenMP threads that spin while waiting make torch 10-20x slower as soon as another process
-# competes for the cores (measured here: a CEM replan 13-20 s instead of 1 s on 2 busy cores).
-# Sleeping waits cost nothing measurable alone. Only takes effect if set before torch starts its
-# thread pool, i.e. for our CLIs and the lerobot-train runs they start; set it yourself otherwise.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# Torch's thread count is not set here: the policy and the CLIs fix it once per process from the
+# cores that are free (lerobot_advcurio.threads), so that jobs side by side do not stall each other.
+# (OMP_WAIT_POLICY=PASSIVE, set here before, did not prevent the stall and halved training speed
+# with two threads: 0.95 against 2.18 `small` steps/s on 2 idle cores.)
 # The AV1 encoder (SVT-AV1, through PyAV) prints ~50 info lines per encoded video unless told to
 # report errors only; every LeRobot tool that imports this plugin (lerobot-record, -rollout ...) too.
 os.environ.setdefault("SVT_LOG", "1")

@@ -9,8 +9,20 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_advcurio"
-# Lowest first. `stock_cli` is a leaf (it imports nothing of the package): every room may use it.
-ROOMS = ["stock_cli", "sim", "data", "models", "planning", "policy", "integrations", "experiments", "benchmarks", "cli"]
+# Lowest first. `stock_cli` and `threads` are leaves (they import nothing of the package): every room may use them.
+ROOMS = [
+    "stock_cli",
+    "threads",
+    "sim",
+    "data",
+    "models",
+    "planning",
+    "policy",
+    "integrations",
+    "experiments",
+    "benchmarks",
+    "cli",
+]
 
 
 def _module_name(path: Path) -> str:
@@ -62,8 +74,9 @@ def test_imports_never_reach_a_higher_room():
     assert not wrong, "imports from a lower room to a higher one:\n" + "\n".join(sorted(wrong))
 
 
-def test_stock_cli_is_a_leaf():
+def test_stock_cli_and_threads_are_leaves():
     assert not _imports(MODULES["lerobot_advcurio.stock_cli"])
+    assert not _imports(MODULES["lerobot_advcurio.threads"])
 
 
 def test_no_import_circles():

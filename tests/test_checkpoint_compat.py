@@ -3,7 +3,8 @@
 ``tests/data/tiny_checkpoint_2026_12`` is a ``tiny`` checkpoint (20 lerobot-train steps on 8 random
 domain-A episodes) saved before the package was reorganised into its current rooms; the JSON next to
 it holds what that code computed with it on the fixed inputs below: the training loss terms and
-the planning score of fixed candidates (fp32, default layout). Config keys, state-dict keys and
+the planning score of fixed candidates (fp32, default layout; pinned below whatever the CPU
+has). Config keys, state-dict keys and
 processor steps must keep loading; the numbers must agree to float tolerance (CPUs differ in the
 last bits).
 """
@@ -25,6 +26,9 @@ def outputs_of(path: Path) -> dict:
 
     policy, _, _ = load_policy(path)
     c = policy.config
+    # the stored scores are fp32 ones: pin fp32 planning, which cem_bf16=None (the checkpoint's
+    # setting) would turn into bf16 on a CPU with native bf16 (scores 2.5 % off there)
+    c.cem_bf16 = False
     g = torch.Generator().manual_seed(0)
     t = c.context_frames + c.horizon
     batch = {

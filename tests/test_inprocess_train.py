@@ -7,6 +7,7 @@ cached-frames dataset must serve LeRobotDataset's samples.
 """
 
 import gc
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -172,6 +173,8 @@ def test_stock_lerobot_train_says_the_pyav_fallback_in_one_line(runs):
 
     if video_backend() != "pyav":
         pytest.skip("torchcodec loads on this machine: there is no fallback to report")
+    if importlib.util.find_spec("torchcodec") is None:
+        pytest.skip("torchcodec is not installed (run.sh removes it where it cannot load): LeRobot uses PyAV silently")
     log = (runs[0] / "stock.log").read_text()
     assert FALLBACK_LINE in log
     assert "Traceback" not in log and "libtorchcodec" not in log, log[:3000]

@@ -322,7 +322,7 @@ def _moving_square(n: int, horizon: int, gen: torch.Generator):
 
 
 @pytest.mark.slow
-def test_tiny_predictor_learns_moving_square(one_torch_thread):
+def test_tiny_predictor_learns_moving_square():
     """150 Adam steps beat the copy-last-frame baseline on held-out clips."""
     horizon = 4
     gen = torch.Generator().manual_seed(0)

@@ -33,7 +33,7 @@ def _refit(root: Path):
     return actor, refit
 
 
-def test_online_refit_trains_saves_and_a_resume_loads_the_saved_refit(tmp_path, one_torch_thread, capsys):
+def test_online_refit_trains_saves_and_a_resume_loads_the_saved_refit(tmp_path, capsys):
     staged, root = tmp_path / "staged", tmp_path / "dataset"
     _stage(staged, episodes=4)
     actor, refit = _refit(root)

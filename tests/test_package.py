@@ -62,3 +62,12 @@ def test_help_lists_each_flag_once(capsys):
     flags = re.findall(r"^  (--[\w.]+)", options, flags=re.MULTILINE)
     assert "--dataset" in flags and "--dataset.repo_id" in flags
     assert len(flags) == len(set(flags)), flags
+
+
+@pytest.mark.slow
+def test_lerobot_info_runs_in_this_environment():
+    """LeRobot's stock `lerobot-info` (which loads no plugins) exits 0 where run.sh set the environment
+    up: a torchcodec that cannot load (no system FFmpeg) crashed it; setup removes that torchcodec."""
+    exe = Path(sys.executable).with_name("lerobot-info")
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-2000:]

@@ -1,5 +1,7 @@
 """CEM planner (pure torch): convergence, bounds, chunking."""
 
+import threading
+
 import pytest
 import torch
 
@@ -75,8 +77,12 @@ def test_worker_threads_give_the_same_plan_and_keep_the_grad_mode():
     target = torch.randn(3, 4, 2, generator=torch.Generator().manual_seed(1)).clamp(-1, 1)
     seen_inference = []
 
+    worker_threads = []
+
     def objective(candidates, index):
         seen_inference.append(torch.is_inference_mode_enabled())
+        if threading.current_thread() is not threading.main_thread():
+            worker_threads.append(torch.get_num_threads())
         return quadratic(target)(candidates, index)
 
     plans = []
@@ -88,7 +94,8 @@ def test_worker_threads_give_the_same_plan_and_keep_the_grad_mode():
             plans.append(cem_plan(objective, batch_size=3, horizon=4, action_dim=2, config=cfg)[0])
     assert torch.equal(plans[0], plans[1])
     assert all(seen_inference)  # workers run under the caller's inference mode
-    assert torch.get_num_threads() == threads
+    assert worker_threads and set(worker_threads) == {1}  # each scoring thread is single-threaded ...
+    assert torch.get_num_threads() == threads  # ... and the process-wide count never changed
 
 
 def test_map_chunks_keeps_order_and_covers_every_index():

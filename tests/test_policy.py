@@ -229,7 +229,7 @@ def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a):
 
 
 @pytest.mark.slow
-def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a, one_torch_thread):
+def test_learning_signal_beats_copy_last_frame_and_d_separates(data_a):
     """250 steps of the policy's own loss (L1 + GAN, SAVP weights) on 20 episodes: held-out L2 at
     least 5 % below copying the last frame, and D ranks real clips above predicted ones.
 
@@ -350,12 +350,12 @@ def test_planning_score_is_d_of_the_predicted_clip(data_a):
 
 
 def test_planning_precision_follows_the_config_and_the_hardware():
-    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
+    from lerobot_advcurio.policy.configuration_advcurio import auto_cpu_bf16
 
     assert tiny_config(cem_bf16=True).planning_bf16("cpu") is True
     assert tiny_config(cem_bf16=False).planning_bf16("cpu") is False
     for preset in ("tiny", "small"):  # None: where the CPU computes bf16 natively
-        assert AdvCurioConfig(preset=preset).planning_bf16("cpu") is native_cpu_bf16()
+        assert AdvCurioConfig(preset=preset).planning_bf16("cpu") is auto_cpu_bf16()
     assert tiny_config(cem_bf16=True).planning_bf16("meta") is False  # no autocast there
     # convolution layout: "mixed" for fp32 on CPU unless channels_last says otherwise
     assert tiny_config(cem_bf16=False).planning_layout("cpu") == "mixed"
@@ -531,3 +531,16 @@ def test_instance_noise_reaches_d_in_training_only(data_a):
 
     assert d_loss(0.1, True) != d_loss(0.0, True)
     assert d_loss(0.1, False) == d_loss(0.0, False)
+
+
+def test_the_environment_decides_what_auto_precision_means_on_a_cpu(monkeypatch):
+    """ADVCURIO_CEM_BF16 forces the bf16 (or fp32) planning path on any CPU, so that the suite can run
+    both paths wherever it runs; an explicit cem_bf16 still wins."""
+    monkeypatch.setenv("ADVCURIO_CEM_BF16", "1")
+    assert tiny_config().planning_bf16("cpu") is True
+    assert tiny_config(cem_bf16=False).planning_bf16("cpu") is False
+    monkeypatch.setenv("ADVCURIO_CEM_BF16", "0")
+    assert tiny_config().planning_bf16("cpu") is False
+    monkeypatch.setenv("ADVCURIO_CEM_BF16", "maybe")
+    with pytest.raises(ValueError, match="ADVCURIO_CEM_BF16"):
+        tiny_config().planning_bf16("cpu")

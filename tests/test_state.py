@@ -458,7 +458,7 @@ def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
 
 
 @pytest.mark.parametrize("env, method", [("half_cheetah", "adversarial"), ("ant_maze", "jdrx")])
-def test_same_seed_gives_the_same_run_and_another_seed_another(env, method, one_torch_thread):
+def test_same_seed_gives_the_same_run_and_another_seed_another(env, method):
     """``--seed`` "seeds the env, the networks and the sampling" (advcurio-state-explore): a run is a
     function of its settings. HalfCheetah + adversarial covers the seeded action noise, SAC's sampling,
     the imagined rollouts and the model's bootstrap batches; the ant maze + jdrx the reactive SAC
@@ -549,7 +549,7 @@ def test_simulated_next_states_are_what_the_env_does_from_that_state(env_name):
         simulated_next_states(sim, np.zeros((1, 3)), np.zeros((1, env.action_space.shape[0])))
 
 
-def test_runs_check_their_utility_without_changing_the_run(one_torch_thread):
+def test_runs_check_their_utility_without_changing_the_run():
     """Before each refit but the first the run records rho (PERX's utility is the error itself:
     rho = 1), D's AUC and the own-action rho; the checks draw no random numbers, so the run is the
     same with and without them, and their time is kept out of the exploration's."""

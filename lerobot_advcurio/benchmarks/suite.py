@@ -19,8 +19,8 @@ Sections (``--only`` takes a comma list):
   curiosity/rollout <= 1.2) and disagreement with K = 1, 2, 4, 8 (goal >= 0.8 K x rollout), with
   FLOPs per replan (torch's FlopCounterMode: convolutions and matmuls) and the achieved GFLOP/s
   against a measured matmul, in fp32 and with bf16 autocast, plus how often bf16 and fp32 scoring
-  pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per torch
-  thread on CPU), the bare rollout in the same threads and convolution layout (``conv_layout``:
+  pick the same elites. Candidates are scored in ``cem_workers`` threads (default: one per core
+  this process claimed on CPU), the bare rollout in the same threads and convolution layout (``conv_layout``:
   fp32 on CPU plans in the ``mixed`` layout). On a GPU the same runs use CUDA.
 - ``collect_curious``: curious collection with an untrained policy of each preset at the default
   CEM budget, as ``advcurio-collect --policy=curious`` runs it (staging and video dataset included),
@@ -37,6 +37,9 @@ Sections (``--only`` takes a comma list):
   share (goal <= 0.15) and, for fine-tunes, the seconds a stage adds to its training steps
   (goal <= 2 s); and the whole run's wall time (``--experiment_subprocess`` adds the same run
   with a ``lerobot-train`` process per training stage, for comparison).
+- ``contended``: ``tiny`` training steps/s (batch 4) of two trainings started together, each its own
+  process started as lerobot-train starts, against one alone (goal: each >= 0.4x; fair share is
+  0.5x; ``benchmarks.contention``).
 
 Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
 turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
@@ -52,20 +55,24 @@ import shutil
 import statistics
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from lerobot_advcurio.benchmarks.models import _policy, _sim_stats, _synthetic_batch
 from lerobot_advcurio.sim.spec import IMAGE_SIZE
+from lerobot_advcurio.threads import claim, single_thread_worker
 
-SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment")
+SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment", "contended")
 
 
 @dataclass
 class BenchmarkConfig:
     """Args:
-    only: comma-separated sections to run (``env``, ``collect``, ``train``, ``planning``); empty = all.
+    only: comma-separated sections to run (``env``, ``collect``, ``train``, ``planning``,
+        ``collect_curious``, ``experiment``, ``contended``); empty = all.
     output: write the results as JSON to this file as well as printing them.
     env_episodes: episodes of 30 steps for the env section.
     collect_episodes: episodes for the collect section (the goal is stated for 100).
@@ -177,52 +184,6 @@ def _device(cfg: BenchmarkConfig):
     if cfg.device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(cfg.device)
-
-
-def _policy(preset: str, device, **overrides):
-    """An untrained advcurio policy for 48x64 frames, 5-D state and actions (no dataset needed)."""
-    from lerobot.configs import FeatureType, PolicyFeature
-
-    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
-    from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
-
-    # the planning rows keep one CEM budget across presets and history (200 x 3, 10 elites), not
-    # the preset defaults
-    overrides = {"cem_samples": 200, "cem_iterations": 3, "cem_elites": 10, **overrides}
-    cfg = AdvCurioConfig(preset=preset, device=str(device), **overrides)
-    cfg.input_features = {
-        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
-        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
-    }
-    cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    return AdvCurioPolicy(cfg, dataset_stats=_sim_stats()).to(device)
-
-
-def _sim_stats() -> dict:
-    """Stats like a sim dataset's (the workspace as the state range, actions in [-1, 1]), so that
-    planning runs with its workspace projection and autograsp rule, as on real data."""
-    import numpy as np
-
-    from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
-
-    low, high = np.array([*WORKSPACE_LOW, -1.57, 0.0]), np.array([*WORKSPACE_HIGH, 1.57, 0.09])
-    return {
-        "observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
-        "action": {"min": -np.ones(5), "max": np.ones(5)},
-    }
-
-
-def _synthetic_batch(policy, batch_size: int, device) -> dict:
-    import torch
-
-    c = policy.config
-    t = c.context_frames + c.horizon
-    g = torch.Generator().manual_seed(0)
-    return {
-        "observation.images.top": torch.rand(batch_size, t, 3, 48, 64, generator=g).to(device),
-        "observation.state": torch.randn(batch_size, t, 5, generator=g).to(device),
-        "action": torch.rand(batch_size, c.context_frames - 1 + c.horizon, 5, generator=g).to(device) * 2 - 1,
-    }
 
 
 def _interleaved_times(fns: dict, repeats: int) -> dict[str, list[float]]:
@@ -516,9 +477,8 @@ def _scoring_scaling(policy, device, sizes=(64, 256), repeats: int = 3) -> dict:
     ctx = torch.rand(1, c.context_frames, 3, 48, 64, generator=g).to(device)
     states = torch.randn(1, c.context_frames, state_dim, generator=g).to(device)
     past = (torch.rand(1, c.context_frames - 1, c.action_dim, generator=g) * 2 - 1).to(device)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+
+    def measure() -> dict:
         with torch.inference_mode():
             enc = policy.encode_context(ctx, past, states)
             out = {}
@@ -531,9 +491,11 @@ def _scoring_scaling(policy, device, sizes=(64, 256), repeats: int = 3) -> dict:
                     repeats,
                 )["score"]
                 out[str(n)] = min(times) / n * 1e3
-    finally:
-        torch.set_num_threads(threads)
-    return out
+        return out
+
+    # in one single-threaded worker thread, as a CEM worker scores (the process-wide count stays)
+    with ThreadPoolExecutor(1, initializer=single_thread_worker) as pool:
+        return pool.submit(measure).result()
 
 
 def bench_collect_curious(cfg: BenchmarkConfig) -> dict:
@@ -769,6 +731,12 @@ def bench_experiment(cfg: BenchmarkConfig) -> dict:
     return out
 
 
+def bench_contended(cfg: BenchmarkConfig) -> dict:
+    from lerobot_advcurio.benchmarks.contention import measure
+
+    return measure(steps=30, preset="tiny", batch_size=4)
+
+
 def _dataset_files(root: Path) -> dict:
     """Every file under ``root``: its bytes, or a parquet file's table without its schema metadata
     (which holds the ``datasets`` library's random fingerprint)."""
@@ -813,6 +781,7 @@ def run(cfg: BenchmarkConfig) -> dict:
         "planning": bench_planning,
         "collect_curious": bench_collect_curious,
         "experiment": bench_experiment,
+        "contended": bench_contended,
     }
     for name in chosen:
         results[name] = runners[name](cfg)
@@ -845,6 +814,7 @@ def _machine() -> dict:
         "cpu_model": _cpu_model(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "native_cpu_bf16": native_cpu_bf16(),
+        "torch_threads": claim().as_dict(),
         "torch": torch.__version__,
         "python": platform.python_version(),
     }

@@ -8,9 +8,10 @@ variance), visual_foresight's option for smoother, more exploratory sequences.
 ``execute="best"`` returns the best-scoring candidate of the last iteration (what
 visual_foresight executes); ``"mean"`` returns the last refitted mean of the elites, which is
 smoother but shrinks the actions towards the initial mean when few iterations are run.
-``workers`` > 1 scores the candidates in that many threads, each on its own share with one
-intra-op thread (on a CPU, whole rollouts per core scale better than splitting every small
-operation across the cores); the scores are the same.
+``workers`` > 1 scores the candidates in that many threads, each on its own share and itself
+single-threaded (on a CPU, whole rollouts per core scale better than splitting every small
+operation across the cores); the scores are the same. The workers never change torch's
+process-wide thread count (``lerobot_advcurio.threads``).
 ``cem_plan_each`` plans several independent problems (e.g. the contexts of episodes run side by
 side) in one call, each exactly as it would be planned alone, with the chunks of all of them
 scored together in the worker threads.
@@ -25,6 +26,8 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor
+
+from lerobot_advcurio.threads import can_pin_worker_threads, single_thread_worker
 
 # objective(candidates (N, H, A), batch_index (N,)) -> scores (N,); lower is better
 Objective = Callable[[Tensor, Tensor], Tensor]
@@ -66,15 +69,27 @@ _POOLS_LOCK = threading.Lock()
 def _pool(workers: int) -> ThreadPoolExecutor:
     with _POOLS_LOCK:
         if workers not in _POOLS:
-            _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix=_THREAD_PREFIX)
+            # each scoring thread runs single-threaded from its start; torch's process-wide count is
+            # never changed here (oneDNN and the other processes on the cores rely on it staying put)
+            _POOLS[workers] = ThreadPoolExecutor(
+                workers, thread_name_prefix=_THREAD_PREFIX, initializer=single_thread_worker
+            )
         return _POOLS[workers]
+
+
+def usable_workers(workers: int) -> int:
+    """``workers``, or 1 where a worker thread cannot be made single-threaded (then each of them would
+    start a team of torch's threads and the cores would be oversubscribed)."""
+    if workers > 1 and torch.get_num_threads() > 1 and not can_pin_worker_threads():
+        return 1
+    return workers
 
 
 def map_chunks(fn: Callable[[slice], Tensor], n: int, chunk_size: int, workers: int = 1) -> list[Tensor]:
     """``[fn(s) for s in slices of range(n) of at most chunk_size]``, in order.
 
     With ``workers`` > 1 the range is cut into ``workers`` equal shares, each chunked and run in
-    its own thread with one intra-op torch thread, under the caller's grad / inference mode.
+    its own single-threaded worker thread, under the caller's grad / inference mode.
     ``fn`` must be safe to call concurrently (a model in eval mode is).
     """
     return map_jobs([(fn, n)], chunk_size, workers)[0]
@@ -95,25 +110,19 @@ def map_jobs(
         return [slice(i, min(i + chunk_size, stop)) for i in range(start, stop, chunk_size)]
 
     nested = threading.current_thread().name.startswith(_THREAD_PREFIX)
+    workers = usable_workers(workers)
     # per job: its own worker count (as map_chunks would give it) and share bounds
     plans = []
     for _, n in jobs:
         w = 1 if nested else max(1, min(workers, n))  # nested: no pool inside a scoring thread (deadlock)
         plans.append((w, [round(i * n / w) for i in range(w + 1)]))
     inference, grad = torch.is_inference_mode_enabled(), torch.is_grad_enabled()
-    # torch.set_num_threads also sets the process-wide default that new threads start from: every
-    # worker restores the caller's value, whatever order they finish in.
-    threads = torch.get_num_threads()
 
     def share(task: tuple[int, int]) -> list[Tensor]:
         j, w = task
         fn, bounds = jobs[j][0], plans[j][1]
-        torch.set_num_threads(1)
-        try:
-            with torch.inference_mode(inference), torch.set_grad_enabled(grad):
-                return [fn(s) for s in chunks(bounds[w], bounds[w + 1])]
-        finally:
-            torch.set_num_threads(threads)
+        with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+            return [fn(s) for s in chunks(bounds[w], bounds[w + 1])]
 
     pooled = [(j, w) for j, (count, _) in enumerate(plans) if count > 1 for w in range(count)]
     futures = [_pool(workers).submit(share, task) for task in pooled]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import torch
@@ -11,12 +12,30 @@ from lerobot.optim import AdamConfig
 from lerobot_advcurio.planning.cem import CEMConfig
 from lerobot_advcurio.planning.objectives import OBJECTIVES
 from lerobot_advcurio.sim.spec import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
+from lerobot_advcurio.threads import claimed_threads
 
 POLICY_PRESETS = ("tiny", "small", "paper")
 # (samples, iterations, elites) per preset: a replan of tiny takes well under a second on 2 CPU
 # cores, of small a few seconds; paper is visual_foresight's 200 x 3 with 10 elites
 CEM_PRESETS = {"tiny": (16, 2, 4), "small": (64, 2, 8), "paper": (200, 3, 10)}
 GAN_LOSSES = ("log", "lsgan")
+
+
+# "1" / "0": what cem_bf16=None (auto) means on a CPU, whatever the CPU has (e.g. to run the bf16
+# planning path, and its tests, on a CPU without native bf16, or fp32 on one with it)
+CPU_BF16_ENV = "ADVCURIO_CEM_BF16"
+
+
+def auto_cpu_bf16() -> bool:
+    """What ``cem_bf16=None`` picks on a CPU: ``ADVCURIO_CEM_BF16`` where set, else :func:`native_cpu_bf16`."""
+    forced = os.environ.get(CPU_BF16_ENV, "").strip().lower()
+    if forced in ("1", "true", "on"):
+        return True
+    if forced in ("0", "false", "off"):
+        return False
+    if forced:
+        raise ValueError(f"{CPU_BF16_ENV}={forced!r}: set it to 1 (bf16 planning on a CPU) or 0 (fp32), or unset it")
+    return native_cpu_bf16()
 
 
 def native_cpu_bf16() -> bool:
@@ -90,11 +109,13 @@ class AdvCurioConfig(PreTrainedConfig):
             (docs/benchmarks.md has the measurements).
         cem_workers: threads that score the candidates, each its own share with one torch thread
             (whole rollouts per core scale better on a CPU than splitting every small op across
-            cores; same scores). 0 = one per torch CPU thread, 1 on a GPU.
+            cores; same scores). 0 = one per CPU core this process claimed when it started (all free
+            cores; fewer beside other jobs: ``lerobot_advcurio.threads``), 1 on a GPU.
         cem_bf16: score candidates under bf16 autocast. None (default) = where the hardware computes
             bf16 natively: a GPU with bf16, a CPU with AVX512-BF16 / AMX (speed-ups and how often
             bf16 and fp32 pick the same elites: docs/benchmarks.md). Only the convolutions run in
             bf16 (not the first, 3-channel ones); the rest stays fp32. ``false`` for exact fp32 scoring.
+            On a CPU, the environment variable ``ADVCURIO_CEM_BF16=1`` / ``0`` decides what None means.
         normalization_mapping: LeRobot's own (un)normaliser steps: identities, because
             ``lerobot-train --policy.path`` replaces their stats with the fine-tuning data's.
         pinned_normalization_mapping: what the ``advcurio_pinned_(un)normalizer`` steps do, with the
@@ -240,12 +261,13 @@ class AdvCurioConfig(PreTrainedConfig):
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
 
     def cem_workers_for(self, device: torch.device | str | None = None) -> int:
-        """Scoring threads: ``cem_workers``, or for 0 one per torch CPU thread (1 on a GPU)."""
+        """Scoring threads: ``cem_workers``, or for 0 one per core this process claimed (1 on a GPU;
+        ``lerobot_advcurio.threads``)."""
         if self.cem_workers > 0:
             return self.cem_workers
         if device is not None and torch.device(device).type != "cpu":
             return 1
-        return torch.get_num_threads()
+        return claimed_threads()
 
     def planning_bf16(self, device: torch.device | str) -> bool:
         """Whether planning scores under bf16 autocast on ``device`` (``cem_bf16``, None = auto)."""
@@ -257,7 +279,7 @@ class AdvCurioConfig(PreTrainedConfig):
         if device.type == "cuda":
             return torch.cuda.is_bf16_supported()
         # on CPUs without native bf16 it is emulated and slower than fp32
-        return native_cpu_bf16()
+        return auto_cpu_bf16()
 
     def planning_layout(self, device: torch.device | str) -> str:
         """The predictor's convolution layout for planning on ``device`` (see ``channels_last``)."""

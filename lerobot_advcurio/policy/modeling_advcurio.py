@@ -46,6 +46,7 @@ from lerobot_advcurio.planning import cem_plan, curiosity, disagreement, goal_di
 from lerobot_advcurio.planning.cem import Problem, cem_plan_each
 from lerobot_advcurio.planning.feasible import autograsp_grip, project_motion
 from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.threads import claim as claim_threads
 
 STATE_KEY = OBS_STATE  # LeRobot's batch keys
 ACTION_KEY = ACTION
@@ -93,6 +94,9 @@ class AdvCurioPolicy(PreTrainedPolicy):
         super().__init__(config)
         config.validate_features()
         self.config = config
+        # this process's torch thread count, fixed once from the cores that are free (lerobot-train,
+        # -eval and -rollout construct the policy before their first step)
+        claim_threads()
         overrides = {}
         if config.num_flows is not None:
             overrides["num_flows"] = config.num_flows

@@ -1,0 +1,202 @@
+"""How many CPU threads this process's torch uses: chosen once, from the cores that are free.
+
+Why: on a machine with few cores, two torch processes that each run two OpenMP threads per
+operation stall each other. A training step is hundreds of small parallel regions, each ending in
+a barrier that needs both of a process's threads; with four such threads on two cores every
+barrier waits for a descheduled sibling. Measured on 2 cores (``tiny`` lerobot-train, 60 steps):
+25.6 s alone, 118 s each when two ran side by side with the default two threads, 25-27 s each with
+one thread each. A stalled step also delays SIGINT (Python handles it between operations).
+
+What this module does, once per process (:func:`claim`, idempotent; the policy and every
+advcurio CLI call it before any work):
+
+- if ``OMP_NUM_THREADS`` was set by the user, torch's count is kept as it is;
+- otherwise the process takes, without waiting, as many of this machine's per-core lease files
+  (``flock``, released by the kernel when the process ends, however it ends) as are free, and
+  no more than the cores not already kept busy by other processes (``/proc/stat`` over a short
+  window), at least one; ``torch.set_num_threads`` is called with that count and never again.
+
+So a job alone on the machine uses every core, and jobs started beside it (together or later) use
+what is left, one thread at the least; the thread count never changes in the middle of a run.
+
+Planning scores its candidates in worker threads (``planning.cem``), one per claimed core; each
+worker sets *its own* OpenMP thread count to one when it starts (:func:`single_thread_worker`),
+which leaves torch's process-wide count alone.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import logging
+import os
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+_BUSY_WINDOW_S = 0.25  # how long the other processes' CPU use is sampled for
+
+
+@dataclass(frozen=True)
+class Claim:
+    """What :func:`claim` decided for this process."""
+
+    threads: int  # torch's intra-op threads (fixed for the life of the process)
+    cores: int  # the cores this process may run on
+    leased: int  # lease files taken (0 when the user's OMP_NUM_THREADS decided)
+    busy: float  # cores other processes kept busy when it decided
+    reason: str  # one line for logs and benchmarks
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+_LOCK = threading.Lock()
+_CLAIM: tuple[int, Claim] | None = None  # (pid, claim): a forked child decides afresh
+_LEASE_FDS: list[int] = []
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def lease_dir() -> Path:
+    """Where the per-core lease files live (one folder per user, shared by every advcurio process)."""
+    base = os.environ.get("ADVCURIO_LEASE_DIR") or os.path.join(tempfile.gettempdir(), f"advcurio-cores-{os.getuid()}")
+    return Path(base)
+
+
+def _cpu_times() -> tuple[float, float] | None:
+    """(busy, total) jiffies of all cores, or None where /proc/stat is missing."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)  # idle + iowait
+    return sum(fields[:8]) - idle, sum(fields[:8])
+
+
+def busy_cores(window_s: float = _BUSY_WINDOW_S) -> float:
+    """Cores kept busy by the whole machine (other processes: this one sleeps) over ``window_s``."""
+    a = _cpu_times()
+    time.sleep(window_s)
+    b = _cpu_times()
+    if a is None or b is None or b[1] <= a[1]:
+        return 0.0
+    n = os.cpu_count() or 1
+    return n * (b[0] - a[0]) / (b[1] - a[1])
+
+
+def _take_leases(cores: int, want: int) -> list[int]:
+    """Non-blocking exclusive locks on up to ``want`` of the ``cores`` lease files; their fds."""
+    folder = lease_dir()
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        return []
+    fds = []
+    for i in range(cores):
+        if len(fds) >= want:
+            break
+        try:
+            fd = os.open(folder / f"core{i}", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        fds.append(fd)
+    return fds
+
+
+def claim() -> Claim:
+    """Fix this process's torch thread count (once; later calls return the first decision)."""
+    global _CLAIM
+    with _LOCK:
+        if _CLAIM is not None and _CLAIM[0] == os.getpid():
+            return _CLAIM[1]
+        import torch
+
+        cores = usable_cores()
+        if os.environ.get("OMP_NUM_THREADS"):
+            c = Claim(torch.get_num_threads(), cores, 0, 0.0, "OMP_NUM_THREADS is set: torch's count is kept")
+        else:
+            _LEASE_FDS.clear()  # a forked child's copies are its parent's leases, not its own
+            busy = busy_cores() if cores > 1 else 0.0
+            free = max(1, min(cores, int(cores - busy + 0.5)))
+            fds = _take_leases(cores, free)
+            _LEASE_FDS.extend(fds)
+            threads = max(1, min(free, len(fds)))
+            if threads != torch.get_num_threads():
+                torch.set_num_threads(threads)
+            if len(fds) == 0:
+                why = f"all {cores} core leases are held by other advcurio processes"
+            elif threads < cores:
+                why = f"{cores - threads} of {cores} cores in use by other processes"
+            else:
+                why = f"all {cores} cores free"
+            c = Claim(threads, cores, len(fds), round(busy, 2), f"{threads} torch thread(s): {why}")
+            if threads < cores:
+                # looked up now: a logging config applied after import may have disabled older loggers
+                logging.getLogger("lerobot_advcurio.threads").info("advcurio: %s", c.reason)
+        _CLAIM = (os.getpid(), c)
+        return c
+
+
+def claimed_threads() -> int:
+    """Torch threads this process runs with (claiming them first if nothing has)."""
+    return claim().threads
+
+
+# --- single-threaded worker threads -----------------------------------------------------------
+
+
+def _openmp_setter():
+    """``omp_set_num_threads`` of the OpenMP runtime torch loaded, or None."""
+    try:
+        with open("/proc/self/maps") as f:
+            libs = sorted(
+                {line.split()[-1] for line in f if "libgomp" in line or "libiomp" in line or "libomp" in line}
+            )
+    except OSError:
+        libs = []
+    for path in libs:
+        try:
+            fn = ctypes.CDLL(path).omp_set_num_threads
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes = [ctypes.c_int]
+        return fn
+    return None
+
+
+_SETTER: list = []
+
+
+def can_pin_worker_threads() -> bool:
+    """True when a worker thread can run single-threaded without touching torch's process-wide count."""
+    if not _SETTER:
+        import torch  # noqa: F401  (loads the OpenMP runtime)
+
+        _SETTER.append(_openmp_setter())
+    return _SETTER[0] is not None
+
+
+def single_thread_worker() -> None:
+    """Initializer of a scoring thread: its own OpenMP count is 1 (torch's global count unchanged).
+
+    Torch gives each new thread the process-wide count on its first parallel operation, so that
+    happens first (``torch.get_num_threads``), then this thread's count is set."""
+    import torch
+
+    torch.get_num_threads()
+    if can_pin_worker_threads():
+        _SETTER[0](1)

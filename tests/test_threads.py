@@ -1,0 +1,98 @@
+"""Jobs that share the cores: each process fixes its torch thread count once, from the free cores.
+
+Two trainings side by side on 2 cores, each with torch's default two threads, ran at < 0.25x of
+one alone (a step took minutes under heavier load); with the thread claim each keeps about its
+fair share. See ``lerobot_advcurio.threads``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+CLAIM = "import json; from lerobot_advcurio.threads import claim; print(json.dumps(claim().as_dict()))"
+
+
+def _claim_in_child(env: dict) -> dict:
+    out = subprocess.run([sys.executable, "-c", CLAIM], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _env(tmp_path, **extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "OMP_WAIT_POLICY")}
+    env.update(ADVCURIO_LEASE_DIR=str(tmp_path / "leases"), **extra)
+    return env
+
+
+def test_a_process_beside_one_holding_every_core_lease_runs_one_thread(tmp_path):
+    (tmp_path / "leases").mkdir()
+    cores = len(os.sched_getaffinity(0))
+    held = []
+    for i in range(cores):  # another advcurio process holds every core
+        fd = os.open(tmp_path / "leases" / f"core{i}", os.O_RDWR | os.O_CREAT, 0o600)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        held.append(fd)
+    try:
+        got = _claim_in_child(_env(tmp_path))
+    finally:
+        for fd in held:
+            os.close(fd)
+    assert got["threads"] == 1 and got["leased"] == 0, got
+    assert "held by other advcurio processes" in got["reason"]
+    # the leases go with the process that held them: the next one gets the free cores
+    again = _claim_in_child(_env(tmp_path))
+    assert again["leased"] >= 1 and again["threads"] >= 1
+
+
+def test_the_users_omp_num_threads_is_kept(tmp_path):
+    got = _claim_in_child(_env(tmp_path, OMP_NUM_THREADS="1"))
+    assert got["threads"] == 1 and got["leased"] == 0 and "OMP_NUM_THREADS" in got["reason"]
+
+
+def test_the_claim_is_made_once_per_process():
+    from lerobot_advcurio.threads import claim
+
+    first = claim()
+    assert claim() is first
+
+
+@pytest.mark.slow
+def test_two_trainings_side_by_side_each_keep_their_share():
+    """Fails without the thread claim: two default-threaded tiny trainings on 2 cores ran at ~0.2x."""
+    from lerobot_advcurio.benchmarks.contention import GOAL_RATIO, measure
+
+    r = measure(steps=30, timeout=240)
+    rates = [p["steps_per_s"] for p in r["pair"]]
+    print(json.dumps({"alone": r["alone"]["steps_per_s"], "pair": rates, "ratio": r["ratio"]}))
+    assert r["ratio"] >= GOAL_RATIO, f"alone {r['alone']['steps_per_s']:.2f} steps/s, side by side {rates}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_training_stops_on_a_signal_while_it_steps_beside_another(tmp_path, sig):
+    env = _env(tmp_path, HF_HUB_OFFLINE="1")
+    from lerobot_advcurio.benchmarks.contention import worker_command
+
+    cmd = worker_command(steps=100000)
+    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+    try:
+        time.sleep(15)  # both are past start-up, inside their training loops
+        assert all(p.poll() is None for p in procs)
+        procs[0].send_signal(sig)
+        t0 = time.perf_counter()
+        procs[0].wait(timeout=30)
+        assert time.perf_counter() - t0 < 10, "the signal waited for a stalled step"
+        assert procs[0].returncode != 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
