@@ -554,3 +554,31 @@ def test_collected_object_positions_measure_how_far_the_arm_moved_things(tmp_pat
     assert not pos[:, len(first) :].any()  # no object past the episode's last
     still, push = object_displacement(columns["still"])[0], object_displacement(columns["push"])[0]
     assert still < 0.005 and push > 0.03, (still, push)
+
+
+def test_a_still_arm_moves_no_object_on_any_scene():
+    """A policy that commands no motion scores ~0 displacement on every scene. Objects that rest
+    against each other jitter by up to ~1 cm a frame (scene 0 here): summed as a path, a still arm's
+    episode scored 0.15 m, about what every arm of the committed run scored."""
+    from lerobot_advcurio.experiments.transfer.exploration import object_displacement
+
+    env = BinArmEnv("B", image_size=(48, 64), episode_length=30)
+    positions, states, episodes = [], [], []
+    try:
+        for seed in range(5):
+            obs, _ = env.reset(seed=seed)
+            for _ in range(31):
+                positions.append(env.object_positions().reshape(-1).copy())
+                states.append(obs["agent_pos"].copy())
+                episodes.append(seed)
+                obs, *_ = env.step(np.zeros(5, dtype=np.float32))
+    finally:
+        env.close()
+    width = max(len(p) for p in positions)
+    pos = np.stack([np.pad(p, (0, width - len(p))) for p in positions])
+    columns = {"object_positions": pos, "state": np.stack(states), "episode_index": np.asarray(episodes)}
+    displacement = object_displacement(columns)
+    assert max(displacement) < 0.005, displacement
+    # the same objects, had the gripper passed next to each of them, count in full
+    columns["state"] = np.concatenate([pos[:, :2], np.zeros((len(pos), 3))], axis=1)  # at object 0
+    assert object_displacement(columns)[0] > 0.0

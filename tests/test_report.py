@@ -108,12 +108,29 @@ def _columns(rng, episodes: int, length: int, grasp_p: float, with_objects: bool
         "action": action,
         "applied_action": applied,
     }
-    if with_objects:  # two objects; object k moves 1 cm per step in x in every episode
+    if with_objects:  # two objects under the gripper's first position; each moves 1 cm per step in x
         pos = np.zeros((n, 6))
         steps = np.tile(np.arange(length), episodes) * 0.01
-        pos[:, 0], pos[:, 3] = steps, steps
+        start = np.repeat(state[::length, :2], length, axis=0)  # each episode's first gripper xy
+        for k in range(2):
+            pos[:, 3 * k], pos[:, 3 * k + 1] = start[:, 0] + steps, start[:, 1]
         cols["object_positions"] = pos
     return cols
+
+
+def _train_config(out: Path, seed: int, n: int, steps: int = 3) -> dict:
+    return {
+        "steps": steps,
+        "batch_size": 2,
+        "seed": seed,
+        "optimizer": {"type": "adam", "lr": 2e-4, "betas": [0.5, 0.999]},
+        "scheduler": None,
+        "dataset": {"repo_id": "local/x", "episodes": list(range(n))},
+        "policy": {
+            "type": "advcurio",
+            "pretrained_path": str(out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model"),
+        },
+    }
 
 
 def build_output(
@@ -133,6 +150,10 @@ def build_output(
                     # disagreement has no object pixels on `task`: its object L2 is n/a there
                     obj = None if (h == "task" and arm == "disagreement") else 3 * l2
                     _write(layout.arm_eval(out, s, h, arm, n), _eval(rng, l2, annotated, obj if annotated else None))
+    for s in seeds:  # what each fine-tune's train_config.json records: the same budget for every arm
+        for arm in ARMS:
+            for n in NS:
+                _write(layout.finetune_checkpoint(out, s, arm, n) / "train_config.json", _train_config(out, s, n))
     for s in seeds:
         for arm in ARMS:
             tasks = [
@@ -270,7 +291,7 @@ def test_verdict_rule_on_hand_cases():
     assert verdict(-2.001, 1.0) == "no"
     assert verdict(0.5, 1.0) == "inconclusive"
     assert verdict(0.0, 0.0) == "inconclusive"
-    assert verdict(1e-9, 0.0) == "yes"  # no spread at all: any difference is beyond 2 SE
+    assert verdict(1e-9, 0.0) == "inconclusive"  # no spread at all (one seed): no evidence either way
     assert verdict(1.0, None) == "inconclusive"  # no SE: nothing can be claimed
     assert verdict(1.0, math.nan) == "inconclusive"
     assert verdict(None, 1.0) == verdict(math.nan, 1.0) == "n/a"
@@ -471,3 +492,27 @@ def test_gripper_force_histogram_says_no_contact_instead_of_empty_axes(tmp_path,
     assert "no gripper contact in any arm's data" in [t.get_text() for t in ax.texts]
     assert ax.get_ylim()[0] == 0
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["random (no contact)", "curious (no contact)"]
+
+
+def test_the_budget_check_reads_what_each_fine_tune_recorded(tmp_path):
+    """The check compares the arms' own train_config.json files: it fails when one arm's fine-tune
+    ran other steps or other episodes (the old check compared two copies of the preset's budget)."""
+    from lerobot_advcurio.experiments.transfer.report import budget_mismatches, budgets_equal, recorded_budgets
+
+    for arm in ARMS:
+        for n in NS:
+            _write(layout.finetune_checkpoint(tmp_path, 0, arm, n) / "train_config.json", _train_config(tmp_path, 0, n))
+    assert budgets_equal(recorded_budgets(tmp_path, [0], NS))
+    n = max(NS)
+    _write(
+        layout.finetune_checkpoint(tmp_path, 0, "curious", n) / "train_config.json",
+        _train_config(tmp_path, 0, n, steps=4),
+    )
+    wrong = budget_mismatches(recorded_budgets(tmp_path, [0], NS))
+    assert wrong and "curious steps=4" in wrong[0], wrong
+    cfg = _train_config(tmp_path, 0, n)
+    cfg["dataset"]["episodes"] = list(range(1, n + 1))
+    _write(layout.finetune_checkpoint(tmp_path, 0, "curious", n) / "train_config.json", cfg)
+    assert any("not the first" in line for line in budget_mismatches(recorded_budgets(tmp_path, [0], NS)))
+    (layout.finetune_checkpoint(tmp_path, 0, "curious", n) / "train_config.json").unlink()
+    assert any("no recorded" in line for line in budget_mismatches(recorded_budgets(tmp_path, [0], NS)))

@@ -655,3 +655,38 @@ def test_a_killed_side_by_side_sweep_leaves_no_worker_running(tmp_path):
     for p in alive:
         os.kill(p, signal.SIGKILL)
     assert not alive, "sweep workers outlived the killed sweep"
+
+
+def test_the_claim_averages_within_each_seed_before_the_spread():
+    """Adversarial's K = 1 and K = 4 runs of a seed can be the same run (K does not enter its
+    utility): the claim's SE comes from per-seed averages over K, not from K runs taken as
+    independent samples (which shrank the SE by about sqrt(2) and turned an inconclusive
+    difference into a "no")."""
+    import statistics
+
+    from lerobot_advcurio.experiments.state.report import check_claim
+
+    seeds = [0, 1, 2, 3, 4]
+    adv = [10.0, 12.0, 9.0, 11.0, 14.0]  # identical for K = 1 and K = 4
+    mx = {1: [11.0, 11.5, 10.0, 12.5, 13.0], 4: [10.5, 12.5, 10.5, 11.0, 14.5]}
+
+    def stat(values):
+        return {
+            "mean": statistics.mean(values),
+            "se": statistics.stdev(values) / len(values) ** 0.5,
+            "n": len(values),
+            "values": values,
+            "seeds": seeds,
+        }
+
+    table = {"adversarial": {"1": stat(adv), "4": stat(adv)}, "max": {"1": stat(mx[1]), "4": stat(mx[4])}}
+
+    class P:
+        methods = ("adversarial", "max")
+        ensemble_sizes = (1, 4)
+
+    small = check_claim({"env": {"metric": table}}, P())["env/metric"]["small_k"]
+    per_seed = [a - (m1 + m4) / 2 for a, m1, m4 in zip(adv, mx[1], mx[4], strict=True)]
+    assert small["per_seed"] == pytest.approx(per_seed)
+    assert small["mean"] == pytest.approx(statistics.mean(per_seed))
+    assert small["se"] == pytest.approx(statistics.stdev(per_seed) / 5**0.5)

@@ -53,12 +53,13 @@ def aggregate(runs: dict, p: StatePreset) -> dict:
             table = scores.setdefault(env, {}).setdefault(metric, {})
             for method in p.methods:
                 for k in p.ensemble_sizes:
-                    vals = []
+                    vals, seeds = [], []
                     for seed in p.seeds:
                         r = runs.get((env, method, k, seed))
                         if r is not None:
                             vals.append(float(r["coverage"]) if metric == "coverage" else r["tasks"][metric]["return"])
-                    table.setdefault(method, {})[str(k)] = _stat(vals)
+                            seeds.append(seed)
+                    table.setdefault(method, {})[str(k)] = {**_stat(vals), "seeds": seeds}
         for method in p.methods:
             for k in p.ensemble_sizes:
                 rs = [runs[(env, method, k, s)] for s in p.seeds if (env, method, k, s) in runs]
@@ -82,8 +83,9 @@ def aggregate(runs: dict, p: StatePreset) -> dict:
 
 
 def sign_verdict(mean: float | None, se: float | None) -> str:
-    """``positive`` / ``negative`` where ``mean`` is beyond 2 SE from 0, else ``inconclusive``."""
-    if mean is None or se is None or not math.isfinite(se):
+    """``positive`` / ``negative`` where ``mean`` is beyond 2 SE from 0, else ``inconclusive`` (also
+    for a zero SE: no spread says nothing of how far the mean could be off)."""
+    if mean is None or se is None or not math.isfinite(se) or se <= 0:
         return "inconclusive"
     if mean - 2 * se > 0:
         return "positive"
@@ -131,8 +133,8 @@ def check_claim(scores: dict, p: StatePreset) -> dict:
                         "adversarial_minus_max": a["mean"] - m["mean"],
                         "se": math.sqrt(a["se"] ** 2 + m["se"] ** 2),
                     }
-            small = _average([v for k, v in row.items() if int(k) <= SMALL_K])
-            large = _average([v for k, v in row.items() if int(k) >= LARGE_K])
+            small = _per_seed_average(table, [k for k in p.ensemble_sizes if k <= SMALL_K])
+            large = _per_seed_average(table, [k for k in p.ensemble_sizes if k >= LARGE_K])
             out[f"{env}/{metric}"] = {
                 "by_k": row,
                 "small_k": small,
@@ -145,14 +147,28 @@ def check_claim(scores: dict, p: StatePreset) -> dict:
     return out
 
 
-def _average(diffs: list[dict]) -> dict | None:
-    """Mean of per-K differences and its standard error (independent K), None without any."""
-    if not diffs:
+def _per_seed_average(table: dict, ks: list[int]) -> dict | None:
+    """Adversarial minus MAX averaged over ``ks`` within each seed, then mean and SE over seeds.
+
+    The runs of one seed are not independent samples across K (adversarial's K = 1 and K = 4 runs
+    can even be identical: K does not enter its utility), so the SE comes from the per-seed
+    averages, over the seeds that have every run of the group; None without any."""
+    per_seed: dict[int, list[float]] = {}
+    tested = 0
+    for k in ks:
+        a, m = table["adversarial"].get(str(k)), table["max"].get(str(k))
+        if not a or not m or not a["n"] or not m["n"]:
+            continue
+        tested += 1
+        mv = dict(zip(m["seeds"], m["values"], strict=True))
+        for seed, value in zip(a["seeds"], a["values"], strict=True):
+            if seed in mv:
+                per_seed.setdefault(seed, []).append(value - mv[seed])
+    complete = [sum(d) / len(d) for d in per_seed.values() if len(d) == tested]
+    if not complete:
         return None
-    return {
-        "mean": sum(d["adversarial_minus_max"] for d in diffs) / len(diffs),
-        "se": math.sqrt(sum(d["se"] ** 2 for d in diffs)) / len(diffs),
-    }
+    mean, se = mean_se(complete)
+    return {"mean": mean, "se": se, "n_seeds": len(complete), "per_seed": complete}
 
 
 def claim_verdict(c: dict, which: str) -> str:

@@ -454,7 +454,7 @@ class Experiment:
         return root.with_name(root.name + ".refits")
 
     def finetuned(self, seed: int, arm: str, n: int) -> Path:
-        return self.out / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
+        return layout.finetune_checkpoint(self.out, seed, arm, n)
 
     # -- stage bodies -------------------------------------------------------------------------
     def collect(

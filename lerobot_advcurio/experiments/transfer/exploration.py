@@ -10,7 +10,8 @@ Read straight from a LeRobotDataset's tabular columns (no video decoding):
   ``applied_action``) and the share of frames near the workspace's side walls;
 - spread: the normalised entropy of the visits on a finer grid, which, unlike the count of
   visited cells, does not saturate once every cell has been visited;
-- objects: the total displacement of the objects per episode (how much the arm moved things),
+- objects: the net displacement per episode of the objects the gripper came near (how far the arm
+  moved things),
   where the dataset records object positions (an ``object_positions`` column, (3 K,) per frame:
   x, y, z of each of K objects). The collection does not record them today, so it is None.
 """
@@ -49,19 +50,38 @@ def dataset_columns(repo_id: str, root: str | Path) -> dict[str, np.ndarray]:
     return columns
 
 
-def object_displacement(columns: dict[str, np.ndarray]) -> list[float] | None:
-    """Per episode (in episode order): the summed xy path length of every object's centre, in metres;
-    None when the columns hold no ``object_positions``."""
+REACH_M = 0.04  # an object counts as moved by the arm only if the gripper came this close (xy)
+
+
+def object_displacement(columns: dict[str, np.ndarray], reach: float = REACH_M) -> list[float] | None:
+    """Per episode (in episode order): how far the arm moved things, the summed xy distance from the
+    episode's first frame to its last of the centres of the objects the gripper came within
+    ``reach`` metres of (xy, from the state's ee_x, ee_y); None when the columns hold no
+    ``object_positions``.
+
+    Some resting objects of the sim rock or roll in place without ever settling (up to ~2 cm a
+    frame, back and forth, with the arm far away): summed as a path, a still arm's episode scored
+    up to 0.26 m, about what every arm of the committed run scored, and even from first to last
+    frame up to 2.8 cm. Objects the gripper never approached cannot have been moved by it."""
     pos = columns.get("object_positions")
     if pos is None:
         return None
     pos = np.asarray(pos, dtype=np.float64)
     xy = pos.reshape(len(pos), -1, 3)[:, :, :2]
+    ee = np.asarray(columns["state"], dtype=np.float64)[:, :2] if "state" in columns else None
     episodes = np.asarray(columns["episode_index"])
     out = []
     for e in np.unique(episodes):
-        ep = xy[episodes == e]
-        out.append(float(np.linalg.norm(np.diff(ep, axis=0), axis=-1).sum()) if len(ep) > 1 else 0.0)
+        sel = episodes == e
+        ep = xy[sel]
+        if len(ep) < 2:
+            out.append(0.0)
+            continue
+        net = np.linalg.norm(ep[-1] - ep[0], axis=-1)  # (K,)
+        if ee is not None:
+            near = (np.linalg.norm(ep - ee[sel][:, None, :], axis=-1) < reach).any(axis=0)
+            net = np.where(near, net, 0.0)
+        out.append(float(net.sum()))
     return out
 
 

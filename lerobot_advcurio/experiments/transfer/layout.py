@@ -35,6 +35,11 @@ def arm_eval(out: Path, seed: int, heldout: str, arm: str, n: int) -> Path:
     return Path(out) / f"seed_{seed}" / "eval" / heldout / f"{arm}_n{n}.json"
 
 
+def finetune_checkpoint(out: Path, seed: int, arm: str, n: int) -> Path:
+    """The last checkpoint of the fine-tune of the pretrained model on ``arm``'s first ``n`` episodes."""
+    return Path(out) / f"seed_{seed}" / "train" / f"{arm}_n{n}" / "checkpoints" / "last" / "pretrained_model"
+
+
 def control_file(out: Path, seed: int, arm: str, n: int) -> Path:
     return Path(out) / f"seed_{seed}" / "control" / f"{arm}_n{n}.json"
 

@@ -82,10 +82,11 @@ AIM_ENSEMBLE_SIZE = 4
 
 def verdict(mean: float | None, se: float | None) -> str:
     """The verdict rule: "yes" if mean > 2·se, "no" if mean < −2·se, else "inconclusive"
-    ("inconclusive" without a standard error; "n/a" without a mean)."""
+    ("inconclusive" without a standard error or with a zero one, e.g. one seed: nothing then says
+    how far the mean could be off; "n/a" without a mean)."""
     if mean is None or not math.isfinite(mean):
         return "n/a"
-    if se is None or not math.isfinite(se):
+    if se is None or not math.isfinite(se) or se <= 0:
         return "inconclusive"
     if mean > 2 * se:
         return "yes"
@@ -452,9 +453,58 @@ def domain_a_section(out: Path) -> dict | None:
     }
 
 
-def budgets_equal(budgets: dict) -> bool:
-    values = [json.dumps(budgets[a], sort_keys=True, default=str) for a in budgets]
-    return len(set(values)) <= 1
+def recorded_budget(checkpoint: Path) -> dict | None:
+    """What a fine-tune's own ``train_config.json`` says it did (None where the file is missing):
+    steps, batch size, seed, optimizer, scheduler, the pretrained model it started from and the
+    episodes it trained on."""
+    path = Path(checkpoint) / "train_config.json"
+    if not path.is_file():
+        return None
+    c = json.loads(path.read_text())
+    pretrained = (c.get("policy") or {}).get("pretrained_path")
+    return {
+        "steps": c.get("steps"),
+        "batch_size": c.get("batch_size"),
+        "seed": c.get("seed"),
+        "optimizer": c.get("optimizer"),
+        "scheduler": c.get("scheduler"),
+        "pretrained_from": None if pretrained is None else Path(str(pretrained)).as_posix().split("/")[-4:],
+        "episodes": (c.get("dataset") or {}).get("episodes"),
+    }
+
+
+def recorded_budgets(out: Path, seeds, sample_counts) -> dict:
+    """``{"seed<s>_n<n>": {arm: recorded_budget}}`` for every fine-tune of the experiment."""
+    return {
+        f"seed{s}_n{n}": {arm: recorded_budget(layout.finetune_checkpoint(out, s, arm, n)) for arm in ARMS}
+        for s in seeds
+        for n in sample_counts
+    }
+
+
+def budget_mismatches(recorded: dict, sample_counts=None) -> list[str]:
+    """Where the arms' recorded fine-tunes differ (or one is missing, or trained on other than its
+    first N episodes); empty when every arm got the same budget."""
+    wrong = []
+    for key, arms in recorded.items():
+        n = int(key.rsplit("_n", 1)[1])
+        for arm, b in arms.items():
+            if b is None:
+                wrong.append(f"{key}: {arm} has no recorded train_config.json")
+            elif b["episodes"] is not None and list(b["episodes"]) != list(range(n)):
+                wrong.append(f"{key}: {arm} trained on episodes {b['episodes']}, not the first {n}")
+        present = {a: b for a, b in arms.items() if b is not None}
+        for arm, b in present.items():
+            base_arm, base = next(iter(present.items()))
+            for field in sorted(set(b) | set(base)):
+                if json.dumps(b.get(field), sort_keys=True) != json.dumps(base.get(field), sort_keys=True):
+                    wrong.append(f"{key}: {arm} {field}={b.get(field)!r} but {base_arm} {field}={base.get(field)!r}")
+    return wrong
+
+
+def budgets_equal(recorded: dict) -> bool:
+    """True when every arm's recorded fine-tunes are the same (see :func:`budget_mismatches`)."""
+    return not budget_mismatches(recorded)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -506,7 +556,9 @@ def build_metrics(
         "compute": compute_section(out, seeds),
         "domain_a": domain_a_section(out),
         "budgets": budgets,
-        "budgets_equal": budgets_equal(budgets),
+        # what each fine-tune's own train_config.json recorded, compared across the arms
+        "budget_mismatches": budget_mismatches(recorded_budgets(out, seeds, ns)),
+        "budgets_equal": budgets_equal(recorded_budgets(out, seeds, ns)),
         "timings_s": timings,
         "settings": settings,
         "command": command,
@@ -640,7 +692,9 @@ def render_markdown(m: dict) -> str:
             "(per task for control, per episode for the exploration fractions); each table "
             "names it."
         ),
-        f"Budgets identical for all arms ({', '.join(m['arms'])}): **{'yes' if m['budgets_equal'] else 'NO'}**.",
+        f"Budgets identical for all arms ({', '.join(m['arms'])}), as each fine-tune's train_config.json "
+        f"recorded them: **{'yes' if m['budgets_equal'] else 'NO'}**."
+        + "".join(f"\n- {line}" for line in m.get("budget_mismatches", [])[:10]),
         "",
         "## Setup",
         "",
