@@ -154,7 +154,22 @@ def build_output(
         for arm in ARMS:
             for n in NS:
                 _write(layout.finetune_checkpoint(out, s, arm, n) / "train_config.json", _train_config(out, s, n))
-    for s in seeds:
+    for s in seeds:  # the pretrained model alone on the same tasks: succeeds on every other one
+        if aux:
+            tasks = [
+                {
+                    "seed": 700_000 + i,
+                    "object_index": i % 3,
+                    "success": i % 2 == 0,
+                    "initial_distance": 0.06,
+                    "final_distance": 0.04,
+                }
+                for i in range(6)
+            ]
+            _write(
+                layout.control_file(out, s, layout.PRETRAINED_ONLY, 0),
+                {"success_rate": 0.5, "mean_final_distance": 0.04, "mean_initial_distance": 0.06, "tasks": tasks},
+            )
         for arm in ARMS:
             tasks = [
                 {
@@ -516,3 +531,38 @@ def test_the_budget_check_reads_what_each_fine_tune_recorded(tmp_path):
     assert any("not the first" in line for line in budget_mismatches(recorded_budgets(tmp_path, [0], NS)))
     (layout.finetune_checkpoint(tmp_path, 0, "curious", n) / "train_config.json").unlink()
     assert any("no recorded" in line for line in budget_mismatches(recorded_budgets(tmp_path, [0], NS)))
+
+
+def test_the_curiosity_checks_describe_the_run_from_its_own_files(tmp_path):
+    from lerobot_advcurio.experiments.transfer.curiosity_checks import describe_setting
+
+    assert "not recorded" in describe_setting(tmp_path)
+    (tmp_path / "a" / "meta").mkdir(parents=True)
+    (tmp_path / "a" / "meta" / "info.json").write_text(json.dumps({"total_episodes": 37}))
+    ck = tmp_path / "pretrain" / "checkpoints" / "last" / "pretrained_model"
+    ck.mkdir(parents=True)
+    config = {
+        "steps": 123,
+        "batch_size": 4,
+        "dataset": {"root": str(tmp_path / "a")},
+        "policy": {"cem_samples": 48, "cem_iterations": 3},
+    }
+    (ck / "train_config.json").write_text(json.dumps(config))
+    assert describe_setting(tmp_path) == (
+        "37 random domain-A episodes, 123 pretraining steps of batch 4; CEM 48 samples x 3 iterations"
+    )
+
+
+def test_control_has_a_pretrained_only_row(two_seeds, one_seed):
+    """The push task also runs with the pretrained model alone, so that "better than random" can be
+    told apart from "hurt less by its fine-tune"; runs without it say n/a."""
+    out, m = two_seeds
+    pre = m["control"]["pretrained"]
+    random_rate = m["control"]["arms"]["random"]["success_rate"]
+    assert pre["success_rate"] == pytest.approx(0.5)
+    assert pre["random_minus_pretrained_pp"]["mean"] == pytest.approx(100 * (random_rate - 0.5))
+    report = (out / "report.md").read_text()
+    assert "| pretrained only (no fine-tune) | 50" in report
+    out1, m1 = one_seed  # written without it
+    assert m1["control"]["pretrained"] is None
+    assert "| pretrained only (no fine-tune) | n/a" in (out1 / "report.md").read_text()

@@ -54,6 +54,26 @@ def _paired(a: list[dict], b: list[dict]) -> dict:
     return {"mean": mean, "se": se, "n": len(d)}
 
 
+def describe_setting(out: Path) -> str:
+    """The run's setting, read from what it recorded: the pretraining's ``train_config.json`` (steps,
+    batch, the planner budget it saved) and its dataset's episode count."""
+    path = Path(out) / "pretrain" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    if not path.is_file():
+        return "setting not recorded (no pretraining train_config.json)"
+    c = json.loads(path.read_text())
+    policy, dataset = c.get("policy") or {}, c.get("dataset") or {}
+    episodes = "?"
+    info = Path(str(dataset.get("root", ""))) / "meta" / "info.json"
+    if not info.is_absolute():
+        info = Path.cwd() / info
+    if info.is_file():
+        episodes = json.loads(info.read_text()).get("total_episodes", "?")
+    return (
+        f"{episodes} random domain-A episodes, {c.get('steps')} pretraining steps of batch {c.get('batch_size')}; "
+        f"CEM {policy.get('cem_samples')} samples x {policy.get('cem_iterations')} iterations"
+    )
+
+
 def summarise(out: Path) -> dict:
     from lerobot_advcurio.experiments.transfer.exploration import dataset_columns, wall_stats
 
@@ -65,7 +85,7 @@ def summarise(out: Path) -> dict:
     ev = json.loads((out / "eval_b_control.json").read_text())
     keys = ("d_auc", "d_real_logit", "d_fake_logit", "windows", "l2", "copy_last_frame_l2")
     m = {
-        "setting": "200 random domain-A episodes, 1000 pretraining steps of batch 8; CEM 64 samples x 2 iterations",
+        "setting": describe_setting(out),
         "machine": {"cpu": _cpu(), "cores": os.cpu_count()},
         "d_health_b_control": {k: ev[k] for k in keys},
         "oracle": _oracle(out / "oracle.json"),

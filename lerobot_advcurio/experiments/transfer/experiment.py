@@ -1031,6 +1031,16 @@ class Experiment:
                         ),
                     )
             n = max(p.sample_counts)
+            stage(  # the baseline of the baselines: how well the model controls before any fine-tune
+                f"seed{seed}_control_pretrained",
+                lambda seed=seed: self.control(
+                    self.pretrained(),
+                    seed,
+                    layout.control_file(self.out, seed, layout.PRETRAINED_ONLY, 0),
+                    desc="control pretrained",
+                ),
+                lambda r: f"push-to-goal with the pretrained model alone: success {100 * r['success_rate']:.0f}%",
+            )
             for arm in ARMS:
                 stage(
                     f"seed{seed}_control_{arm}",

@@ -24,6 +24,7 @@ from pathlib import Path
 ARMS = ("random", "curious", "curious_online", "disagreement")
 PLANNING_ARMS = ARMS[1:]  # each compared with ARMS[0], the random baseline
 BASELINE = ARMS[0]
+PRETRAINED_ONLY = "pretrained"  # the control row of the pretrained model, fine-tuned on nothing (N = 0)
 HELDOUT_SETS = ("random", "interaction", "task")
 
 
@@ -87,6 +88,7 @@ __all__ = [
     "BASELINE",
     "HELDOUT_SETS",
     "PLANNING_ARMS",
+    "PRETRAINED_ONLY",
     "arm_dataset",
     "arm_eval",
     "arm_repo_id",

@@ -372,6 +372,25 @@ def control_section(out: Path, seeds, n: int) -> dict:
             "success_pp": _compare(success, s_diffs, 1.0, "tasks"),
             "final_distance_pct": _compare(distance, d_diffs, d_scale, "tasks"),
         }
+    # the pretrained model on the same tasks, fine-tuned on nothing (runs from before it was measured lack it)
+    pre = [_load_optional(layout.control_file(out, s, layout.PRETRAINED_ONLY, 0)) for s in seeds]
+    section["pretrained"] = None
+    if all(r is not None for r in pre):
+        rates = [r["success_rate"] for r in pre]
+        rate, se = mean_se(rates)
+        success = [100.0 * (a["success_rate"] - b["success_rate"]) for a, b in zip(runs[BASELINE], pre, strict=True)]
+        d_mean, d_se = mean_se(success)
+        section["pretrained"] = {
+            "success_rate": rate,
+            "success_rate_se": se
+            if len(seeds) > 1
+            else _se_of_mean([float(t["success"]) for t in pre[0].get("tasks") or []]),
+            "se_over": "seeds" if len(seeds) > 1 else "tasks",
+            "mean_final_distance": float(np.mean([r["mean_final_distance"] for r in pre])),
+            "mean_initial_distance": float(np.mean([r["mean_initial_distance"] for r in pre])),
+            "tasks_per_seed": [len(r.get("tasks") or []) for r in pre],
+            "random_minus_pretrained_pp": {"mean": d_mean, "se": d_se, "per_seed": success},
+        }
     cal = _load_optional(layout.calibration_file(out))
     if cal is not None:
         section["calibration"] = cal
@@ -841,12 +860,22 @@ def render_markdown(m: dict) -> str:
         "| arm | success rate (%) | mean final distance (m) | mean initial distance (m) | tasks per seed |",
         "|---|---|---|---|---|",
     ]
-    for arm in ARMS:
-        a = ctrl["arms"][arm]
+    rows = [("pretrained only (no fine-tune)", ctrl.get("pretrained"))] + [(arm, ctrl["arms"][arm]) for arm in ARMS]
+    for name, a in rows:
+        if a is None:
+            lines.append(f"| {name} | n/a (not measured in this run) | | | |")
+            continue
         lines.append(
-            f"| {arm} | {_pm({'mean': 100 * a['success_rate'], 'se': None if a['success_rate_se'] is None else 100 * a['success_rate_se']}, '{:.0f}')} | "
+            f"| {name} | {_pm({'mean': 100 * a['success_rate'], 'se': None if a['success_rate_se'] is None else 100 * a['success_rate_se']}, '{:.0f}')} | "
             f"{a['mean_final_distance']:.3f} | {a['mean_initial_distance']:.3f} | {a['tasks_per_seed']} |"
         )
+    if ctrl.get("pretrained") is not None:
+        d = ctrl["pretrained"]["random_minus_pretrained_pp"]
+        lines += [
+            "",
+            f"Fine-tuning on random data changed success by {_pm(d, '{:+.0f}')} pp against the pretrained model alone "
+            "(an arm that beats random may only be hurt less by its fine-tune).",
+        ]
     lines += [
         "",
         "Claim: the arm's model controls better than random's.",
