@@ -57,3 +57,24 @@ def test_the_reports_give_no_verdict_on_zero_spread():
     assert verdict(0.05, 0.0) == "inconclusive" and verdict(-0.05, 0.0) == "inconclusive"
     assert verdict(0.05, 0.01) == "yes" and verdict(-0.05, 0.01) == "no"
     assert sign_verdict(3.0, 0.0) == "inconclusive" and sign_verdict(3.0, 1.0) == "positive"
+
+
+def test_partial_spearman_removes_what_motion_explains():
+    """If both D's unrealism and M's error only follow the commanded motion, their rho is high but the
+    rho given motion is ~0; where the error has its own link to unrealism, it stays."""
+    import numpy as np
+
+    from lerobot_advcurio.experiments.transfer.oracle import motion_magnitude, partial_spearman, spearman
+
+    rng = np.random.default_rng(0)
+    motion = rng.random(400)
+    unrealism = motion + 0.1 * rng.normal(size=400)
+    error = motion + 0.1 * rng.normal(size=400)
+    assert spearman(unrealism, error) > 0.8
+    assert abs(partial_spearman(unrealism, error, motion)) < 0.15
+    competence = rng.normal(size=400)
+    assert partial_spearman(unrealism + competence, error + competence, motion) > 0.5
+    acts = np.zeros((2, 3, 5))
+    acts[1, :, :2] = 0.6  # 0.85 per step in x, y; the gripper column is left out
+    acts[1, :, 4] = 1.0
+    assert motion_magnitude(acts) == pytest.approx([0.0, 3 * np.hypot(0.6, 0.6)])

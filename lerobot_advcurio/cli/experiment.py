@@ -7,6 +7,7 @@ Examples::
     advcurio-experiment --preset=small --seeds=[0] --sample_counts=[5,20]
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
     advcurio-experiment --domain_a_repo_id=local/robonet_sawyer --domain_a_root=outputs/datasets/robonet_sawyer
+    advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small
 
 Rerun the same command after an interruption: finished stages are skipped. One experiment at a time
 per ``--output_dir`` (``<output_dir>/.lock``). Training runs lerobot-train's pipeline in this
@@ -33,7 +34,23 @@ def main(argv: list[str] | None = None) -> None:
 
     cfg = parse(ExperimentConfig, PROG, argv)
     try:
-        experiment = Experiment(cfg)
+        if cfg.design not in ("arms", "decisive"):
+            raise ExperimentError(f"--design must be arms or decisive, got {cfg.design!r}")
+        if cfg.preregistration is not None and cfg.design != "decisive":
+            raise ExperimentError("--preregistration needs --design=decisive")
+        if cfg.design == "decisive":
+            from lerobot_advcurio.experiments.transfer.decisive import DecisiveExperiment, decisive_command
+
+            experiment = DecisiveExperiment(cfg)
+            if cfg.preregistration is not None:
+                from pathlib import Path
+
+                Path(cfg.preregistration).parent.mkdir(parents=True, exist_ok=True)
+                Path(cfg.preregistration).write_text(experiment.preregistration(decisive_command(cfg)) + "\n")
+                print(f"pre-registration: {cfg.preregistration}")
+                return
+        else:
+            experiment = Experiment(cfg)
         result = experiment.run()
     except ExperimentError as e:
         fail(PROG, one_line(e))

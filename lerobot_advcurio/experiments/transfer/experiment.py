@@ -250,6 +250,12 @@ class ExperimentConfig:
             ``advcurio-convert-robonet``) instead of collecting domain-A sim data.
         device: torch device for training, collection and evaluation (``cuda`` on a GPU).
         progress: tqdm progress bars (per training step, with an ETA; per collected episode).
+        design: ``arms`` (the four arms at every N, three held-out sets, control, oracle) or
+            ``decisive`` (the pre-registered curious-vs-random comparison at one N, with its
+            sanity row and a fine-tune budget chosen on validation data: ``transfer.decisive``;
+            presets ``tiny``, ``quick``, ``small``).
+        preregistration: with ``--design=decisive``, write the run's pre-registration to this file
+            and exit (commit it before the run).
         subprocess_training: run each pretraining / fine-tune as its own ``lerobot-train`` process
             (the stock CLI). By default they run in this process, built from lerobot-train's own
             pieces (``policy.training``): the same weights and the same stock checkpoints,
@@ -267,6 +273,8 @@ class ExperimentConfig:
     device: str = "cpu"
     progress: bool = True
     subprocess_training: bool = False
+    design: str = "arms"
+    preregistration: str | None = None
 
     def resolve(self) -> ExperimentPreset:
         """The preset with this config's overrides, validated."""

@@ -12,7 +12,10 @@ prefix of a fresh episode):
 3. Spearman's rho between D's unrealism (minus the logit) and that error is one sample.
 
 Also measured: the true error of the chosen plan against one random first-iteration candidate
-(what a random policy would have executed). ``rho > 0`` means the assumption holds.
+(what a random policy would have executed), and the same rho with each candidate's commanded
+motion partialled out (``rho_given_motion``): larger motions may simply be both harder to predict
+and less realistic-looking, and the assumption is about competence beyond that. ``rho > 0`` means
+the assumption holds.
 """
 
 from __future__ import annotations
@@ -47,6 +50,28 @@ def spearman(x, y) -> float:
     if np.ptp(x) == 0 or np.ptp(y) == 0:
         return float("nan")
     return float(np.corrcoef(_ranks(x), _ranks(y))[0, 1])
+
+
+def partial_spearman(x, y, z) -> float:
+    """Spearman's rho of ``x`` and ``y`` with ``z`` partialled out (Pearson's partial correlation of
+    the ranks); nan where it is undefined (a constant side, or ``z`` ranking like ``x`` or ``y``)."""
+    x, y, z = (np.asarray(v, dtype=np.float64) for v in (x, y, z))
+    if min(np.ptp(x), np.ptp(y), np.ptp(z)) == 0:
+        return float("nan")
+    rx, ry, rz = _ranks(x), _ranks(y), _ranks(z)
+    c = np.corrcoef(np.stack([rx, ry, rz]))
+    rxy, rxz, ryz = c[0, 1], c[0, 2], c[1, 2]
+    denom = math.sqrt(max(0.0, (1 - rxz**2) * (1 - ryz**2)))
+    return float((rxy - rxz * ryz) / denom) if denom > 1e-12 else float("nan")
+
+
+def motion_magnitude(actions: np.ndarray) -> np.ndarray:
+    """(N, H, A) candidates -> (N,) commanded motion: the summed L2 norm over the horizon of each
+    step's action in action units, the last dimension left out where there are several (the sim's,
+    and RoboNet's, gripper)."""
+    a = np.asarray(actions, dtype=np.float64)
+    motion = a[..., :-1] if a.shape[-1] > 1 else a
+    return np.linalg.norm(motion, axis=-1).sum(axis=-1)
 
 
 def _mean_ci(values: list[float]) -> dict:
@@ -150,12 +175,18 @@ def oracle_check(
                     true_frames.append(future)
             errors_arr = np.asarray(errors)
             picked_scores = scores[picks].double().cpu().numpy()
+            motion = motion_magnitude(to_run[:candidates].cpu().numpy())
             record = {
                 "seed": seed + r,
                 "prefix_actions": np.stack(prefix).tolist() if prefix else [],
                 "scores": picked_scores.tolist(),
                 "true_l2": errors_arr[:candidates].tolist(),
                 "rho": spearman(-picked_scores, errors_arr[:candidates]),
+                # beyond "more motion, more error": rho with the commanded motion partialled out
+                "motion": motion.tolist(),
+                "rho_given_motion": partial_spearman(-picked_scores, errors_arr[:candidates], motion),
+                "rho_motion_error": spearman(motion, errors_arr[:candidates]),
+                "rho_motion_unrealism": spearman(motion, -picked_scores),
                 "plan_l2": float(errors_arr[candidates]),
                 "random_l2": float(errors_arr[candidates + 1]),
                 "tie_rate": float(info_plan["tie_rate"][0]),
@@ -175,6 +206,9 @@ def oracle_check(
         "domain": domain,
         "seed": seed,
         "rho": _mean_ci([rec["rho"] for rec in records]),
+        "rho_given_motion": _mean_ci([rec["rho_given_motion"] for rec in records]),
+        "rho_motion_error": _mean_ci([rec["rho_motion_error"] for rec in records]),
+        "rho_motion_unrealism": _mean_ci([rec["rho_motion_unrealism"] for rec in records]),
         "plan_l2": _mean_ci([rec["plan_l2"] for rec in records]),
         "random_candidate_l2": _mean_ci([rec["random_l2"] for rec in records]),
         "plan_minus_random_l2": _mean_ci(gaps),

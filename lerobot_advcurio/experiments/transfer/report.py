@@ -400,7 +400,19 @@ def control_section(out: Path, seeds, n: int) -> dict:
 def _oracle_summary(o: dict | None) -> dict | None:
     if o is None:
         return None
-    keep = ("replans", "candidates", "domain", "seed", "rho", "plan_minus_random_l2", "tie_rate", "sigmoid_tie_rate")
+    keep = (
+        "replans",
+        "candidates",
+        "domain",
+        "seed",
+        "rho",
+        "rho_given_motion",
+        "rho_motion_error",
+        "rho_motion_unrealism",
+        "plan_minus_random_l2",
+        "tie_rate",
+        "sigmoid_tie_rate",
+    )
     return {k: o[k] for k in keep if k in o}
 
 
@@ -897,26 +909,31 @@ def render_markdown(m: dict) -> str:
         "Spearman ρ(D's unrealism, M's true L2) over executed candidates per replan; ρ > 0 means the "
         "curiosity assumption holds. Verdict: ρ against 0 by the rule above.",
         "",
-        "| model | ρ | verdict | replans | plan − random candidate L2 |",
-        "|---|---|---|---|---|",
+        "| model | ρ | verdict | ρ given the commanded motion | verdict | replans | plan − random candidate L2 |",
+        "|---|---|---|---|---|---|---|",
     ]
     rows = [("pretrained (before collection)", o["pretrained"])]
     rows += [(f"curious_online, seed {s}, last refit", v) for s, v in o["online_last"].items()]
     for label, v in rows:
         if v is None:
-            lines.append(f"| {label} | n/a | n/a | | |")
+            lines.append(f"| {label} | n/a | n/a | n/a | n/a | | |")
             continue
         rho = {"mean": _num(v["rho"].get("mean")), "se": _num(v["rho"].get("se"))}
         rho["verdict"] = verdict(rho["mean"], rho["se"])
+        partial = v.get("rho_given_motion")  # runs from before it was measured lack it
+        partial = None if partial is None else {"mean": _num(partial.get("mean")), "se": _num(partial.get("se"))}
+        if partial is not None:
+            partial["verdict"] = verdict(partial["mean"], partial["se"])
         gap = v.get("plan_minus_random_l2") or {}
         lines.append(
-            f"| {label} | {_claim(rho, '{:+.3f}')} | {v['rho'].get('n', v.get('replans'))} | "
+            f"| {label} | {_claim(rho, '{:+.3f}')} | {'n/a | n/a' if partial is None else _claim(partial, '{:+.3f}')} | "
+            f"{v['rho'].get('n', v.get('replans'))} | "
             f"{_pm({'mean': _num(gap.get('mean')), 'se': _num(gap.get('se'))}, '{:+.5f}')} |"
         )
     if o["online_last_pooled"] is not None:
         lines.append(
             f"| curious_online, last refit, seeds pooled (SE over {o['online_last_pooled']['se_over']}) | "
-            f"{_claim(o['online_last_pooled'], '{:+.3f}')} | | |"
+            f"{_claim(o['online_last_pooled'], '{:+.3f}')} | | | | |"
         )
     lines.append("")
 
