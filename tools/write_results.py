@@ -1,5 +1,6 @@
 """Writes the generated result blocks of README.md and docs/results.md from committed metrics.json files.
 
+    python tools/write_results.py decisive README.md docs/results/decisive_small/metrics.json
     python tools/write_results.py transfer README.md docs/results/small/metrics.json
     python tools/write_results.py state docs/results.md docs/results/state_small/metrics.json
     python tools/write_results.py curiosity-checks docs/results.md docs/results/curiosity_small/metrics.json
@@ -19,11 +20,13 @@ USAGE = __doc__.split("\n\n")[1]
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) != 3 or argv[0] not in ("transfer", "state", "curiosity-checks", "curiosity-summary"):
+    if len(argv) != 3 or argv[0] not in ("decisive", "transfer", "state", "curiosity-checks", "curiosity-summary"):
         print(f"usage:\n{USAGE}", file=sys.stderr)
         return 2
     kind, target, source = argv[0], Path(argv[1]), Path(argv[2])
-    if kind == "transfer":
+    if kind == "decisive":
+        from lerobot_advcurio.experiments.transfer.decisive_report import update_readme
+    elif kind == "transfer":
         from lerobot_advcurio.experiments.transfer.report import update_readme
     elif kind == "state":
         from lerobot_advcurio.experiments.state.report import update_readme

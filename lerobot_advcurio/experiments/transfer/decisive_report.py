@@ -17,13 +17,16 @@ the report and of the README block comes from metrics.json.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from lerobot_advcurio.experiments.decision import decide, holm
-from lerobot_advcurio.experiments.results_io import write_json
+from lerobot_advcurio.experiments.results_io import replace_block, write_json
 from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS
 
 SCHEMA = "decisive-1"
+README_START = "<!-- decisive-results:start (written by `python tools/write_results.py decisive`) -->"
+README_END = "<!-- decisive-results:end -->"
 
 
 def _pct(base: float | None, other: float | None) -> float | None:
@@ -259,3 +262,8 @@ def readme_block(m: dict) -> str:
             f"- Primary, curious vs random: {_ci(p)}: **{p['verdict']}**.",
         ]
     )
+
+
+def update_readme(readme: Path, metrics_path: Path) -> None:
+    """Replace the decisive-run block of ``readme`` with the rendering of ``metrics_path``."""
+    replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
