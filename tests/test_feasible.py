@@ -102,10 +102,19 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
     """A policy whose state says 'at the wall' plans no candidate whose target leaves the workspace."""
     from lerobot.configs import FeatureType, PolicyFeature
 
-    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+    from lerobot_advcurio.policy.configuration_advcurio import SIM_NAMES, SIM_SEMANTICS, AdvCurioConfig
     from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
-    cfg = AdvCurioConfig(preset="tiny", device="cpu", cem_samples=32, cem_elites=4, cem_iterations=2, cem_bf16=False)
+    cfg = AdvCurioConfig(
+        preset="tiny",
+        device="cpu",
+        cem_samples=32,
+        cem_elites=4,
+        cem_iterations=2,
+        cem_bf16=False,
+        **SIM_SEMANTICS,
+        **SIM_NAMES,
+    )
     cfg.input_features = {
         "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
         "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
@@ -136,7 +145,7 @@ def test_curious_replan_at_a_wall_keeps_every_candidate_inside(corner):
     assert set(candidates[..., 4].unique().tolist()) <= {-1.0, 1.0}
     assert torch.equal(candidates[..., 4][clear], rule[clear])
     # and without the projection the same planner would have pushed through the walls
-    policy.config.motion_per_action, policy.config.autograsp_z = None, None
+    policy.config.action_mode, policy.config.autograsp_z = "none", None
     policy.reset()
     with torch.inference_mode():
         policy.predict_action_chunk({"observation.images.top": torch.rand(1, 3, 48, 64), "observation.state": state})

@@ -443,8 +443,7 @@ def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
         "cem_elites": 4,
         "cem_iterations": 2,
         "cem_workers": 1,
-        "motion_per_action": None,
-        "autograsp_z": None,
+        "action_mode": "none",
     }
     ds, policy, pre, _ = setup(data_a, tiny_config(**kw))
     torch.manual_seed(1)

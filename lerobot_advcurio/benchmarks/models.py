@@ -7,12 +7,13 @@ def _policy(preset: str, device, **overrides):
     """An untrained advcurio policy for 48x64 frames, 5-D state and actions (no dataset needed)."""
     from lerobot.configs import FeatureType, PolicyFeature
 
-    from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+    from lerobot_advcurio.policy.configuration_advcurio import SIM_NAMES, SIM_SEMANTICS, AdvCurioConfig
     from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 
     # the planning rows keep one CEM budget across presets and history (200 x 3, 10 elites), not
     # the preset defaults
-    overrides = {"cem_samples": 200, "cem_iterations": 3, "cem_elites": 10, **overrides}
+    # the sim's action semantics (what a policy trained on sim data resolves them to)
+    overrides = {"cem_samples": 200, "cem_iterations": 3, "cem_elites": 10, **SIM_SEMANTICS, **SIM_NAMES, **overrides}
     cfg = AdvCurioConfig(preset=preset, device=str(device), **overrides)
     cfg.input_features = {
         "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, field
 
@@ -11,14 +12,37 @@ from lerobot.optim import AdamConfig
 
 from lerobot_advcurio.planning.cem import CEMConfig
 from lerobot_advcurio.planning.objectives import OBJECTIVES
-from lerobot_advcurio.sim.spec import AUTOGRASP_Z, XYZ_PER_UNIT, YAW_PER_UNIT
+from lerobot_advcurio.sim.spec import (
+    ACTION_NAMES,
+    AUTOGRASP_Z,
+    LEGACY_ACTION_NAMES,
+    STATE_NAMES,
+    XYZ_PER_UNIT,
+    YAW_PER_UNIT,
+)
 from lerobot_advcurio.threads import claimed_threads
+
+logger = logging.getLogger(__name__)
 
 POLICY_PRESETS = ("tiny", "small", "paper")
 # (samples, iterations, elites) per preset: a replan of tiny takes well under a second on 2 CPU
 # cores, of small a few seconds; paper is visual_foresight's 200 x 3 with 10 elites
 CEM_PRESETS = {"tiny": (16, 2, 4), "small": (64, 2, 8), "paper": (200, 3, 10)}
 GAN_LOSSES = ("log", "lsgan")
+ACTION_MODES = ("delta", "absolute", "none")
+
+# What the bin-arm sim's actions mean (``sim.spec``): the planner's defaults for data with the sim's
+# feature names. Other data get no workspace projection and no autograsp unless declared.
+SIM_SEMANTICS = {
+    "action_mode": "delta",
+    "position_features": tuple(STATE_NAMES[:4]),
+    "motion_per_action": (XYZ_PER_UNIT, XYZ_PER_UNIT, XYZ_PER_UNIT, YAW_PER_UNIT),
+    "gripper_index": 4,
+    "gripper_range": (-1.0, 1.0),
+    "autograsp_z": AUTOGRASP_Z,
+}
+# the sim's feature names, for a policy made without a dataset (benchmarks, synthetic tests)
+SIM_NAMES = {"state_names": tuple(STATE_NAMES), "action_names": tuple(ACTION_NAMES)}
 
 
 # "1" / "0": what cem_bf16=None (auto) means on a CPU, whatever the CPU has (e.g. to run the bf16
@@ -45,6 +69,18 @@ def native_cpu_bf16() -> bool:
         return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
     except (AttributeError, RuntimeError):  # private helpers: absent in other torch versions
         return False
+
+
+def _flat_names(names) -> tuple[str, ...] | None:
+    """A feature's names as a tuple: LeRobot lists them, older datasets as a dict of lists
+    (``{"motors": [...]}``), read in order."""
+    if not names:
+        return None
+    if isinstance(names, dict):
+        return tuple(
+            str(n) for group in names.values() for n in (group if isinstance(group, list | tuple) else [group])
+        )
+    return tuple(str(n) for n in names)
 
 
 @PreTrainedConfig.register_subclass("advcurio")
@@ -121,17 +157,33 @@ class AdvCurioConfig(PreTrainedConfig):
         pinned_normalization_mapping: what the ``advcurio_pinned_(un)normalizer`` steps do, with the
             stats of the data the model was first trained on, kept through every fine-tune
             (state MEAN_STD; action MIN_MAX, so the planner works in [-1, 1] action units).
-        motion_per_action: state units that one action unit moves state dims 0, 1, ... (the sim:
-            3 cm in x, y, z, 0.1 rad in yaw). The planner clips each candidate's cumulative motion
-            so its target stays inside the workspace, as the robot will: no candidate asks M for
-            motion through a wall. None: candidates are only bounded to [-1, 1].
-        workspace_low / workspace_high: the workspace in those state dims (None: the training
-            data's ``observation.state`` min / max, pinned at pretraining).
+        action_mode: what the robot does with an action (the planner keeps candidates to what the
+            robot will do). ``delta``: the first k action dims move the k ``position_features`` by
+            ``motion_per_action`` state units per action unit, and the robot clips its target to the
+            workspace after every step; ``absolute``: the first k action dims are targets of the
+            ``position_features``, clipped to the workspace; ``none``: candidates are only bounded to
+            the training data's action range. None (default): from the dataset's feature names when
+            training starts: the sim's names give the sim's semantics (``SIM_SEMANTICS``: delta,
+            x/y/z/yaw, 3 cm and 0.1 rad per unit, autograsp), other names ``none`` with one log line
+            saying how to declare them. Declaring ``action_mode`` declares everything: no field is
+            then filled from the sim.
+        position_features: names of the ``observation.state`` entries the motion dims control, in
+            action order (e.g. ``[ee_x.pos,ee_y.pos,ee_z.pos]``, or a joint arm's joint names).
+        motion_per_action: ``delta`` mode: state units one action unit moves each position feature.
+        workspace_low / workspace_high: the workspace of the position features (None: the training
+            data's ``observation.state`` min / max, pinned at pretraining; a warning when that range
+            is narrower than a few steps of motion).
+        gripper_index: the action dim of the gripper (None: no gripper).
+        gripper_range: the gripper action's (open, closed) values, which also give its polarity:
+            the sim's is (-1, 1); an SO-101's absolute gripper with 0 = closed is (1, 0).
         autograsp_z: with RoboNet's autograsp primitive the robot sets the gripper itself: closed
-            while the target is below this height (state units), open above it unless it is holding
-            something (closed above the height already). The planner then samples only the other
-            action dims and derives the gripper per step from each candidate's target height
-            (visual_foresight's autograsp sampler). None: the gripper is sampled like the rest.
+            while the target height (the third position feature) is below this, open above it unless
+            it is holding something (closed above the height already). The planner then samples
+            only the other action dims and derives the gripper per step from each candidate's
+            target height (visual_foresight's autograsp sampler). Only in ``delta`` mode with a
+            declared gripper; None: the gripper is sampled like the rest.
+        state_names / action_names: the dataset's names of the ``observation.state`` and ``action``
+            entries, recorded when training starts (a fine-tune on data with other names is refused).
         channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
             on a CPU scoring in fp32, the decoder's and the two lower conv-LSTMs' convolutions run
             channels-last (``"mixed"`` in ``FastFlowPredictor.set_planning_layout``; faster there),
@@ -198,10 +250,17 @@ class AdvCurioConfig(PreTrainedConfig):
     channels_last: bool | None = None
 
     # What the robot will do: candidates inside the workspace, the gripper by the autograsp rule
-    motion_per_action: tuple[float, ...] | None = (XYZ_PER_UNIT, XYZ_PER_UNIT, XYZ_PER_UNIT, YAW_PER_UNIT)
+    # (None everywhere: from the dataset's feature names when training starts, see the doc above)
+    action_mode: str | None = None
+    position_features: tuple[str, ...] | None = None
+    motion_per_action: tuple[float, ...] | None = None
     workspace_low: tuple[float, ...] | None = None
     workspace_high: tuple[float, ...] | None = None
-    autograsp_z: float | None = AUTOGRASP_Z
+    gripper_index: int | None = None
+    gripper_range: tuple[float, float] | None = None
+    autograsp_z: float | None = None
+    state_names: tuple[str, ...] | None = None
+    action_names: tuple[str, ...] | None = None
 
     def __post_init__(self):
         super().__post_init__()
@@ -242,23 +301,162 @@ class AdvCurioConfig(PreTrainedConfig):
         if self.cem_workers < 0:
             raise ValueError(f"cem_workers must be >= 0 (0 = one per CPU thread), got {self.cem_workers}")
         self.cem_config()  # the planner validates its own settings
-        if self.motion_per_action is not None:
-            k = len(self.motion_per_action)
-            if k < 1 or any(not v > 0 for v in self.motion_per_action):
-                raise ValueError(
-                    f"motion_per_action must be positive state units per action unit, got {self.motion_per_action}"
-                )
-            for name in ("workspace_low", "workspace_high"):
-                value = getattr(self, name)
-                if value is not None and len(value) != k:
-                    raise ValueError(f"{name} needs {k} values (one per motion_per_action entry), got {value}")
-        if self.autograsp_z is not None and (self.motion_per_action is None or len(self.motion_per_action) < 3):
-            raise ValueError("autograsp_z needs motion_per_action for x, y, z (the rule follows the target height)")
+        if self.action_mode is not None or self.motion_per_action is not None:
+            self.check_semantics()
         if not 0.0 <= self.d_label_smoothing < 0.5:
             raise ValueError(f"d_label_smoothing must be in [0, 0.5), got {self.d_label_smoothing}")
         for name in ("l1_weight", "adv_weight", "discriminator_weight", "d_instance_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+
+    # ------------------------------------------------------------------ action semantics
+    def resolve_semantics(self, state_names=None, action_names=None, check_action_dims: bool = True) -> None:
+        try:
+            self._resolve_semantics(state_names, action_names, check_action_dims)
+        except ValueError as e:  # lerobot-train's traceback would bury the reason
+            from lerobot_advcurio.stock_cli import announce
+
+            announce(e)
+            raise
+
+    def _resolve_semantics(self, state_names, action_names, check_action_dims: bool) -> None:
+        """Fill the action semantics left at None from the dataset's feature names (see
+        ``action_mode``), record the names, and check the result (ValueError, one line each).
+
+        Called when a policy is made with the training data's metadata (``lerobot-train``); a
+        checkpoint's config holds the resolved fields, so a fine-tune or an evaluation keeps them.
+        """
+        state_names, action_names = _flat_names(state_names), _flat_names(action_names)
+        if self.state_names is not None and state_names is not None and state_names != tuple(self.state_names):
+            raise ValueError(
+                f"the dataset's observation.state names {list(state_names)} differ from the ones this "
+                f"policy was trained on {list(self.state_names)}: fine-tune on data of the same robot"
+            )
+        if self.action_names is not None and action_names is not None and action_names != tuple(self.action_names):
+            sim = {tuple(ACTION_NAMES), tuple(LEGACY_ACTION_NAMES)}
+            if not {action_names, tuple(self.action_names)} <= sim:  # the sim's names before and after a rename
+                raise ValueError(
+                    f"the dataset's action names {list(action_names)} differ from the ones this policy "
+                    f"was trained on {list(self.action_names)}: fine-tune on data of the same robot"
+                )
+        self.state_names = self.state_names or state_names
+        self.action_names = self.action_names or action_names
+        if self.action_mode is None and self.motion_per_action is not None:
+            # a checkpoint from before the semantics were declared: delta motion of state dims 0..k-1
+            # (the sim's), gripper last
+            self.action_mode = "delta"
+            if self.autograsp_z is not None and self.gripper_index is None:
+                self.gripper_index, self.gripper_range = self.action_dim - 1, (-1.0, 1.0)
+        elif self.action_mode is None:
+            names = self.state_names or ()
+            sim_names = tuple(names[:5]) == tuple(STATE_NAMES) and (
+                self.action_names is None
+                or tuple(self.action_names) in {tuple(ACTION_NAMES), tuple(LEGACY_ACTION_NAMES)}
+            )
+            if sim_names:
+                for key, value in SIM_SEMANTICS.items():
+                    if getattr(self, key) is None:
+                        setattr(self, key, value)
+            else:
+                self.action_mode = "none"
+                logger.warning(
+                    "advcurio: the dataset's state/action names are not the sim's, so planned actions are "
+                    "only bounded to the data's action range; declare them to keep targets in a workspace, "
+                    "e.g. --policy.action_mode=absolute --policy.position_features='[joint1.pos,joint2.pos]' "
+                    "--policy.gripper_index=5 --policy.gripper_range='[1,0]'"
+                )
+        self.check_semantics(check_action_dims)
+
+    def check_semantics(self, check_action_dims: bool = True) -> None:
+        """ValueError (one line, naming the fix) where the declared action semantics do not fit."""
+        mode = self.action_mode
+        if mode is None:
+            mode = "delta" if self.motion_per_action is not None else None
+        if mode is not None and mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {mode!r}: valid are {', '.join(ACTION_MODES)}")
+        k = self.position_dims()
+        if mode == "delta":
+            if self.motion_per_action is None:
+                raise ValueError("action_mode=delta needs --policy.motion_per_action (state units per action unit)")
+            if any(not v > 0 for v in self.motion_per_action) or not self.motion_per_action:
+                raise ValueError(
+                    f"motion_per_action must be positive state units per action unit, got {self.motion_per_action}"
+                )
+            if self.position_features is not None and len(self.position_features) != len(self.motion_per_action):
+                raise ValueError(
+                    f"motion_per_action has {len(self.motion_per_action)} values for "
+                    f"{len(self.position_features)} position_features: give one per feature"
+                )
+        if mode == "absolute" and not self.position_features:
+            raise ValueError("action_mode=absolute needs --policy.position_features (the state names the targets set)")
+        if mode in ("delta", "absolute"):
+            for name in ("workspace_low", "workspace_high"):
+                value = getattr(self, name)
+                if value is not None and len(value) != k:
+                    raise ValueError(f"{name} needs {k} values (one per position feature), got {list(value)}")
+            lows, highs = self.workspace_low, self.workspace_high
+            if lows is not None and highs is not None and any(lo >= hi for lo, hi in zip(lows, highs, strict=True)):
+                raise ValueError(f"workspace_low {list(lows)} must be below workspace_high {list(highs)} in every dim")
+        if self.gripper_range is not None and (
+            len(self.gripper_range) != 2 or self.gripper_range[0] == self.gripper_range[1]
+        ):
+            raise ValueError(f"gripper_range is (open, closed), two different values, got {self.gripper_range}")
+        if self.gripper_index is not None and self.gripper_range is None:
+            raise ValueError("gripper_index needs --policy.gripper_range='[open,closed]' (its polarity)")
+        if self.autograsp_z is not None:
+            if mode != "delta" or k < 3:
+                raise ValueError(
+                    "autograsp_z needs action_mode=delta with x, y, z position features (the rule follows the "
+                    "target height, the third one)"
+                )
+            if self.gripper_index is None and self.action_mode is not None:  # None: an older config, gripper last
+                raise ValueError("autograsp_z needs --policy.gripper_index and --policy.gripper_range")
+        # (loading a checkpoint names an action-size mismatch itself, more plainly)
+        if check_action_dims and self.output_features and self.action_feature is not None:
+            a = self.action_dim
+            if mode in ("delta", "absolute") and k > a:
+                raise ValueError(f"{k} position features for {a}-D actions: the first {k} action dims must move them")
+            if self.gripper_index is not None:
+                if not 0 <= self.gripper_index < a:
+                    raise ValueError(f"gripper_index {self.gripper_index} is outside the {a}-D action")
+                if mode in ("delta", "absolute") and self.gripper_index < k:
+                    raise ValueError(
+                        f"gripper_index {self.gripper_index} is one of the {k} motion dims (0..{k - 1}): "
+                        "the first action dims move the position features"
+                    )
+        if self.position_features is not None and self.state_names is not None:
+            missing = [n for n in self.position_features if n not in self.state_names]
+            if missing:
+                raise ValueError(
+                    f"position_features {missing} are not in the dataset's observation.state names "
+                    f"{list(self.state_names)}"
+                )
+
+    def position_dims(self) -> int:
+        """How many state entries the motion dims control (0 without projection)."""
+        if self.position_features is not None:
+            return len(self.position_features)
+        return len(self.motion_per_action) if self.motion_per_action is not None else 0
+
+    def position_indices(self) -> list[int] | None:
+        """The ``observation.state`` indices of the position features (None: no projection).
+
+        Without recorded state names (a checkpoint from before they were recorded), state dims
+        0..k-1, as such checkpoints were planned.
+        """
+        if self.action_mode not in ("delta", "absolute") and not (
+            self.action_mode is None and self.motion_per_action is not None
+        ):
+            return None
+        k = self.position_dims()
+        if self.position_features is not None and self.state_names is not None:
+            return [list(self.state_names).index(n) for n in self.position_features]
+        if self.position_features is not None and self.state_dim:
+            raise ValueError(
+                "position_features are names, and this policy has no observation.state names recorded: "
+                "train it from a LeRobot dataset (lerobot-train) or set state_names"
+            )
+        return list(range(k))
 
     def cem_workers_for(self, device: torch.device | str | None = None) -> int:
         """Scoring threads: ``cem_workers``, or for 0 one per core this process claimed (1 on a GPU;

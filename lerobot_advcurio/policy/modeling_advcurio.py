@@ -19,9 +19,11 @@ stats as its pinned normaliser), so it can read states and actions in robot unit
 from __future__ import annotations
 
 import json
+import logging
 from collections import deque
 from collections.abc import Sequence
 from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import torch
@@ -47,6 +49,10 @@ from lerobot_advcurio.planning.cem import Problem, cem_plan_each
 from lerobot_advcurio.planning.feasible import autograsp_grip, project_motion
 from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
 from lerobot_advcurio.threads import claim as claim_threads
+
+logger = logging.getLogger(__name__)
+# set while from_pretrained builds a policy (its weight load checks the action size)
+_LOADING: ContextVar[bool] = ContextVar("advcurio_loading", default=False)
 
 STATE_KEY = OBS_STATE  # LeRobot's batch keys
 ACTION_KEY = ACTION
@@ -93,6 +99,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
     def __init__(self, config: AdvCurioConfig, dataset_stats=None, dataset_meta=None, **kwargs):
         super().__init__(config)
         config.validate_features()
+        # the action semantics left at None follow the dataset's feature names (lerobot-train)
+        features = getattr(dataset_meta, "features", None) or {}
+        config.resolve_semantics(
+            (features.get(STATE_KEY) or {}).get("names"),
+            (features.get(ACTION_KEY) or {}).get("names"),
+            check_action_dims=not _LOADING.get(),
+        )
         self.config = config
         # this process's torch thread count, fixed once from the cores that are free (lerobot-train,
         # -eval and -rollout construct the policy before their first step)
@@ -136,6 +149,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
             self.register_buffer(name, torch.full((dim,), float("nan")))
         if dataset_stats is not None:
             self.pin_stats(dataset_stats)
+            narrow = self.narrow_workspace() if not config.pretrained_path else []
+            if narrow:
+                logger.warning(
+                    "advcurio: the workspace of %s is the training data's range, narrower than two steps of "
+                    "motion; give the robot's with --policy.workspace_low / --policy.workspace_high",
+                    ", ".join(narrow),
+                )
         self.last_plan_info: dict[str, float] = {}
         self._goal: Tensor | None = None
         self.reset()
@@ -161,6 +181,16 @@ class AdvCurioPolicy(PreTrainedPolicy):
                     getattr(self, name).copy_(value)
 
     # ------------------------------------------------------------------ LeRobot API
+    @classmethod
+    def from_pretrained(cls, *args, **kwargs):
+        """LeRobot's, with the semantics' action-size checks left to the weight load (which names a
+        checkpoint-versus-data mismatch plainly)."""
+        token = _LOADING.set(True)
+        try:
+            return super().from_pretrained(*args, **kwargs)
+        finally:
+            _LOADING.reset(token)
+
     @classmethod
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """Load weights strictly: a checkpoint that does not fit this policy is a clear error.
@@ -597,53 +627,79 @@ class AdvCurioPolicy(PreTrainedPolicy):
         return _normalise(actions, mode, lo, hi, inverse=inverse)
 
     def workspace(self) -> tuple[Tensor, Tensor] | None:
-        """The workspace (low, high) in the state dims ``motion_per_action`` covers, or None if unknown."""
+        """The workspace (low, high) of the position features, or None if unknown or undeclared."""
         c = self.config
-        if c.motion_per_action is None or c.state_dim < len(c.motion_per_action):
+        index = c.position_indices()
+        if index is None or not index or c.state_dim <= max(index):
             return None
-        k = len(c.motion_per_action)
-        low = torch.tensor(c.workspace_low) if c.workspace_low is not None else self.stats_state_min[:k].cpu()
-        high = torch.tensor(c.workspace_high) if c.workspace_high is not None else self.stats_state_max[:k].cpu()
+        pick = torch.tensor(index)
+        low = torch.tensor(c.workspace_low) if c.workspace_low is not None else self.stats_state_min.cpu()[pick]
+        high = torch.tensor(c.workspace_high) if c.workspace_high is not None else self.stats_state_max.cpu()[pick]
         if not (torch.isfinite(low).all() and torch.isfinite(high).all()):
             return None
         return low.float(), high.float()
+
+    def narrow_workspace(self) -> list[str]:
+        """Position features whose workspace, taken from the training data's range, spans less than
+        two steps of full motion (the planner could barely move there): for a warning."""
+        c, box = self.config, self.workspace()
+        if box is None or c.workspace_low is not None or c.action_mode != "delta":
+            return []
+        names = c.position_features or [f"state[{i}]" for i in c.position_indices()]
+        span = (box[1] - box[0]).tolist()
+        return [n for n, w, step in zip(names, span, c.motion_per_action, strict=True) if w < 2 * step]
 
     def feasible_candidates(self, state: Tensor, last_action: Tensor | None):
         """``feasible(samples, index)`` for CEM: samples (N, H, a) -> what the robot will do (N, H, A).
 
         ``state`` (B, S) is the current normalised state, ``last_action`` (B, A) the normalised
         action executed last (its gripper tells whether the gripper is closed). Returns None where
-        the policy cannot tell the workspace (no ``motion_per_action`` or no pinned stats, e.g.
-        a checkpoint made before they existed): candidates are then only bounded to [-1, 1].
+        the policy cannot tell the workspace (``action_mode=none``, or no pinned stats, e.g. a
+        checkpoint made before they existed): candidates are then only bounded to [-1, 1], the
+        training data's action range.
         """
         c = self.config
         box = self.workspace()
         if box is None or not torch.isfinite(self.stats_action_min).all():
             return None
-        k = len(c.motion_per_action)
-        if c.autograsp_z is not None and c.action_dim < k + 1:
-            raise ValueError(
-                f"autograsp_z needs a gripper action after the {k} motion dims, got {c.action_dim}-D actions"
-            )
+        k = c.position_dims()
         device, dtype = state.device, torch.float32
+        pick = torch.tensor(c.position_indices(), device=device)
         low, high = box[0].to(device, dtype), box[1].to(device, dtype)
-        scale = torch.tensor(c.motion_per_action, device=device, dtype=dtype)
         (now,) = self.to_robot_units(state=state.float())
-        start = now[:, :k]
+        start = now[:, pick]
+        if c.action_mode == "absolute":
+
+            def feasible(samples: Tensor, index: Tensor) -> Tensor:
+                raw = self._action_units(samples.float(), inverse=True)
+                targets = torch.maximum(torch.minimum(raw[..., :k], high), low)
+                raw = torch.cat([targets, raw[..., k:]], dim=2)
+                return self._action_units(raw, inverse=False).to(samples.dtype)
+
+            return feasible
+
+        scale = torch.tensor(c.motion_per_action, device=device, dtype=dtype)
+        grip = c.gripper_index
         holding = torch.zeros(state.shape[0], dtype=torch.bool, device=device)
-        if c.autograsp_z is not None and last_action is not None:
-            (last,) = self.to_robot_units(actions=last_action.float())
-            holding = (last[:, -1] > 0) & (now[:, 2] >= c.autograsp_z)
+        if c.autograsp_z is not None:
+            opened, closed = c.gripper_range
+            if last_action is not None:
+                (last,) = self.to_robot_units(actions=last_action.float())
+                # nearer the closed end than the open one (the sim's: the last grip command > 0)
+                shut = (last[:, grip] - (opened + closed) / 2) * (1.0 if closed > opened else -1.0) > 0
+                holding = shut & (start[:, 2] >= c.autograsp_z)
 
         def feasible(samples: Tensor, index: Tensor) -> Tensor:
             full = samples.float()
             if c.autograsp_z is not None:  # the gripper is not sampled: a placeholder, set below
-                full = torch.cat([full, full.new_zeros(*full.shape[:2], 1)], dim=2)
+                gap = full.new_zeros(*full.shape[:2], 1)
+                full = torch.cat([full[..., :grip], gap, full[..., grip:]], dim=2)
             raw = self._action_units(full, inverse=True)
             motion, targets = project_motion(raw[..., :k] * scale, start[index], low, high)
             raw = torch.cat([motion / scale, raw[..., k:]], dim=2)
             if c.autograsp_z is not None:
-                raw[..., -1] = autograsp_grip(targets[..., 2], c.autograsp_z, holding[index])
+                g = autograsp_grip(targets[..., 2], c.autograsp_z, holding[index])  # +1 closed, -1 open
+                raw[..., grip] = g if (opened, closed) == (-1.0, 1.0) else opened + (closed - opened) * (g + 1) / 2
             return self._action_units(raw, inverse=False).to(samples.dtype)
 
         return feasible
