@@ -374,7 +374,7 @@ def test_bad_inputs_give_clear_errors(data_a, tmp_path):
     no_image = tiny_config()
     no_image.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (5,))}
     no_image.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    with pytest.raises(ValueError, match="exactly one camera feature"):
+    with pytest.raises(ValueError, match="needs a camera feature"):
         AdvCurioPolicy(no_image)
     odd = tiny_config()
     odd.input_features = {
@@ -382,7 +382,9 @@ def test_bad_inputs_give_clear_errors(data_a, tmp_path):
         "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
     }
     odd.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    with pytest.raises(ValueError, match="divisible by 8"):
+    assert AdvCurioPolicy(odd).config.image_size == (40, 64)  # the camera's size rounded down to multiples of 8
+    odd.image_size = (45, 64)
+    with pytest.raises(ValueError, match=r"multiples of 8 .* --policy.image_size=\[48,64\]"):
         AdvCurioPolicy(odd)
     # a checkpoint trained on 5-D actions cannot be fine-tuned on 4-D actions
     policy = make_policy(tiny_config(), ds_meta=meta)

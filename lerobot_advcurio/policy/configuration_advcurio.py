@@ -182,6 +182,12 @@ class AdvCurioConfig(PreTrainedConfig):
             only the other action dims and derives the gripper per step from each candidate's
             target height (visual_foresight's autograsp sampler). Only in ``delta`` mode with a
             declared gripper; None: the gripper is sampled like the rest.
+        image_key: the camera the policy predicts (``observation.images.<name>``; None: the
+            dataset's only camera, an error naming them when it has several).
+        image_size: (height, width) of the frames M and D work on, multiples of 8 (None: the
+            camera's size rounded down to them, e.g. 84x84 -> 80x80). Frames of any other size, in
+            training, evaluation and rollout, are resized to cover it and centre-cropped, so a model
+            trained at one size plans on frames of another.
         state_names / action_names: the dataset's names of the ``observation.state`` and ``action``
             entries, recorded when training starts (a fine-tune on data with other names is refused).
         channels_last: layout of the predictor's convolutions when planning. None (default) = auto:
@@ -248,6 +254,11 @@ class AdvCurioConfig(PreTrainedConfig):
     cem_workers: int = 0
     cem_bf16: bool | None = None
     channels_last: bool | None = None
+
+    # The camera and frame size (None: the only camera; its size rounded down to multiples of 8).
+    # Frames of another size are resized (and centre-cropped where the aspect differs) to image_size.
+    image_key: str | None = None
+    image_size: tuple[int, int] | None = None
 
     # What the robot will do: candidates inside the workspace, the gripper by the autograsp rule
     # (None everywhere: from the dataset's feature names when training starts, see the doc above)
@@ -505,30 +516,46 @@ class AdvCurioConfig(PreTrainedConfig):
 
     # ------------------------------------------------------------------ features
     def validate_features(self) -> None:
+        """Check the dataset's features and fix the camera and frame size (ValueError, one line)."""
         images = self.image_features
-        if len(images) != 1:
-            found = ", ".join(images) or "none"
+        if not images:
             raise ValueError(
-                f"the advcurio policy needs exactly one camera feature (observation.images.*) in the "
-                f"dataset, found {found}; collect with advcurio-collect or select one camera"
+                "the advcurio policy needs a camera feature (observation.images.*) in the dataset, found none; "
+                "collect with advcurio-collect or record with a camera"
             )
-        shape = next(iter(images.values())).shape
+        if self.image_key is None:
+            if len(images) > 1:
+                raise ValueError(
+                    f"the dataset has {len(images)} cameras ({', '.join(images)}): the advcurio policy predicts "
+                    f"one, pick it with --policy.image_key={next(iter(images))}"
+                )
+            self.image_key = next(iter(images))
+        elif self.image_key not in images:
+            raise ValueError(
+                f"--policy.image_key={self.image_key} is not a camera of the dataset; its cameras: {', '.join(images)}"
+            )
+        # the other cameras are not inputs (the policy reads one; LeRobot accepts a subset)
+        self.input_features = {
+            k: v for k, v in self.input_features.items() if v.type is not FeatureType.VISUAL or k == self.image_key
+        }
+        shape = images[self.image_key].shape
         if len(shape) != 3 or shape[0] != 3:
             raise ValueError(f"the camera feature must be an RGB image (3, H, W), got shape {tuple(shape)}")
+        if self.image_size is None:  # the camera's size, rounded down to what the predictor takes
+            self.image_size = (max(8, int(shape[1]) // 8 * 8), max(8, int(shape[2]) // 8 * 8))
+        self.image_size = tuple(int(v) for v in self.image_size)
+        h, w = self.image_size
+        if len(self.image_size) != 2 or h < 8 or w < 8 or h % 8 or w % 8:
+            near = ",".join(str(max(8, round(v / 8) * 8)) for v in self.image_size)
+            raise ValueError(
+                f"image_size {list(self.image_size)} cannot be used by the predictor: both sides must be "
+                f"multiples of 8 (it halves a frame three times); e.g. --policy.image_size=[{near}]"
+            )
         if self.action_feature is None:
             raise ValueError("the dataset has no 'action' feature; the advcurio policy is action-conditioned")
         for key, ft in (self.input_features or {}).items():
             if ft.type is FeatureType.STATE and key != "observation.state":
                 raise ValueError(f"unsupported state feature {key!r}: only 'observation.state' is used")
-
-    @property
-    def image_key(self) -> str:
-        return next(iter(self.image_features))
-
-    @property
-    def image_size(self) -> tuple[int, int]:
-        shape = next(iter(self.image_features.values())).shape
-        return int(shape[1]), int(shape[2])
 
     @property
     def action_dim(self) -> int:

@@ -70,6 +70,22 @@ EPS = 1e-8  # LeRobot's normaliser's
 HISTORY = ("_frames", "_states", "_past_actions", "_queue")
 
 
+def fit_frames(frames: Tensor, size) -> Tensor:
+    """Frames (..., 3, h, w) at ``size`` (H, W): unchanged when they have it, else resized (bilinear,
+    antialiased) to cover it and centre-cropped, so the aspect ratio is kept."""
+    h, w = frames.shape[-2:]
+    big_h, big_w = int(size[0]), int(size[1])
+    if (h, w) == (big_h, big_w):
+        return frames
+    scale = max(big_h / h, big_w / w)
+    nh, nw = max(big_h, round(h * scale)), max(big_w, round(w * scale))
+    flat = frames.reshape(-1, *frames.shape[-3:]).float()
+    flat = torch.nn.functional.interpolate(flat, size=(nh, nw), mode="bilinear", antialias=True, align_corners=False)
+    top, left = (nh - big_h) // 2, (nw - big_w) // 2
+    flat = flat[..., top : top + big_h, left : left + big_w]
+    return flat.reshape(*frames.shape[:-2], big_h, big_w).to(frames.dtype)
+
+
 def _normalise(x: Tensor, mode: NormalizationMode, lo: Tensor, hi: Tensor, inverse: bool = False) -> Tensor:
     """LeRobot's MEAN_STD (``lo, hi`` = mean, std) or MIN_MAX (min, max) scaling, or its inverse."""
     if mode is NormalizationMode.MEAN_STD:
@@ -257,7 +273,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ training
     def _split(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         c = self.config
-        frames = batch[c.image_key]
+        frames = fit_frames(batch[c.image_key], c.image_size)
         n_frames = c.context_frames + c.horizon
         if frames.ndim != 5 or frames.shape[1] != n_frames:
             raise ValueError(
@@ -485,7 +501,7 @@ class AdvCurioPolicy(PreTrainedPolicy):
         # LeRobot's env-observation conversion permutes HWC images to CHW without copying; a
         # permuted (channels-last strided) frame would make every conv of every candidate reorder
         # its input (measured: ~10x slower planning on CPU).
-        frame = frame.contiguous()
+        frame = fit_frames(frame, self.config.image_size).contiguous()
         state = batch.get(STATE_KEY)
         if c.state_dim == 0:
             state = frame.new_zeros(frame.shape[0], 0)
