@@ -511,3 +511,38 @@ def test_online_refit_mixes_in_the_pretraining_data(checkpoint, tmp_path):
         check=False,
     )
     assert bad.returncode == 2 and "--online_pretrain_share must be in [0, 1)" in bad.stderr
+
+
+@pytest.mark.slow
+def test_lerobot_rollout_plans_in_the_background_with_rtc(checkpoint, tmp_path):
+    """``--inference.type=rtc``: LeRobot's engine plans in a background thread while the sim robot
+    executes; the episode records frames and actions that stay in the data's range."""
+    root = tmp_path / "rollout_rtc"
+    run(
+        "lerobot.scripts.lerobot_rollout",
+        "--strategy.type=episodic",
+        "--robot.type=advcurio_sim",
+        "--robot.domain=B",
+        f"--policy.path={checkpoint}",
+        "--policy.device=cpu",
+        "--policy.cem_samples=8",
+        "--policy.cem_elites=2",
+        "--policy.cem_iterations=1",
+        "--inference.type=rtc",
+        "--fps=10",
+        "--dataset.fps=10",
+        "--task=explore the bin",
+        "--dataset.repo_id=local/rollout_sim",
+        f"--dataset.root={root}",
+        "--dataset.num_episodes=1",
+        "--dataset.episode_time_s=6",
+        "--dataset.reset_time_s=0",
+        "--dataset.push_to_hub=false",
+        "--return_to_initial_position=false",
+        "--play_sounds=false",
+    )
+    ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
+    assert ds.num_episodes == 1 and 1 <= ds.meta.episodes["length"][0] <= 61
+    actions = np.asarray(ds.hf_dataset.with_format("numpy")["action"])
+    assert np.all(np.isfinite(actions)) and np.abs(actions).max() <= 1.0 + 1e-6
+    assert np.abs(actions).max() > 0  # planned chunks arrived (not only the idle zeros)

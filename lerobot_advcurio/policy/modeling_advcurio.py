@@ -70,6 +70,26 @@ EPS = 1e-8  # LeRobot's normaliser's
 HISTORY = ("_frames", "_states", "_past_actions", "_queue")
 
 
+def _with_prefix(feasible, prefix: Tensor, sampled_dims: int, gripper_index: int | None):
+    """``feasible`` with every candidate's first d steps set to ``prefix`` (B, d, A): before the
+    projection (so the later targets follow from the prefix's) and exactly after it."""
+    d, full_dims = prefix.shape[1], prefix.shape[2]
+    sampled = prefix
+    if sampled_dims < full_dims:  # the gripper is not sampled (autograsp): drop its column
+        keep = [i for i in range(full_dims) if i != gripper_index]
+        sampled = prefix[..., keep]
+
+    def with_prefix(samples: Tensor, index: Tensor) -> Tensor:
+        samples = samples.clone()
+        samples[:, :d] = sampled[index].to(samples.dtype)
+        out = samples if feasible is None else feasible(samples, index)
+        out = out.clone()
+        out[:, :d] = prefix[index].to(out.dtype)
+        return out
+
+    return with_prefix
+
+
 def fit_frames(frames: Tensor, size) -> Tensor:
     """Frames (..., 3, h, w) at ``size`` (H, W): unchanged when they have it, else resized (bilinear,
     antialiased) to cover it and centre-cropped, so the aspect ratio is kept."""
@@ -522,20 +542,54 @@ class AdvCurioPolicy(PreTrainedPolicy):
             self._frames.append(frame)
             self._states.append(state)
 
+    def supports_rtc(self) -> bool:
+        """LeRobot's background (RTC) inference may call :meth:`predict_action_chunk` with the
+        actions still to execute (``lerobot-rollout --inference.type=rtc``)."""
+        return True
+
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """Curiosity plan (B, H, A) in normalised action units for the current history."""
+    def predict_action_chunk(
+        self,
+        batch: dict[str, Tensor],
+        inference_delay: int | None = None,
+        prev_chunk_left_over: Tensor | None = None,
+        **kwargs,
+    ) -> Tensor:
+        """Curiosity plan (B, H, A) in normalised action units.
+
+        From :meth:`select_action`: for the current history. From LeRobot's RTC engine (which runs
+        this in a background thread while the robot executes the previous chunk): for the newest
+        observation alone, with the first ``inference_delay`` actions fixed to
+        ``prev_chunk_left_over`` (what the robot executes while this plan is made), so every
+        candidate is scored from where those committed actions leave the robot.
+        """
         c = self.config
-        if not self._frames:
+        rtc = inference_delay is not None or prev_chunk_left_over is not None
+        if rtc:  # the engine's calls are not one control step apart: a fresh context each time
+            for history in (self._frames, self._states, self._past_actions):
+                history.clear()
+            self._observe(batch)
+        elif not self._frames:
             self._observe(batch)
         context = torch.stack(list(self._frames), dim=1)  # (B, C, 3, H, W)
         states = torch.stack(list(self._states), dim=1)  # (B, C, S)
         past = torch.stack(list(self._past_actions), dim=1)[:, : c.context_frames - 1]  # (B, C-1, A)
-        return self.plan(context, states, past)
+        prefix = None
+        if rtc and prev_chunk_left_over is not None and inference_delay:
+            left = prev_chunk_left_over if prev_chunk_left_over.ndim == 3 else prev_chunk_left_over[None]
+            d = min(int(inference_delay), left.shape[1], c.horizon)
+            if d > 0:
+                prefix = left[:, :d].to(context.device, torch.float32).expand(context.shape[0], -1, -1)
+        return self.plan(context, states, past, prefix=prefix)
 
     @torch.no_grad()
     def plan(
-        self, context: Tensor, states: Tensor, past: Tensor, generators: Sequence[torch.Generator | None] | None = None
+        self,
+        context: Tensor,
+        states: Tensor,
+        past: Tensor,
+        generators: Sequence[torch.Generator | None] | None = None,
+        prefix: Tensor | None = None,
     ) -> Tensor:
         """CEM plan (B, H, A), normalised, from context frames (B, C, 3, H, W), states (B, C, S)
         and the C - 1 actions between the frames (B, C - 1, A); diagnostics in ``last_plan_info``.
@@ -546,8 +600,13 @@ class AdvCurioPolicy(PreTrainedPolicy):
         bit the one a batch of that element alone gets with the global generator in that
         generator's state, whatever else is in the batch; the chunks of all elements are scored
         together in the ``cem_workers`` threads.
+
+        ``prefix`` (B, d, A), normalised: the first d actions of every candidate, fixed (actions
+        the robot executes anyway); the projection and the score follow them.
         """
         if generators is not None:
+            if prefix is not None:
+                raise ValueError("plan takes a prefix only without per-element generators")
             return self._plan_each(context, states, past, generators)
         c = self.config
         b = context.shape[0]
@@ -561,6 +620,8 @@ class AdvCurioPolicy(PreTrainedPolicy):
 
         feasible = self.feasible_candidates(states[:, -1], past[:, -1] if past.shape[1] else None)
         sampled_dims = c.action_dim - 1 if feasible is not None and c.autograsp_z is not None else c.action_dim
+        if prefix is not None:
+            feasible = _with_prefix(feasible, prefix, sampled_dims, c.gripper_index)
         plan, info = cem_plan(
             objective,
             batch_size=b,
