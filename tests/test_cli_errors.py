@@ -616,3 +616,23 @@ def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message
     assert proc.returncode != 0
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith(("WARNING", "INFO"))]
     assert lines and lines[0].endswith(message) and "lerobot" in lines[0].split(":")[0], proc.stderr[-2000:]
+
+
+def test_collect_names_a_missing_checkpoint_before_the_dataset_folder(tmp_path, capsys):
+    """A curious collection without --policy_path into a folder that holds something: the missing
+    checkpoint is the first problem named (it said the dataset exists)."""
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "notes.txt").write_text("the user's")
+    code, _, line = run_main(capsys, "collect", "--progress=false", "--policy=curious", f"--root={root}")
+    assert code == 2 and "--policy=curious needs --policy_path=" in line, line
+    code, _, line = run_main(
+        capsys,
+        "collect",
+        "--progress=false",
+        "--policy=curious",
+        f"--policy_path={tmp_path / 'nope'}",
+        f"--root={root}",
+    )
+    assert code == 2 and "is not a saved policy" in line, line
+    assert (root / "notes.txt").read_text() == "the user's"

@@ -276,6 +276,25 @@ def test_sim_robot_refuses_a_second_connect():
     assert not robot.is_connected
 
 
+def test_sim_robot_names_what_it_got_when_an_action_does_not_fit():
+    """lerobot-rollout's return to its initial pose sends position targets: the message says the
+    sim takes deltas and which flag avoids it (it said "missing [dx.vel ...]; expects [dx.vel ...]")."""
+    from lerobot_advcurio.integrations.lerobot_robot import AdvCurioSimRobot, AdvCurioSimRobotConfig
+
+    robot = AdvCurioSimRobot(AdvCurioSimRobotConfig(domain="A"))
+    robot.connect()
+    try:
+        pose = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
+        with pytest.raises(
+            ValueError, match=r"takes delta actions .* got position targets .* --return_to_initial_position=false"
+        ):
+            robot.send_action(pose)
+        with pytest.raises(ValueError, match=r"the action has \['x'\]; advcurio_sim expects"):
+            robot.send_action({"x": 0.0})
+    finally:
+        robot.disconnect()
+
+
 _SYNC_THEN_ASYNC = r"""
 import sys
 import gymnasium as gym

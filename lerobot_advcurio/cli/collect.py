@@ -155,14 +155,7 @@ def build_policy(cfg: CollectConfig):
         if not cfg.autograsp:
             raise CollectionError("--policy=scripted leaves the gripper to autograsp; it needs --autograsp=true")
         return None  # made with the envs it reads (run)
-    if not cfg.policy_path:
-        raise CollectionError("--policy=curious needs --policy_path=<checkpoint>/pretrained_model")
-    path = Path(cfg.policy_path)
-    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
-        raise CollectionError(
-            f"--policy_path {path} is not a saved policy (no config.json + model.safetensors); "
-            "point it at .../checkpoints/last/pretrained_model"
-        )
+    path = check_policy_path(cfg)
     from lerobot_advcurio.policy.runner import EnvPolicy, load_policy
     from lerobot_advcurio.sim.domains import get_domain
 
@@ -180,9 +173,26 @@ def build_policy(cfg: CollectConfig):
     return EnvPolicy(policy, pre, post, task=get_domain(cfg.domain).task)
 
 
+def check_policy_path(cfg: CollectConfig) -> Path:
+    """The curious policy's checkpoint folder, checked before anything else (CollectionError)."""
+    from lerobot_advcurio.data.collect import CollectionError
+
+    if not cfg.policy_path:
+        raise CollectionError("--policy=curious needs --policy_path=<checkpoint>/pretrained_model")
+    path = Path(cfg.policy_path)
+    if not (path / "config.json").is_file() or not (path / "model.safetensors").is_file():
+        raise CollectionError(
+            f"--policy_path {path} is not a saved policy (no config.json + model.safetensors); "
+            "point it at .../checkpoints/last/pretrained_model"
+        )
+    return path
+
+
 def run(cfg: CollectConfig) -> dict:
     from lerobot_advcurio.data.collect import CollectionError, CollectionSpec, collect, prepare
 
+    if cfg.policy == "curious":  # a missing checkpoint first, whatever the dataset folder holds
+        check_policy_path(cfg)
     repo_id, root = cfg.resolved()
     spec = CollectionSpec(
         domain=cfg.domain,

@@ -118,7 +118,13 @@ class AdvCurioSimRobot(Robot):
             keys = LEGACY_ACTION_NAMES  # a dataset collected with the older names
         missing = [n for n in keys if n not in action]
         if missing:
-            raise ValueError(f"action is missing {missing}; advcurio_sim expects {list(ACTION_KEYS)}")
+            got = sorted(action)
+            if any(n in STATE_KEYS for n in got):  # e.g. lerobot-rollout returning to its initial pose
+                raise ValueError(
+                    f"advcurio_sim takes delta actions {list(ACTION_KEYS)}, got position targets {got}: it cannot "
+                    "be driven to a pose (run lerobot-rollout with --return_to_initial_position=false)"
+                )
+            raise ValueError(f"the action has {got}; advcurio_sim expects {list(ACTION_KEYS)}")
         vector = np.array([float(action[n]) for n in keys], dtype=np.float32)
         self._obs, _, terminated, truncated, info = self.env.step(vector)
         if terminated or truncated:
