@@ -34,15 +34,33 @@ setup() {
   if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -c 'import lerobot_advcurio' 2>/dev/null; then
     echo "[setup] installing lerobot_policy_advcurio and its dependencies into .venv (first time: a few minutes)"
     .venv/bin/python -m pip install --quiet --upgrade pip 2>&1 | grep -v "^WARNING: Location" || true
-    .venv/bin/python -m pip install --quiet -e ".[test]" 2>&1 | grep -v "^WARNING: Location" || true
+    .venv/bin/python -m pip install -e ".[test]" 2>&1 | grep -v -E "^WARNING: Location|^Requirement already satisfied" || true
     .venv/bin/python -c 'import lerobot_advcurio, lerobot, mujoco, torch' || { echo "run.sh: error: install failed" >&2; exit 1; }
     echo "$want" > "$stamp"
   fi
+  write_activate_settings
   codec_stamp=".venv/.advcurio-codec-checked"
   if [ ! -f "$codec_stamp" ] || [ "$(cat "$codec_stamp")" != "$want" ]; then
     check_torchcodec
     echo "$want" > "$codec_stamp"
   fi
+}
+
+# The shell after `source .venv/bin/activate` gets the settings this script runs with (offline hub,
+# headless rendering), once, in an environment this script created (another's activate script is
+# left alone). HF_HUB_OFFLINE=0 before a command goes online (a hub push).
+ACTIVATE_MARK="# lerobot-advcurio settings (written by run.sh)"
+write_activate_settings() {
+  [ -f .venv/.advcurio-created ] && [ -f .venv/bin/activate ] || return 0
+  grep -qF "$ACTIVATE_MARK" .venv/bin/activate && return 0
+  echo "[setup] writing the offline-hub and headless-rendering settings into .venv/bin/activate"
+  cat >> .venv/bin/activate <<'SETTINGS'
+
+# lerobot-advcurio settings (written by run.sh): what ./run.sh runs with; HF_HUB_OFFLINE=0 to go online
+export HF_HUB_OFFLINE="${HF_HUB_OFFLINE:-1}"
+export MUJOCO_GL="${MUJOCO_GL:-egl}"
+export SVT_LOG="${SVT_LOG:-1}"
+SETTINGS
 }
 
 # torchcodec (pulled in by lerobot[dataset]) needs system FFmpeg libraries; without them it cannot load,
@@ -65,13 +83,14 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job: a first run of the domain-transfer experiment (quick preset, 7-20 min on 2 cores)
-    # and its report. Rerunning resumes: finished stages are skipped. Extra flags go to
-    # advcurio-experiment.
-    .venv/bin/advcurio-experiment --preset=quick --output_dir=outputs/experiment_quick "$@"
-    echo "run.sh: the quick preset is a preview (one seed, N = 4). The committed results come from the"
-    echo "small preset (5 seeds, N in {5, 10}; about 1.5 h on 2 cores, resumable):"
-    echo "  .venv/bin/advcurio-experiment --preset=small --output_dir=outputs/experiment_small"
+    # Main job: a first run of the decisive curious-vs-random design (quick preset: one seed, N = 4,
+    # on 2 cores in minutes) and its report. Rerunning resumes: finished stages are skipped. Extra
+    # flags go to advcurio-experiment.
+    .venv/bin/advcurio-experiment --design=decisive --preset=quick --output_dir=outputs/decisive_quick "$@"
+    echo "run.sh: the quick preset is a preview: one seed cannot give a verdict (the interval needs two or"
+    echo "more). The committed answer comes from the pre-registered small run (docs/results/decisive_small):"
+    echo "  .venv/bin/advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small \\"
+    echo "    --seeds=[100,101,102,103,104,105,106,107,108,109,110,111,112,113]   # about 1.5 h, resumable"
     ;;
   test)
     setup

@@ -1,6 +1,7 @@
 """Installability and plugin discovery: what `lerobot-*` commands rely on."""
 
 import importlib.metadata
+import os
 import subprocess
 import sys
 import tomllib
@@ -71,3 +72,20 @@ def test_lerobot_info_runs_in_this_environment():
     exe = Path(sys.executable).with_name("lerobot-info")
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, (out.stdout + out.stderr)[-2000:]
+
+
+def test_the_activated_shell_has_run_sh_settings():
+    """After `source .venv/bin/activate` in an environment run.sh created, stock tools run offline and
+    headless as under run.sh (a mistyped --dataset.root tried the Hub and printed 243 lines)."""
+    venv = Path(sys.prefix)
+    if not (venv / ".advcurio-created").is_file():
+        pytest.skip("not an environment run.sh created: its activate script is the user's")
+    env = {k: v for k, v in os.environ.items() if k not in ("HF_HUB_OFFLINE", "MUJOCO_GL")}
+    out = subprocess.run(
+        ["bash", "-c", f'source "{venv}/bin/activate" && echo "$HF_HUB_OFFLINE $MUJOCO_GL"'],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert out.stdout.split() == ["1", "egl"], out.stdout + out.stderr
