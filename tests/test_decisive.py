@@ -131,3 +131,13 @@ def test_the_power_calculation_uses_the_spread_of_the_committed_run():
     ]
     averaged = [sum(v) / 3 for v in zip(*per_set, strict=True)]
     assert DESIGNS["small"].assumed_sd_pct == pytest.approx(statistics.stdev(averaged), abs=0.005)
+
+
+def test_the_docs_preset_table_is_the_code_s():
+    """docs/cli.md's preset table is rendered from the presets (it said 200 episodes / 1000 steps /
+    N 5, 10, 20 / 3 seeds for a `small` of 150 / 600 / 5, 10 / 5 seeds)."""
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.transfer.decisive import PRESET_TABLE_END, PRESET_TABLE_START, preset_table
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
+    assert read_block(docs, PRESET_TABLE_START, PRESET_TABLE_END) == preset_table()

@@ -5,6 +5,7 @@
     python tools/write_results.py state docs/results.md docs/results/state_small/metrics.json
     python tools/write_results.py curiosity-checks docs/results.md docs/results/curiosity_small/metrics.json
     python tools/write_results.py curiosity-summary OUTPUT_DIR docs/results/curiosity_small/metrics.json
+    python tools/write_results.py presets docs/cli.md
 
 Each block sits between its ``<!-- ...:start -->`` / ``<!-- ...:end -->`` markers; a test pins every
 block to its metrics file, so rerun this after committing new metrics.
@@ -20,6 +21,12 @@ USAGE = __doc__.split("\n\n")[1]
 
 
 def main(argv: list[str]) -> int:
+    if len(argv) == 2 and argv[0] == "presets":  # the preset table, from the code
+        from lerobot_advcurio.experiments.results_io import replace_block
+        from lerobot_advcurio.experiments.transfer.decisive import PRESET_TABLE_END, PRESET_TABLE_START, preset_table
+
+        replace_block(Path(argv[1]), PRESET_TABLE_START, PRESET_TABLE_END, preset_table())
+        return 0
     if len(argv) != 3 or argv[0] not in ("decisive", "transfer", "state", "curiosity-checks", "curiosity-summary"):
         print(f"usage:\n{USAGE}", file=sys.stderr)
         return 2

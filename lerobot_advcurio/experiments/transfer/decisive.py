@@ -97,6 +97,32 @@ DESIGNS: dict[str, DecisiveDesign] = {
 }
 
 
+PRESET_TABLE_START = "<!-- presets:start (written by `python tools/write_results.py presets`) -->"
+PRESET_TABLE_END = "<!-- presets:end -->"
+
+
+def preset_table() -> str:
+    """docs/cli.md's table of the experiment presets, from :data:`EXPERIMENT_PRESETS` and
+    :data:`DESIGNS` (a test keeps the page equal to it)."""
+    from lerobot_advcurio.experiments.transfer.experiment import EXPERIMENT_PRESETS
+
+    rows = [
+        "| preset | model | domain A | pretrain | four arms: N, fine-tune | decisive: N, fine-tune grid | CEM | seeds |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, p in EXPERIMENT_PRESETS.items():
+        d = DESIGNS.get(name)
+        decisive = f"{d.n} (and {2 * d.n}), {'/'.join(map(str, d.budget_grid))} steps" if d else "-"
+        seeds = ", ".join(map(str, p.seeds))
+        rows.append(
+            f"| {name} | {p.model_preset} | {p.domain_a_episodes} eps | {p.pretrain_steps} steps, batch "
+            f"{p.pretrain_batch_size} | {', '.join(map(str, p.sample_counts))}; {p.finetune_steps} steps, batch "
+            f"{p.finetune_batch_size} | {decisive} | {p.cem_samples}x{p.cem_iterations}, replan every "
+            f"{p.replan_interval} | {seeds} |"
+        )
+    return "\n".join(rows)
+
+
 def choose_budget(curve: dict[int, float], stop_improvement: float) -> int:
     """The smallest budget after which the next one improves validation L2 by less than
     ``stop_improvement`` (relative); the largest budget when every step helps."""
