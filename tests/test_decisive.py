@@ -141,3 +141,16 @@ def test_the_docs_preset_table_is_the_code_s():
 
     docs = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
     assert read_block(docs, PRESET_TABLE_START, PRESET_TABLE_END) == preset_table()
+
+
+def test_readme_decisive_block_is_the_rendering_of_the_committed_metrics():
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.transfer.decisive_report import README_END, README_START, readme_block
+
+    root = Path(__file__).resolve().parents[1]
+    metrics = json.loads((root / "docs" / "results" / "decisive_small" / "metrics.json").read_text())
+    assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
+    # the committed run is the pre-registered one: its folder's pre-registration opens the report
+    prereg = (root / "docs" / "results" / "decisive_small" / "preregistration.md").read_text()
+    report = (root / "docs" / "results" / "decisive_small" / "report.md").read_text()
+    assert prereg.split("\n\nSizing")[0].strip() in report
