@@ -40,6 +40,9 @@ Sections (``--only`` takes a comma list):
 - ``contended``: ``tiny`` training steps/s (batch 4) of two trainings started together, each its own
   process started as lerobot-train starts, against one alone (goal: each >= 0.4x; fair share is
   0.5x; ``benchmarks.contention``).
+- ``rollout``: frames ``lerobot-rollout`` records / frames commanded on the sim robot at 10 fps
+  for 10 s with ``tiny``, synchronous inference against ``--inference.type=rtc`` (goal 1.0;
+  ``benchmarks.rollout``).
 
 Variants that a goal compares (L1 vs L1 + GAN; bare rollout, curiosity, disagreement) are timed in
 turn, round by round (``--repeats`` rounds): times are each variant's best round, ratios the median
@@ -65,14 +68,14 @@ from lerobot_advcurio.benchmarks.models import _policy, _sim_stats, _synthetic_b
 from lerobot_advcurio.sim.spec import IMAGE_SIZE
 from lerobot_advcurio.threads import claim, single_thread_worker
 
-SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment", "contended")
+SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experiment", "contended", "rollout")
 
 
 @dataclass
 class BenchmarkConfig:
     """Args:
     only: comma-separated sections to run (``env``, ``collect``, ``train``, ``planning``,
-        ``collect_curious``, ``experiment``, ``contended``); empty = all.
+        ``collect_curious``, ``experiment``, ``contended``, ``rollout``); empty = all.
     output: write the results as JSON to this file as well as printing them.
     env_episodes: episodes of 30 steps for the env section.
     collect_episodes: episodes for the collect section (the goal is stated for 100).
@@ -737,6 +740,12 @@ def bench_contended(cfg: BenchmarkConfig) -> dict:
     return measure(steps=30, preset="tiny", batch_size=4)
 
 
+def bench_rollout(cfg: BenchmarkConfig) -> dict:
+    from lerobot_advcurio.benchmarks.rollout import measure
+
+    return measure(fps=10, seconds=10.0)
+
+
 def _dataset_files(root: Path) -> dict:
     """Every file under ``root``: its bytes, or a parquet file's table without its schema metadata
     (which holds the ``datasets`` library's random fingerprint)."""
@@ -782,6 +791,7 @@ def run(cfg: BenchmarkConfig) -> dict:
         "collect_curious": bench_collect_curious,
         "experiment": bench_experiment,
         "contended": bench_contended,
+        "rollout": bench_rollout,
     }
     for name in chosen:
         results[name] = runners[name](cfg)
