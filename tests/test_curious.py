@@ -184,10 +184,9 @@ def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path)
         assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
-@pytest.mark.slow
-def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
-    root = tmp_path / "rollout"
-    run(
+def _rollout_args(checkpoint, root) -> list[str]:
+    """lerobot-rollout on the sim robot with a small CEM budget (episodes and inference added by the caller)."""
+    return [
         "lerobot.scripts.lerobot_rollout",
         "--strategy.type=episodic",
         "--robot.type=advcurio_sim",
@@ -202,13 +201,17 @@ def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path)
         "--task=explore the bin",
         "--dataset.repo_id=local/rollout_sim",
         f"--dataset.root={root}",
-        "--dataset.num_episodes=2",
-        "--dataset.episode_time_s=2",
         "--dataset.reset_time_s=0",
         "--dataset.push_to_hub=false",
         "--return_to_initial_position=false",
         "--play_sounds=false",
-    )
+    ]
+
+
+@pytest.mark.slow
+def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
+    root = tmp_path / "rollout"
+    run(*_rollout_args(checkpoint, root), "--dataset.num_episodes=2", "--dataset.episode_time_s=2")
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
     # the README's form: the dataset's fps is --dataset.fps (without it: 30); 2 s at 10 fps is at
     # most ~20 frames per episode, fewer when replans make steps late (episodes are wall-clock timed)
@@ -519,27 +522,10 @@ def test_lerobot_rollout_plans_in_the_background_with_rtc(checkpoint, tmp_path):
     executes; the episode records frames and actions that stay in the data's range."""
     root = tmp_path / "rollout_rtc"
     run(
-        "lerobot.scripts.lerobot_rollout",
-        "--strategy.type=episodic",
-        "--robot.type=advcurio_sim",
-        "--robot.domain=B",
-        f"--policy.path={checkpoint}",
-        "--policy.device=cpu",
-        "--policy.cem_samples=8",
-        "--policy.cem_elites=2",
-        "--policy.cem_iterations=1",
+        *_rollout_args(checkpoint, root),
         "--inference.type=rtc",
-        "--fps=10",
-        "--dataset.fps=10",
-        "--task=explore the bin",
-        "--dataset.repo_id=local/rollout_sim",
-        f"--dataset.root={root}",
         "--dataset.num_episodes=1",
         "--dataset.episode_time_s=6",
-        "--dataset.reset_time_s=0",
-        "--dataset.push_to_hub=false",
-        "--return_to_initial_position=false",
-        "--play_sounds=false",
     )
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
     assert ds.num_episodes == 1 and 1 <= ds.meta.episodes["length"][0] <= 61

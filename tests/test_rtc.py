@@ -4,38 +4,19 @@ leave the robot."""
 
 from __future__ import annotations
 
-import numpy as np
 import torch
-from lerobot.configs import FeatureType, PolicyFeature
 
-from lerobot_advcurio.policy.configuration_advcurio import SIM_NAMES, SIM_SEMANTICS, AdvCurioConfig
 from lerobot_advcurio.policy.modeling_advcurio import AdvCurioPolicy
 from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW, XYZ_PER_UNIT
 
 
 def _policy() -> tuple[AdvCurioPolicy, dict]:
-    cfg = AdvCurioConfig(
-        preset="tiny",
-        device="cpu",
-        cem_samples=32,
-        cem_elites=4,
-        cem_iterations=2,
-        cem_bf16=False,
-        **SIM_SEMANTICS,
-        **SIM_NAMES,
-    )
-    cfg.input_features = {
-        "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 48, 64)),
-        "observation.state": PolicyFeature(FeatureType.STATE, (5,)),
-    }
-    cfg.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
-    low, high = np.array([*WORKSPACE_LOW, -1.5, 0.0]), np.array([*WORKSPACE_HIGH, 1.5, 0.1])
-    stats = {
-        "observation.state": {"mean": (low + high) / 2, "std": (high - low) / 4, "min": low, "max": high},
-        "action": {"min": -np.ones(5), "max": np.ones(5)},
-    }
+    """An untrained tiny policy with the sim's semantics and workspace stats (the benchmarks')."""
+    from lerobot_advcurio.benchmarks.models import _policy as sim_policy, _sim_stats
+
     torch.manual_seed(0)
-    return AdvCurioPolicy(cfg, dataset_stats=stats).eval(), stats
+    policy = sim_policy("tiny", "cpu", cem_samples=32, cem_elites=4, cem_iterations=2, cem_bf16=False)
+    return policy.eval(), _sim_stats()
 
 
 def test_lerobot_sees_rtc_support():
