@@ -35,10 +35,11 @@ SMALL_COUNTS = {
 }
 # command prefix -> why it is not run here, and where it is tested instead
 NOT_RUN = {
-    "./run.sh main": "the quick experiment (7-20 min); its stages run in the tiny experiment (test_experiment)",
+    "./run.sh main": "the decisive design's quick preset (minutes); its stages run in the tiny decisive run (test_decisive)",
     "./run.sh test": "this test suite itself",
     "advcurio-experiment --preset=tiny": "~3 min; run by the tiny experiment fixture (test_experiment)",
     "advcurio-experiment --preset=small": "1-2 h; the committed results (docs/results/small)",
+    "advcurio-experiment --design=decisive --preset=small": "~1.5 h; the committed results (docs/results/decisive_small)",
     "advcurio-state-experiment --preset=small": "~2 h; the committed results (docs/results/state_small)",
     "advcurio-convert-robonet": "needs RoboNet HDF5 files; test_robonet converts synthetic ones",
 }
