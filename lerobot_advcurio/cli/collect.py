@@ -191,7 +191,8 @@ def check_policy_path(cfg: CollectConfig) -> Path:
 def run(cfg: CollectConfig) -> dict:
     from lerobot_advcurio.data.collect import CollectionError, CollectionSpec, collect, prepare
 
-    if cfg.policy == "curious":  # a missing checkpoint first, whatever the dataset folder holds
+    check_online(cfg)  # the flags first, then a missing checkpoint, whatever the dataset folder holds
+    if cfg.policy == "curious":
         check_policy_path(cfg)
     repo_id, root = cfg.resolved()
     spec = CollectionSpec(
@@ -210,7 +211,6 @@ def run(cfg: CollectConfig) -> dict:
     )
     if cfg.num_envs < 1:
         raise CollectionError(f"--num_envs must be >= 1, got {cfg.num_envs}")
-    check_online(cfg)
     prepare(root, spec, cfg.episodes, cfg.resume)  # fail fast, before the sim starts
     policy = build_policy(cfg)
     refit = None
