@@ -566,3 +566,26 @@ def test_control_has_a_pretrained_only_row(two_seeds, one_seed):
     out1, m1 = one_seed  # written without it
     assert m1["control"]["pretrained"] is None
     assert "| pretrained only (no fine-tune) | n/a" in (out1 / "report.md").read_text()
+
+
+def test_an_oracle_summary_without_spread_is_none_not_nan():
+    """Two tiny replans, one of them degenerate: the SE over one value is undefined. metrics.json
+    held NaN there (not JSON, and the finite-metrics check failed on it)."""
+    import math
+
+    from lerobot_advcurio.experiments.transfer.report import _oracle_summary
+
+    nan = float("nan")
+    summary = {
+        "replans": 2,
+        "rho": {"mean": 0.3, "se": 0.1, "ci95": [0.1, 0.5], "n": 2},
+        "rho_given_motion": {"mean": 0.2, "se": nan, "ci95": [nan, nan], "n": 1},
+    }
+    out = _oracle_summary(summary)
+    assert out["rho"] == summary["rho"]
+    assert out["rho_given_motion"] == {"mean": 0.2, "se": None, "ci95": [None, None], "n": 1}
+    assert not any(
+        isinstance(v, float) and not math.isfinite(v)
+        for v in json.loads(json.dumps(out))["rho_given_motion"].values()
+        if not isinstance(v, list)
+    )

@@ -413,7 +413,19 @@ def _oracle_summary(o: dict | None) -> dict | None:
         "tie_rate",
         "sigmoid_tie_rate",
     )
-    return {k: o[k] for k in keep if k in o}
+    return _finite({k: o[k] for k in keep if k in o})
+
+
+def _finite(obj):
+    """``obj`` with every non-finite float (an SE over one replan, a rho with a constant side) as
+    None: metrics.json stays valid JSON and every reader takes None for "not measured"."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def oracle_section(out: Path, seeds) -> dict:
