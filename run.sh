@@ -83,8 +83,8 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job: a first run of the decisive curious-vs-random design (quick preset: one seed, N = 4,
-    # on 2 cores in minutes) and its report. Rerunning resumes: finished stages are skipped. Extra
+    # Main job: a first run of the decisive curious-vs-random design (quick preset: one seed, N = 4;
+    # 6 min on 2 idle AMD EPYC cores) and its report. Rerunning resumes: finished stages are skipped. Extra
     # flags go to advcurio-experiment.
     .venv/bin/advcurio-experiment --design=decisive --preset=quick --output_dir=outputs/decisive_quick "$@"
     echo "run.sh: the quick preset is a preview: one seed cannot give a verdict (the interval needs two or"

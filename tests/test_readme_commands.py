@@ -35,7 +35,7 @@ SMALL_COUNTS = {
 }
 # command prefix -> why it is not run here, and where it is tested instead
 NOT_RUN = {
-    "./run.sh main": "the decisive design's quick preset (minutes); its stages run in the tiny decisive run (test_decisive)",
+    "./run.sh main": "the decisive design's quick preset (6 min); its stages run in the tiny decisive run (test_decisive)",
     "./run.sh test": "this test suite itself",
     "advcurio-experiment --preset=tiny": "~3 min; run by the tiny experiment fixture (test_experiment)",
     "advcurio-experiment --preset=small": "1-2 h; the committed results (docs/results/small)",
