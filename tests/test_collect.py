@@ -35,8 +35,16 @@ def episode_columns(ds):
 @pytest.fixture(scope="module")
 def b_dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("b") / "ds"
-    collect("--domain=B", "--policy=random", "--episodes=3", "--repo_id=local/test", f"--root={root}", "--seed=5")
+    out = collect("--domain=B", "--policy=random", "--episodes=3", "--repo_id=local/test", f"--root={root}", "--seed=5")
+    (root.parent / "stderr.txt").write_text(out.stderr)
     return root
+
+
+def test_collection_prints_no_ffmpeg_chatter(b_dataset):
+    """FFmpeg printed "Starting second pass: moving the moov atom..." for every video LeRobot wrote
+    (83 lines in a quick experiment): LeRobot restores FFmpeg's own terminal log after each one."""
+    err = (b_dataset.parent / "stderr.txt").read_text()
+    assert "moov atom" not in err and "[mp4 @" not in err
 
 
 @pytest.mark.slow

@@ -30,9 +30,18 @@ def video_backend() -> str:
 
 
 def quiet_writers() -> None:
-    """Silence the per-episode chatter of the AV1 encoder and of ``datasets`` progress bars."""
+    """Silence the per-episode chatter of the video encoders and of ``datasets`` progress bars.
+
+    LeRobot's encoders hand FFmpeg's log back to FFmpeg's own terminal callback after each video
+    (``av.logging.restore_default_callback``), which prints at FFmpeg's global level, INFO by
+    default: one "moving the moov atom" line per video written. FFmpeg's global level is set to
+    WARNING here, so warnings and errors still print.
+    """
     os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1: errors only
+    import av
     import datasets
+
+    av.logging.set_libav_level(av.logging.WARNING)
 
     datasets.disable_progress_bars()
 
