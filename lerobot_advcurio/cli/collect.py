@@ -1,4 +1,4 @@
-"""``advcurio-collect``: roll out a policy in the bin-arm sim and write a LeRobotDataset.
+"""``advcurio-collect``: roll out a policy in the bin-arm sim or any LeRobot env and write a LeRobotDataset.
 
 Examples::
 
@@ -6,6 +6,7 @@ Examples::
     advcurio-collect --config_path=datasets_cfg/domain_b_control.json --root=/tmp/b_control
     advcurio-collect --config_path=datasets_cfg/domain_a_random.json --resume=true   # after a crash
     advcurio-collect --config_path=datasets_cfg/domain_b_interaction.json   # scripted, with annotations
+    advcurio-collect --env.type=advcurio --policy=curious --policy_path=CKPT --repo_id=local/b_env_curious
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+from lerobot.envs.configs import EnvConfig
 
 from lerobot_advcurio.cli._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
 from lerobot_advcurio.data.lerobot_io import PushError
@@ -26,6 +29,11 @@ class CollectConfig:
     """Collection settings (every field is a ``--flag``; ``--config_path=FILE.json`` loads a recipe).
 
     Args:
+        env: collect from this LeRobot env instead of the sim (``--env.type=<type>`` and its
+            ``--env.*`` fields; any registered type, plugin envs included): ``random`` (uniform in
+            the env's action bounds) or ``curious``, one env, the dataset's features from the env's
+            observation and action spaces (``data.env_collect``). The sim-only flags (``domain``,
+            ``image_size``, ``autograsp``, scripted, annotations, online refit, ``num_envs``) do not apply.
         domain: sim domain, ``A`` (Sawyer-like) or ``B`` (Baxter-like).
         policy: ``random`` (RoboNet's Gaussian deltas + autograsp), ``curious`` (the advcurio
             policy's adversarial-curiosity CEM; needs ``policy_path``) or ``scripted`` (reach,
@@ -35,13 +43,14 @@ class CollectConfig:
         cem_samples / cem_iterations: override the checkpoint's CEM budget (curious only).
         device: torch device of the curious policy.
         episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
-        repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``.
+        repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``
+            (``local/advcurio_<env type>_<policy>`` with ``env``).
         root: dataset folder; default ``outputs/datasets/<repo_id>``.
         seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data; >= 0.
         video: store the camera as MP4 video (``false``: PNG images).
         image_size: camera image ``H,W`` (RoboNet: 48,64; also ``48x64`` or ``[48,64]``), multiples of 8 from 8 to
             1024 pixels per side (the predictor halves a frame three times).
-        episode_length: steps (= frames) per episode (RoboNet: 30).
+        episode_length: steps (= frames) per episode (RoboNet: 30); an env may end one earlier.
         autograsp: RoboNet's autograsp primitive drives the gripper.
         push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
         resume: continue an interrupted collection, or extend a finished dataset to ``episodes``.
@@ -64,6 +73,7 @@ class CollectConfig:
             segmentation render per frame. On in the held-out recipes.
     """
 
+    env: EnvConfig | None = None
     domain: str = "A"
     policy: str = "random"
     policy_path: str | None = None
@@ -89,7 +99,8 @@ class CollectConfig:
     heldout_annotations: bool = False
 
     def resolved(self) -> tuple[str, Path]:
-        repo_id = self.repo_id or f"local/advcurio_{self.domain.lower()}_{self.policy}"
+        source = self.env.type if self.env is not None else self.domain.lower()
+        repo_id = self.repo_id or f"local/advcurio_{source}_{self.policy}"
         root = Path(self.root) if self.root else Path("outputs/datasets") / repo_id
         return repo_id, root
 
@@ -142,7 +153,7 @@ def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
     return repo_id, root
 
 
-def build_policy(cfg: CollectConfig):
+def build_policy(cfg: CollectConfig, task: str | None = None):
     from lerobot_advcurio.data.collect import CollectionError
 
     if cfg.policy not in POLICIES:
@@ -170,7 +181,7 @@ def build_policy(cfg: CollectConfig):
         policy.config.cem_elites = min(policy.config.cem_elites, cfg.cem_samples)
     if cfg.cem_iterations is not None:
         policy.config.cem_iterations = cfg.cem_iterations
-    return EnvPolicy(policy, pre, post, task=get_domain(cfg.domain).task)
+    return EnvPolicy(policy, pre, post, task=get_domain(cfg.domain).task if task is None else task)
 
 
 def check_policy_path(cfg: CollectConfig) -> Path:
@@ -188,9 +199,85 @@ def check_policy_path(cfg: CollectConfig) -> Path:
     return path
 
 
+ENV_ONLY_SIM = {  # flags that mean something only in the sim, with their defaults
+    "domain": "A",
+    "image_size": (48, 64),
+    "autograsp": True,
+    "num_envs": 1,
+    "online_update_every": None,
+    "heldout_annotations": False,
+}
+
+
+def run_env(cfg: CollectConfig) -> dict:
+    """Collection from the LeRobot env ``cfg.env`` (``data.env_collect``)."""
+    from lerobot_advcurio.data.collect import CollectionError
+    from lerobot_advcurio.data.env_collect import (
+        EnvCollectionSpec,
+        LeRobotEnvPolicy,
+        UniformRandomPolicy,
+        check_checkpoint_features,
+        collect_env,
+        env_features,
+        env_settings,
+        env_task,
+        make_vector_env,
+    )
+
+    given = [
+        name
+        for name, default in ENV_ONLY_SIM.items()
+        if (tuple(v) if isinstance(v := getattr(cfg, name), list) else v) != default
+    ]
+    if given:
+        raise CollectionError(
+            f"--{given[0]} is a sim setting; with --env.type={cfg.env.type} the env's own --env.* flags set it "
+            "(drop it)"
+        )
+    if cfg.policy not in ("random", "curious"):
+        raise CollectionError(f"--env.type collects with --policy=random or curious, not {cfg.policy!r}")
+    if cfg.policy == "curious":
+        check_policy_path(cfg)
+    repo_id, root = cfg.resolved()
+    spec = EnvCollectionSpec(
+        env_type=cfg.env.type,
+        env=env_settings(cfg.env),
+        policy=policy_id(cfg),
+        seed=cfg.seed,
+        episode_length=cfg.episode_length,
+        video=cfg.video,
+        repo_id=repo_id,
+    )
+    spec.validate()
+    try:
+        vec = make_vector_env(cfg.env)
+    except (ImportError, ModuleNotFoundError) as e:
+        raise CollectionError(f"cannot make --env.type={cfg.env.type}: {e}; install the env's package") from None
+    try:
+        features = env_features(cfg.env, vec, cfg.video)
+        if cfg.policy == "random":
+            policy = UniformRandomPolicy(vec.single_action_space)
+        else:
+            env_policy = build_policy(cfg, task=env_task(vec))
+            check_checkpoint_features(env_policy.policy.config, features, cfg.env.type)
+            policy = LeRobotEnvPolicy(env_policy, cfg.env, env_task(vec))
+        summary = collect_env(
+            cfg.env, vec, policy, spec, root, cfg.episodes, features, resume=cfg.resume, progress=cfg.progress
+        )
+    finally:
+        vec.close()
+    summary["repo_id"] = repo_id
+    if cfg.push_to_hub:
+        push(repo_id, root)
+        summary["pushed"] = True
+    return summary
+
+
 def run(cfg: CollectConfig) -> dict:
     from lerobot_advcurio.data.collect import CollectionError, CollectionSpec, collect, prepare
 
+    if cfg.env is not None:
+        return run_env(cfg)
     check_online(cfg)  # the flags first, then a missing checkpoint, whatever the dataset folder holds
     if cfg.policy == "curious":
         check_policy_path(cfg)
@@ -260,8 +347,11 @@ def push(repo_id: str, root: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from lerobot.utils.import_utils import register_third_party_plugins
+
     from lerobot_advcurio.data.collect import CollectionError
 
+    register_third_party_plugins()  # plugin envs (lerobot_env_*) register their --env.type
     cfg = parse(
         CollectConfig,
         "advcurio-collect",
@@ -286,6 +376,12 @@ def main(argv: list[str] | None = None) -> None:
         )
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
+    elif cfg.env is not None:
+        print(
+            f"collected {summary['new_episodes']} new episodes ({summary['episodes']} in total) from env "
+            f"{cfg.env.type} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
+            f"{summary['actions_outside_bounds']} actions outside the env's action bounds"
+        )
     else:
         print(
             f"collected {summary['new_episodes']} new episodes ({summary['episodes']} in total) of domain "

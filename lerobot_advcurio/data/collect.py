@@ -379,10 +379,10 @@ def _read_manifest(staging: Path) -> dict | None:
     return manifest if isinstance(manifest, dict) and {"spec", "start_episode"} <= set(manifest) else None
 
 
-def _spec_diff(recorded: dict, spec: CollectionSpec) -> dict:
-    """``{field: (recorded, requested)}`` for the fields where ``spec`` differs from a recorded one
-    (a field a record predates counts as its default)."""
-    defaults = {f.name: f.default for f in fields(CollectionSpec) if f.default is not MISSING}
+def _spec_diff(recorded: dict, spec) -> dict:
+    """``{field: (recorded, requested)}`` for the fields where ``spec`` (a frozen spec dataclass)
+    differs from a recorded one (a field a record predates counts as its default)."""
+    defaults = {f.name: f.default for f in fields(type(spec)) if f.default is not MISSING}
     return {
         k: (recorded.get(k, defaults.get(k)), v)
         for k, v in _jsonable(spec).items()
@@ -431,22 +431,26 @@ def _check_existing(root: Path, spec: CollectionSpec) -> int:
     return int(info["total_episodes"])
 
 
-def _jsonable(spec: CollectionSpec) -> dict:
+def _jsonable(spec) -> dict:
     return json.loads(json.dumps(asdict(spec)))
 
 
-def prepare(root: Path, spec: CollectionSpec, episodes: int, resume: bool) -> int:
-    """Check inputs and on-disk state before anything is written; return episodes already done."""
+def prepare(root: Path, spec, episodes: int, resume: bool, check_existing: Callable | None = None) -> int:
+    """Check inputs and on-disk state before anything is written; return episodes already done.
+
+    ``spec`` is a :class:`CollectionSpec` (the sim) or another frozen spec with ``validate()``
+    (``data.env_collect``), whose ``check_existing(root, spec)`` then checks a dataset to resume.
+    """
     spec.validate()
     if episodes < 1:
         raise CollectionError(f"--episodes must be >= 1, got {episodes}")
     try:
-        return _prepare(layout(root), spec, resume)
+        return _prepare(layout(root), spec, resume, check_existing or _check_existing)
     except FolderError as e:
         raise CollectionError(str(e)) from None
 
 
-def _prepare(lay: Layout, spec: CollectionSpec, resume: bool) -> int:
+def _prepare(lay: Layout, spec, resume: bool, check_existing: Callable) -> int:
     root, staging = lay.root, lay.staging
     check_owned(staging, "staged episodes")
     check_owned(lay.building, "a dataset being built")
@@ -464,7 +468,7 @@ def _prepare(lay: Layout, spec: CollectionSpec, resume: bool) -> int:
             raise CollectionError(
                 f"a dataset already exists at {root}; pass --resume=true to continue it or choose another --root"
             )
-        done = _check_existing(root, spec)
+        done = check_existing(root, spec)
     elif own_entries(root):
         raise CollectionError(
             f"--root {root} exists and is not a LeRobot dataset (no meta/info.json); choose an empty or new folder"
@@ -543,24 +547,7 @@ def collect(
     if refit is not None:
         refit.bind(root)
     lay = layout(root)
-    staging = lay.staging
-    if not staging.exists():
-        make_owned(staging, "staging")
-    manifest = staging / MANIFEST
-    if not manifest.exists():
-        tmp = manifest.with_name(manifest.name + ".tmp")
-        try:
-            tmp.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
-            os.replace(tmp, manifest)  # atomic: a staging folder's manifest is whole or absent
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-    start = json.loads(manifest.read_text())["start_episode"]
-    if start != done:
-        raise CollectionError(
-            f"staged episodes at {staging} continue a dataset of {start} episodes, but {root} has {done}; "
-            "delete the staging folder"
-        )
+    staging = open_staging(lay, spec, done)
 
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
     steps = spec.episode_length
@@ -612,16 +599,48 @@ def collect(
     return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False, **stats}
 
 
-def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
+def open_staging(lay: Layout, spec, done: int) -> Path:
+    """The staging folder of a collection continuing a dataset of ``done`` episodes (made, with its
+    manifest, if new); staged episodes go there as ``ep_<i>.npz`` until the dataset is built."""
+    staging = lay.staging
+    if not staging.exists():
+        make_owned(staging, "staging")
+    manifest = staging / MANIFEST
+    if not manifest.exists():
+        tmp = manifest.with_name(manifest.name + ".tmp")
+        try:
+            tmp.write_text(json.dumps({"spec": _jsonable(spec), "start_episode": done}, indent=2))
+            os.replace(tmp, manifest)  # atomic: a staging folder's manifest is whole or absent
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+    start = json.loads(manifest.read_text())["start_episode"]
+    if start != done:
+        raise CollectionError(
+            f"staged episodes at {staging} continue a dataset of {start} episodes, but {lay.root} has {done}; "
+            "delete the staging folder"
+        )
+    return staging
+
+
+def build_from_staging(lay: Layout, write: Callable[[Path], dict]) -> dict:
+    """``write(building)`` writes the dataset into a fresh build folder; it is then swapped into
+    place (a failed write leaves nothing half-written; the staged episodes stay)."""
     from lerobot_advcurio.data.folders import discard_build, start_build, swap_into_place
 
     try:
-        stats = _write_dataset(lay.root, lay.staging, start_build(lay), spec, done, episodes, progress)
+        stats = write(start_build(lay))
     except BaseException:
-        discard_build(lay)  # nothing half-written stays behind; the staged episodes do
+        discard_build(lay)
         raise
     swap_into_place(lay)
     return stats
+
+
+def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
+    return build_from_staging(
+        lay, lambda building: _write_dataset(lay.root, lay.staging, building, spec, done, episodes, progress)
+    )
 
 
 def _write_dataset(
