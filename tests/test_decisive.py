@@ -119,18 +119,32 @@ def test_a_rerun_resumes_and_another_preregistration_is_refused(decisive_tiny, c
         DecisiveExperiment(other).run()
 
 
-def test_the_power_calculation_uses_the_spread_of_the_committed_run():
-    """The design's assumed SD is the committed small run's: per seed, curious vs random at N = 10,
-    the three held-out sets averaged (recomputed here, so it cannot drift from the file)."""
+def _committed_endpoint_sd(source: str) -> float:
+    """The per-seed SD of the endpoint (curious vs random at N = 10, the three held-out sets
+    averaged) in the committed run ``docs/results/<source>``, recomputed from its metrics.json."""
     import statistics
 
-    m = json.loads((Path(__file__).resolve().parents[1] / "docs" / "results" / "small" / "metrics.json").read_text())
-    per_set = [
-        m["prediction"][h]["improvement_pct"]["curious"]["10"]["l2"]["per_seed"]
-        for h in ("random", "interaction", "task")
-    ]
-    averaged = [sum(v) / 3 for v in zip(*per_set, strict=True)]
-    assert DESIGNS["small"].assumed_sd_pct == pytest.approx(statistics.stdev(averaged), abs=0.005)
+    m = json.loads((Path(__file__).resolve().parents[1] / "docs" / "results" / source / "metrics.json").read_text())
+    sets = ("random", "interaction", "task")
+    if source == "small":  # the four-arm run
+        per_set = [m["prediction"][h]["improvement_pct"]["curious"]["10"]["l2"]["per_seed"] for h in sets]
+        averaged = [sum(v) / 3 for v in zip(*per_set, strict=True)]
+    else:  # a decisive run: its per-seed L2
+        averaged = [
+            sum(100 * (r["random_n"][h] - r["curious_n"][h]) / r["random_n"][h] for h in sets) / 3
+            for r in m["l2"].values()
+        ]
+    return statistics.stdev(averaged)
+
+
+def test_the_power_calculation_uses_the_spread_of_the_committed_run():
+    """Each design's assumed SD is the one its source run measured (recomputed here, so it cannot
+    drift from the file)."""
+    design = DESIGNS["small"]
+    assert design.assumed_sd_pct == pytest.approx(_committed_endpoint_sd(design.sd_source), abs=0.005)
+    # the recomputation is the decisive report's own: its primary row's SD
+    m = json.loads((Path(__file__).resolve().parents[1] / "docs/results/decisive_small/metrics.json").read_text())
+    assert _committed_endpoint_sd("decisive_small") == pytest.approx(m["primary"]["sd"], rel=1e-9)
 
 
 def test_the_docs_preset_table_is_the_code_s():

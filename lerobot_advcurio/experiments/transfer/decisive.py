@@ -47,6 +47,25 @@ VALIDATION_B_SEED = 960_000
 VALIDATION_EVAL_SEED = 975_000
 ARMS = ("random", "curious")  # the two collections; random is fine-tuned at N and at 2 N
 RUNS = ("random_n", "random_2n", "curious_n")  # the three fine-tunes of every seed
+SCHEDULES = ("constant", "cosine")
+
+
+def cosine_args(steps: int, lr: float, betas: tuple[float, float], grad_clip_norm: float) -> list[str]:
+    """lerobot-train flags for LeRobot's Adam and cosine scheduler in place of the policy's
+    constant-rate preset: the same Adam (the policy's two parameter groups keep their own rates,
+    which the schedule scales alike), decayed to 1 % of them at ``steps``, no warm-up."""
+    return [
+        "--use_policy_training_preset=false",
+        "--optimizer.type=adam",
+        f"--optimizer.lr={lr}",
+        f"--optimizer.betas=[{betas[0]},{betas[1]}]",
+        f"--optimizer.grad_clip_norm={grad_clip_norm}",
+        "--scheduler.type=cosine_decay_with_warmup",
+        "--scheduler.num_warmup_steps=0",
+        f"--scheduler.num_decay_steps={steps}",
+        f"--scheduler.peak_lr={lr}",
+        f"--scheduler.decay_lr={lr / 100}",
+    ]
 
 
 @dataclass(frozen=True)
@@ -66,6 +85,13 @@ class DecisiveDesign:
             curious arm (secondary; after the seeds).
         assumed_sd_pct / effect_pct: the power calculation's per-seed SD of the endpoint and the gain
             it should detect at 80 % power.
+        sd_source: the committed metrics file (under ``docs/results``) that ``assumed_sd_pct`` comes
+            from: ``small`` (the four-arm run, curious vs random at N = 10, the three sets averaged)
+            or ``decisive_small`` (the first decisive run's primary endpoint); a test recomputes it.
+        schedule: the fine-tune learning rate over its steps: ``constant`` (the policy's training
+            preset) or ``cosine`` (LeRobot's ``cosine_decay_with_warmup`` from the policy's rates to
+            1 % of them at the last step, no warm-up). With ``cosine`` every grid value of the
+            validation stage is its own run (an intermediate checkpoint has not decayed).
     """
 
     n: int
@@ -80,12 +106,16 @@ class DecisiveDesign:
     # a test recomputes it) and the gain worth detecting
     assumed_sd_pct: float = 7.24
     effect_pct: float = 5.0
+    sd_source: str = "small"
+    schedule: str = "constant"
 
     def __post_init__(self):
         if self.n < 1 or not self.budget_grid or list(self.budget_grid) != sorted(set(self.budget_grid)):
             raise ExperimentError(f"a decisive design needs n >= 1 and an increasing budget grid, got {self}")
         if min(self.budget_grid) < 1 or self.validation_seeds < 1 or self.validation_episodes < 1:
             raise ExperimentError(f"budget grid, validation seeds and episodes must be positive, got {self}")
+        if self.schedule not in SCHEDULES:
+            raise ExperimentError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
 
 
 DESIGNS: dict[str, DecisiveDesign] = {
@@ -186,7 +216,12 @@ class DecisiveExperiment(Experiment):
     def _finetune_args(self, repo_id: str, root: Path, episodes: int, steps: int, seed: int, save_freq: int):
         from lerobot_advcurio.data.lerobot_io import video_backend
 
+        schedule = []
+        if self.design.schedule == "cosine":  # the pretrained policy's own Adam settings, decayed
+            c = json.loads((self.pretrained() / "config.json").read_text())
+            schedule = cosine_args(steps, c["predictor_lr"], tuple(c["predictor_betas"]), c["grad_clip_norm"])
         return [
+            *schedule,
             f"--policy.path={self.pretrained()}",
             f"--policy.device={self.cfg.device}",
             "--policy.push_to_hub=false",
@@ -220,18 +255,24 @@ class DecisiveExperiment(Experiment):
         self.collect(name, "B", "random", 2 * d.n, first_episode_seed=VALIDATION_B_SEED + 1000 * v)
         repo_id, root = self.dataset(name)
         out = self.out / "validation" / f"run_{v}"
-        step = _gcd(d.budget_grid)
-        self.train(
-            out,
-            self._finetune_args(repo_id, root, 2 * d.n, max(d.budget_grid), seed=VALIDATION_B_SEED + v, save_freq=step),
-            max(d.budget_grid),
-            f"validation_{v}_finetune",
-        )
         eval_repo, eval_root = self.dataset("validation_eval")
+        seed = VALIDATION_B_SEED + v
         curve = {}
-        for steps in d.budget_grid:
-            checkpoint = out / "checkpoints" / f"{steps:06d}" / "pretrained_model"
-            curve[steps] = self._evaluate_on(checkpoint, eval_repo, eval_root, out / f"eval_{steps}.json")
+        if d.schedule == "constant":  # one run, a checkpoint at every grid value
+            step = _gcd(d.budget_grid)
+            top = max(d.budget_grid)
+            args = self._finetune_args(repo_id, root, 2 * d.n, top, seed=seed, save_freq=step)
+            self.train(out, args, top, f"validation_{v}_finetune")
+            for steps in d.budget_grid:
+                checkpoint = out / "checkpoints" / f"{steps:06d}" / "pretrained_model"
+                curve[steps] = self._evaluate_on(checkpoint, eval_repo, eval_root, out / f"eval_{steps}.json")
+        else:  # a decayed schedule ends at its own last step: one run per grid value
+            for steps in d.budget_grid:
+                run = out / f"steps_{steps}"
+                args = self._finetune_args(repo_id, root, 2 * d.n, steps, seed=seed, save_freq=steps)
+                self.train(run, args, steps, f"validation_{v}_finetune_{steps}")
+                checkpoint = run / "checkpoints" / "last" / "pretrained_model"
+                curve[steps] = self._evaluate_on(checkpoint, eval_repo, eval_root, out / f"eval_{steps}.json")
         return {"curve": {str(k): v for k, v in curve.items()}}
 
     def choose(self) -> dict:
@@ -295,14 +336,21 @@ class DecisiveExperiment(Experiment):
                 f"- **Sanity row, first**: random 2N = {2 * d.n} against random N = {d.n} by the same interval; "
                 "unless it says yes, the primary is not read as evidence.",
                 f"- **Seeds**: {list(p.seeds)} ({n_seeds}).",
-                f"- **Power**: the endpoint's per-seed SD in the committed `small` run was {d.assumed_sd_pct:g} %; "
+                f"- **Power**: the endpoint's per-seed SD in the committed `{d.sd_source}` run "
+                f"(`docs/results/{d.sd_source}/metrics.json`) was {d.assumed_sd_pct:g} %; "
                 f"{wanted} seeds would detect a {d.effect_pct:g} % gain at 80 % power (two-sided 5 %); "
                 f"{power_line}.",
                 f"- **Budgets**: domain A {p.domain_a_episodes} random episodes, pretraining {p.pretrain_steps} "
                 f"steps of batch {p.pretrain_batch_size} (`{p.model_preset}` model); per seed and arm the same "
                 f"episode seeds ({B_SEED_BASE} + 1000 seed + i); curious CEM {p.cem_samples} samples x "
                 f"{p.cem_iterations} iterations, {p.cem_elites} elites, replan every {p.replan_interval} steps; "
-                f"fine-tune batch {p.finetune_batch_size}, the same steps for every run.",
+                f"fine-tune batch {p.finetune_batch_size}, the same steps for every run, learning rate "
+                + (
+                    "constant (the policy's preset)"
+                    if d.schedule == "constant"
+                    else "cosine-decayed from the pretrained policy's rates to 1 % of them at the last step"
+                )
+                + ".",
                 f"- **Fine-tune steps, chosen on validation data only**: {d.validation_seeds} run(s) of random "
                 f"2N episodes from validation seeds ({VALIDATION_B_SEED}+), validation set of "
                 f"{d.validation_episodes} episodes ({VALIDATION_EVAL_SEED}+); grid {list(d.budget_grid)}; the "
