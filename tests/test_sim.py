@@ -276,20 +276,26 @@ def test_sim_robot_refuses_a_second_connect():
     assert not robot.is_connected
 
 
-def test_sim_robot_names_what_it_got_when_an_action_does_not_fit():
-    """lerobot-rollout's return to its initial pose sends position targets: the message says the
-    sim takes deltas and which flag avoids it (it said "missing [dx.vel ...]; expects [dx.vel ...]")."""
+def test_sim_robot_is_driven_back_to_a_pose_and_names_what_it_got_otherwise():
+    """lerobot-rollout returns a robot to the pose it started from by sending position targets
+    (``ee_x.pos`` ...): the sim moves towards them by delta steps (it logged "Could not return to
+    initial position"); an action of neither kind names what it got."""
     from lerobot_advcurio.integrations.lerobot_robot import AdvCurioSimRobot, AdvCurioSimRobotConfig
 
     robot = AdvCurioSimRobot(AdvCurioSimRobotConfig(domain="A"))
     robot.connect()
     try:
-        pose = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
-        with pytest.raises(
-            ValueError, match=r"takes delta actions .* got position targets .* --return_to_initial_position=false"
-        ):
-            robot.send_action(pose)
-        with pytest.raises(ValueError, match=r"the action has \['x'\]; advcurio_sim expects"):
+        start = {k: v for k, v in robot.get_observation().items() if k.endswith(".pos")}
+        for _ in range(3):
+            robot.send_action({"dx.vel": 1.0, "dy.vel": -1.0, "dz.vel": 0.5, "dyaw.vel": 0.0, "grip.vel": -1.0})
+        moved = robot.get_observation()
+        far = abs(moved["ee_x.pos"] - start["ee_x.pos"]) + abs(moved["ee_y.pos"] - start["ee_y.pos"])
+        for _ in range(6):
+            robot.send_action(start)
+        back = robot.get_observation()
+        near = abs(back["ee_x.pos"] - start["ee_x.pos"]) + abs(back["ee_y.pos"] - start["ee_y.pos"])
+        assert far > 0.05 and near < 0.2 * far
+        with pytest.raises(ValueError, match=r"the action has \['x'\]; advcurio_sim expects delta actions"):
             robot.send_action({"x": 0.0})
     finally:
         robot.disconnect()

@@ -2,8 +2,9 @@
 
 So that deployment tools meant for real arms (``lerobot-rollout``) drive the policy exactly as on
 hardware: ``get_observation`` returns the five state values and the ``top`` camera image,
-``send_action`` takes ``dx, dy, dz, dyaw, grip``. The sim resets itself (next seed) when an
-episode of ``episode_length`` steps ends.
+``send_action`` takes ``dx, dy, dz, dyaw, grip``, or a pose target in the state's names (what
+lerobot-rollout sends to bring a robot back to where it started), which it moves towards by one
+delta step. The sim resets itself (next seed) when an episode of ``episode_length`` steps ends.
 
 Feature names are the datasets' (``ee_x.pos`` ..., ``dx.vel`` ..., in the order of
 ``observation.state`` and ``action`` of advcurio-collect, with LeRobot's motor suffixes that
@@ -23,7 +24,7 @@ from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 
 from lerobot_advcurio.sim.domains import check_domain, get_domain
-from lerobot_advcurio.sim.spec import ACTION_NAMES, LEGACY_ACTION_NAMES, STATE_NAMES
+from lerobot_advcurio.sim.spec import ACTION_NAMES, LEGACY_ACTION_NAMES, STATE_NAMES, XYZ_PER_UNIT, YAW_PER_UNIT
 
 STATE_KEYS = tuple(STATE_NAMES)
 ACTION_KEYS = tuple(ACTION_NAMES)
@@ -117,19 +118,30 @@ class AdvCurioSimRobot(Robot):
         if not all(n in action for n in keys) and all(n in action for n in LEGACY_ACTION_NAMES):
             keys = LEGACY_ACTION_NAMES  # a dataset collected with the older names
         missing = [n for n in keys if n not in action]
-        if missing:
-            got = sorted(action)
-            if any(n in STATE_KEYS for n in got):  # e.g. lerobot-rollout returning to its initial pose
-                raise ValueError(
-                    f"advcurio_sim takes delta actions {list(ACTION_KEYS)}, got position targets {got}: it cannot "
-                    "be driven to a pose (run lerobot-rollout with --return_to_initial_position=false)"
-                )
-            raise ValueError(f"the action has {got}; advcurio_sim expects {list(ACTION_KEYS)}")
-        vector = np.array([float(action[n]) for n in keys], dtype=np.float32)
+        if missing and all(n in action for n in STATE_KEYS[:4]):
+            # a pose target (lerobot-rollout returning to the pose it started from): one delta step towards it
+            vector = self._towards(action)
+        elif missing:
+            raise ValueError(
+                f"the action has {sorted(action)}; advcurio_sim expects delta actions {list(ACTION_KEYS)} "
+                f"or a pose target {list(STATE_KEYS)}"
+            )
+        else:
+            vector = np.array([float(action[n]) for n in keys], dtype=np.float32)
         self._obs, _, terminated, truncated, info = self.env.step(vector)
         if terminated or truncated:
             self._reset()
         return {n: float(v) for n, v in zip(ACTION_KEYS, info["action"], strict=True)}
+
+    def _towards(self, pose: dict) -> np.ndarray:
+        """The delta action that moves the grasp point and yaw towards ``pose`` (as far as one step
+        may: 3 cm, 0.1 rad), opening the gripper if the pose's aperture is wider than now."""
+        now = self._obs["agent_pos"]
+        per_unit = (XYZ_PER_UNIT, XYZ_PER_UNIT, XYZ_PER_UNIT, YAW_PER_UNIT)
+        move = [(float(pose[n]) - float(now[i])) / per_unit[i] for i, n in enumerate(STATE_KEYS[:4])]
+        aperture = pose.get(STATE_KEYS[4])
+        grip = -1.0 if aperture is None or float(aperture) >= float(now[4]) else 1.0
+        return np.clip(np.array([*move, grip], dtype=np.float32), -1.0, 1.0)
 
     def disconnect(self) -> None:
         if self.env is not None:
