@@ -211,7 +211,11 @@ def _rollout_args(checkpoint, root) -> list[str]:
 @pytest.mark.slow
 def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
     root = tmp_path / "rollout"
-    run(*_rollout_args(checkpoint, root), "--dataset.num_episodes=2", "--dataset.episode_time_s=2")
+    out = run(*_rollout_args(checkpoint, root), "--dataset.num_episodes=2", "--dataset.episode_time_s=2")
+    printed = out.stdout + out.stderr
+    # the stock tool is quiet too: the plugin sets FFmpeg's level when LeRobot imports it, and the
+    # README's flags leave no return-to-initial-position complaint
+    assert "moov atom" not in printed and "return to initial position" not in printed.lower()
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
     # the README's form: the dataset's fps is --dataset.fps (without it: 30); 2 s at 10 fps is at
     # most ~20 frames per episode, fewer when replans make steps late (episodes are wall-clock timed)

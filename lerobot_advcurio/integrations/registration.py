@@ -27,6 +27,18 @@ def register() -> None:
     except ImportError:  # lerobot not installed: the sim and gym id still work
         return
     _shorten_torchcodec_fallback()
+    _quiet_ffmpeg()
+
+
+def _quiet_ffmpeg() -> None:
+    """FFmpeg's global log level to WARNING: LeRobot's video writers hand FFmpeg's log back to
+    its terminal callback after each video, which then prints an INFO line per file ("moving the
+    moov atom ..."); stock tools (lerobot-record, lerobot-rollout) import this plugin first."""
+    try:
+        import av
+    except ImportError:
+        return
+    av.logging.set_libav_level(av.logging.WARNING)
 
 
 FALLBACK_LINE = "torchcodec cannot load (no system FFmpeg libraries): LeRobot decodes videos with PyAV"
