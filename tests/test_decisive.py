@@ -58,8 +58,8 @@ def test_the_preregistration_names_endpoint_rule_seeds_budgets_and_command(tmp_p
         ]
     )
     text = path.read_text()
-    assert "N = 10" in text and "t = 4.303 at 2 df" in text and "upper bound < +3 %" in text
-    assert "**Seeds**: [0, 1, 2]" in text and "grid [25, 50, 100]" in text
+    assert "N = 2 episodes" in text and "t = 4.303 at 2 df" in text and "upper bound < +3 %" in text
+    assert "**Seeds**: [0, 1, 2]" in text and "grid [25, 50, 100]" in text and "learning rate constant" in text
     assert f"--output_dir={tmp_path / 'run'}" in text and "--seeds=[0,1,2]" in text
     assert not (tmp_path / "run").exists()  # writing the pre-registration runs nothing
 

@@ -22,11 +22,10 @@ from pathlib import Path
 
 VARIANTS = {  # name: (schedule, episodes, steps, checkpoint every); in the order they run
     "constant_n5": ("constant", 5, 400, 100),
-    "constant_n10": ("constant", 10, 400, 100),
-    "cosine200_n5": ("cosine", 5, 200, 200),
-    "cosine200_n10": ("cosine", 10, 200, 200),
-    "constant_n20": ("constant", 20, 400, 100),
-    "cosine200_n20": ("cosine", 20, 200, 200),
+    # constant_n5 was flat from 100 to 400 steps (and 2N = 20 at 100 steps in the first decisive
+    # run's validation was no better): the amount of data shows, if anywhere, at smaller N
+    "constant200_n1": ("constant", 1, 200, 50),
+    "constant200_n2": ("constant", 2, 200, 50),
 }
 
 
