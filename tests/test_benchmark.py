@@ -55,7 +55,32 @@ def test_cli_env_section_writes_the_machine_record_and_positive_numbers(tmp_path
         assert isinstance(env[key], float) and env[key] > 0, (key, env[key])
     assert env["steps_per_s_without_resets"] >= env["steps_per_s"]  # the same steps in less time
     printed = capsys.readouterr().out
-    assert printed.startswith("[env] {") and json.loads(printed[printed.index("\n") + 1 :]) == results
+    # a short table, met or not per goal; the figures only in --output (it printed ~130 lines of JSON twice)
+    assert printed.startswith("[env] done in ") and "{" not in printed
+    assert "env  sim steps/s (resets included)" in printed
+    assert "1 of 1 goals met" in printed or "0 of 1 goals met" in printed
+    assert f"every figure and the machine: {out}" in printed
+
+
+def test_the_goal_table_says_met_or_not_per_goal():
+    from lerobot_advcurio.benchmarks.goals import goal_rows, goal_table
+
+    results = {
+        "env": {"steps_per_s": 250.0, "goal_steps_per_s": 300},
+        "contended": {"ratio": 0.45, "goal_ratio": 0.4},
+        "rollout": {"goal_ratio": 1.0, "sync": {"ratio": 0.69}, "rtc": {"ratio": 1.0}},
+        "train": {"tiny": {"time_ratio": 1.3, "memory_ratio": 1.4, "goal_ratio": 1.35}},
+    }
+    met = {r["goal"]: r["met"] for r in goal_rows(results)}
+    assert met == {
+        "sim steps/s (resets included)": False,
+        "each of two trainings / one alone": True,
+        "sync: frames / commanded": False,
+        "rtc: frames / commanded": True,
+        "tiny: L1 + GAN / L1 only, time": True,
+        "tiny: L1 + GAN / L1 only, memory": False,
+    }
+    assert goal_table(results).endswith("3 of 6 goals met")
 
 
 def test_cli_unknown_section_exits_2_with_one_line_naming_the_valid_ones(tmp_path, capsys):

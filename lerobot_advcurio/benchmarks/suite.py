@@ -51,7 +51,6 @@ of the per-round ratios, so that the machine's speed drifting between runs stays
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import shutil
@@ -794,8 +793,9 @@ def run(cfg: BenchmarkConfig) -> dict:
         "rollout": bench_rollout,
     }
     for name in chosen:
+        t0 = time.perf_counter()
         results[name] = runners[name](cfg)
-        print(f"[{name}] {json.dumps(results[name], default=_short)}", flush=True)
+        print(f"[{name}] done in {time.perf_counter() - t0:.0f} s", flush=True)
     return results
 
 
@@ -828,7 +828,3 @@ def _machine() -> dict:
         "torch": torch.__version__,
         "python": platform.python_version(),
     }
-
-
-def _short(value):
-    return round(value, 4) if isinstance(value, float) else str(value)
