@@ -103,6 +103,7 @@ def _train(data_root: Path, out: Path) -> Path:
             "--policy.device=cpu",
             "--policy.push_to_hub=false",
             "--policy.image_key=observation.images.front",
+            "--policy.image_size=[48,48]",  # the 84 x 84 frames resized: replans fast enough for RTC on busy cores
             *jointarm.SEMANTICS_FLAGS,
             "--dataset.repo_id=local/jointarm_random",
             f"--dataset.root={data_root}",
@@ -147,7 +148,7 @@ def test_the_policy_trained_on_the_env_declares_its_semantics(jointarm_checkpoin
     config = json.loads((checkpoint / "config.json").read_text())
     assert config["action_mode"] == "absolute" and config["position_features"] == jointarm.JOINTS
     assert config["gripper_index"] == 4 and config["gripper_range"] == [1, 0]
-    assert config["image_key"] == "observation.images.front" and config["image_size"] == [80, 80]
+    assert config["image_key"] == "observation.images.front" and config["image_size"] == [48, 48]
 
 
 @pytest.mark.slow
@@ -225,7 +226,7 @@ def test_rtc_rollout_on_the_joint_arm_robot_stays_in_bounds(jointarm_checkpoint)
         f"--dataset.root={root}",
         "--dataset.reset_time_s=0",
         "--dataset.num_episodes=1",
-        "--dataset.episode_time_s=4",
+        "--dataset.episode_time_s=8",  # RTC needs a replan shorter than a chunk; on loaded cores 4 s gave no frame
         "--dataset.push_to_hub=false",
         "--return_to_initial_position=false",
         "--play_sounds=false",

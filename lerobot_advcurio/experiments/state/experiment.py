@@ -218,6 +218,24 @@ def _run_one(settings, path: Path, progress: bool = False) -> str:
     return f"{_summary(result)} ({result['timing']['total']:.0f} s)"
 
 
+def _die_with(parent: int) -> None:
+    """On Linux, ask the kernel to SIGKILL this process when the sweep dies (PR_SET_PDEATHSIG):
+    a polling thread alone was seen to outlive a killed sweep by over 15 s on busy cores."""
+    import ctypes
+    import os
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the sweep died before the request took effect
+        os._exit(1)
+
+
 def _worker_start(parent: int) -> None:
     """A sweep worker: one torch thread, and gone as soon as the sweep is (killed or not)."""
     import os
@@ -226,8 +244,9 @@ def _worker_start(parent: int) -> None:
     import torch
 
     torch.set_num_threads(1)
+    _die_with(parent)
 
-    def watch():
+    def watch():  # where the kernel cannot do it (not Linux)
         while os.getppid() == parent:
             time.sleep(1.0)
         os._exit(1)  # the sweep died: its runs are redone when it is resumed
