@@ -246,13 +246,13 @@ def test_resume_with_other_settings_is_refused(experiment, tmp_path):
 
 
 def test_readme_results_are_the_rendering_of_the_committed_metrics():
-    """The README's numbers come from docs/results/small/metrics.json, not from a keyboard."""
+    """The four-arm table (docs/results.md) comes from docs/results/small/metrics.json, not from a keyboard."""
     from lerobot_advcurio.experiments.results_io import read_block
     from lerobot_advcurio.experiments.transfer.report import README_END, README_START, readme_results
 
     root = Path(__file__).resolve().parents[1]
     metrics = json.loads((root / "docs" / "results" / "small" / "metrics.json").read_text())
-    block = read_block(root / "README.md", README_START, README_END)
+    block = read_block(root / "docs" / "results.md", README_START, README_END)
     assert block == readme_results(metrics).strip()
     assert metrics["preset"] == "small" and len(metrics["seeds"]) >= 3
 
