@@ -88,9 +88,9 @@ case "$cmd" in
     # flags go to advcurio-experiment.
     .venv/bin/advcurio-experiment --design=decisive --preset=quick --output_dir=outputs/decisive_quick "$@"
     echo "run.sh: the quick preset is a preview: one seed cannot give a verdict (the interval needs two or"
-    echo "more). The committed answer comes from the pre-registered small run (docs/results/decisive_small):"
-    echo "  .venv/bin/advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small \\"
-    echo "    --seeds=[100,101,102,103,104,105,106,107,108,109,110,111,112,113]   # about 1.5 h, resumable"
+    echo "more). The committed answer comes from the pre-registered small run (docs/results/decisive_small2):"
+    echo "  .venv/bin/advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small_v2 \\"
+    echo "    --seeds=[200,201,202,203,204,205,206,207,208,209,210,211,212,213,214,215,216,217,218]   # about 1.5-2 h, resumable"
     ;;
   test)
     setup

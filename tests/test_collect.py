@@ -198,3 +198,25 @@ def test_recipes_load_with_config_path(tmp_path):
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["repo_id"] == "local/advcurio_b_control" and summary["episodes"] == 1
     assert load(root, repo_id="local/advcurio_b_control").meta.robot_type == "advcurio_baxter_sim"
+
+
+@pytest.mark.slow
+def test_curious_collection_at_another_frame_size_than_the_checkpoint_s(tmp_path):
+    """A 48 x 64 checkpoint collecting 96 x 128 frames: the policy resizes what it plans on, so the
+    collection runs (it crashed after staging had begun, leaving a folder a rerun refused)."""
+    root = tmp_path / "big"
+    out = collect(
+        "--domain=B",
+        "--policy=curious",
+        f"--policy_path={ROOT / 'tests' / 'data' / 'tiny_checkpoint_2026_12'}",
+        "--cem_samples=8",
+        "--cem_iterations=1",
+        "--image_size=96,128",
+        "--episodes=1",
+        "--episode_length=6",
+        "--repo_id=local/test",
+        f"--root={root}",
+    )
+    assert "collected 1 new episodes" in out.stdout
+    assert tuple(load(root).meta.features["observation.images.top"]["shape"]) == (96, 128, 3)
+    assert not list(tmp_path.glob("big.*"))  # no staging or build folder left

@@ -39,7 +39,7 @@ NOT_RUN = {
     "./run.sh test": "this test suite itself",
     "advcurio-experiment --preset=tiny": "~3 min; run by the tiny experiment fixture (test_experiment)",
     "advcurio-experiment --preset=small": "1-2 h; the committed results (docs/results/small)",
-    "advcurio-experiment --design=decisive --preset=small": "~1.5 h; the committed results (docs/results/decisive_small)",
+    "advcurio-experiment --design=decisive --preset=small": "~1.5-2 h; the committed results (docs/results/decisive_small2)",
     "advcurio-state-experiment --preset=small": "~2 h; the committed results (docs/results/state_small)",
     "advcurio-convert-robonet": "needs RoboNet HDF5 files; test_robonet converts synthetic ones",
 }
@@ -111,4 +111,5 @@ def test_readme_commands_run_in_order_from_a_fresh_folder(tmp_path):
     )
     # what the commands made, where the README says
     assert (tmp_path / "outputs" / "train" / "a_tiny" / "checkpoints" / "last" / "pretrained_model").is_dir()
-    assert list((tmp_path / "lerobot_home" / "local").glob("rollout_sim*")), "lerobot-rollout wrote no dataset"
+    rollout = tmp_path / "outputs" / "datasets" / "rollout_sim"  # --dataset.root, not the Hugging Face cache
+    assert (rollout / "meta" / "info.json").is_file(), "lerobot-rollout wrote no dataset under outputs/"
