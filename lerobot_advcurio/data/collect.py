@@ -637,6 +637,25 @@ def build_from_staging(lay: Layout, write: Callable[[Path], dict]) -> dict:
     return stats
 
 
+def open_dataset(root: Path, building: Path, repo_id: str, done: int, **create):
+    """The LeRobotDataset a collection writes into at ``building``: a copy of the one at ``root``
+    to extend when it holds ``done`` > 0 episodes, else a new one (``LeRobotDataset.create(**create)``)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_advcurio.data.folders import INSIDE_PREFIX
+    from lerobot_advcurio.data.lerobot_io import quiet_writers, video_backend
+
+    quiet_writers()
+    if done > 0:
+        shutil.copytree(
+            root,
+            building,
+            ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)] if Path(d) == root else [],
+        )
+        return LeRobotDataset.resume(repo_id, root=building, video_backend=video_backend())
+    return LeRobotDataset.create(repo_id, root=building, video_backend=video_backend(), **create)
+
+
 def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress: bool) -> dict:
     return build_from_staging(
         lay, lambda building: _write_dataset(lay.root, lay.staging, building, spec, done, episodes, progress)
@@ -646,30 +665,17 @@ def _build(lay: Layout, spec: CollectionSpec, done: int, episodes: int, progress
 def _write_dataset(
     root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int, progress: bool
 ) -> dict:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from lerobot_advcurio.data.folders import INSIDE_PREFIX
-    from lerobot_advcurio.data.lerobot_io import quiet_writers, video_backend
-
-    quiet_writers()
     domain = get_domain(spec.domain)
-    if done > 0:
-        shutil.copytree(
-            root,
-            building,
-            ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)] if Path(d) == root else [],
-        )
-        ds = LeRobotDataset.resume(spec.repo_id, root=building, video_backend=video_backend())
-    else:
-        ds = LeRobotDataset.create(
-            spec.repo_id,
-            fps=FPS,
-            features=dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain)),
-            root=building,
-            robot_type=domain.robot_type,
-            use_videos=spec.video,
-            video_backend=video_backend(),
-        )
+    ds = open_dataset(
+        root,
+        building,
+        spec.repo_id,
+        done,
+        fps=FPS,
+        features=dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain)),
+        robot_type=domain.robot_type,
+        use_videos=spec.video,
+    )
     frames = grasped = contacts = 0
     force_sum = 0.0
     first_frame = int(ds.meta.total_frames)  # the global index of the first frame added here

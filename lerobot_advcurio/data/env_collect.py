@@ -34,6 +34,7 @@ from lerobot_advcurio.data.collect import (
     _spec_diff,
     _write_atomic,
     build_from_staging,
+    open_dataset,
     open_staging,
     prepare,
 )
@@ -330,31 +331,16 @@ def collect_env(
 
 
 def _write(root, staging, building, spec, env_cfg, features, task, done, episodes, bounds, progress) -> dict:
-    import shutil
-
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from lerobot_advcurio.data.folders import INSIDE_PREFIX
-    from lerobot_advcurio.data.lerobot_io import quiet_writers, video_backend
-
-    quiet_writers()
-    if done > 0:
-        shutil.copytree(
-            root,
-            building,
-            ignore=lambda d, names: [n for n in names if n.startswith(INSIDE_PREFIX)] if Path(d) == root else [],
-        )
-        ds = LeRobotDataset.resume(spec.repo_id, root=building, video_backend=video_backend())
-    else:
-        ds = LeRobotDataset.create(
-            spec.repo_id,
-            fps=int(env_cfg.fps),
-            features=features,
-            root=building,
-            robot_type=spec.env_type,
-            use_videos=spec.video,
-            video_backend=video_backend(),
-        )
+    ds = open_dataset(
+        root,
+        building,
+        spec.repo_id,
+        done,
+        fps=int(env_cfg.fps),
+        features=features,
+        robot_type=spec.env_type,
+        use_videos=spec.video,
+    )
     frames = outside = 0
     low, high = bounds
     for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
