@@ -266,11 +266,7 @@ def run_env(cfg: CollectConfig) -> dict:
         )
     finally:
         vec.close()
-    summary["repo_id"] = repo_id
-    if cfg.push_to_hub:
-        push(repo_id, root)
-        summary["pushed"] = True
-    return summary
+    return _published(summary, cfg, repo_id, root)
 
 
 def run(cfg: CollectConfig) -> dict:
@@ -333,6 +329,11 @@ def run(cfg: CollectConfig) -> dict:
     finally:
         for env in envs:
             env.close()
+    return _published(summary, cfg, repo_id, root)
+
+
+def _published(summary: dict, cfg: CollectConfig, repo_id: str, root: Path) -> dict:
+    """The summary of a finished collection, pushed to the Hub first with ``--push_to_hub``."""
     summary["repo_id"] = repo_id
     if cfg.push_to_hub:
         push(repo_id, root)

@@ -390,16 +390,21 @@ def _spec_diff(recorded: dict, spec) -> dict:
     }
 
 
+def check_recorded_spec(root: Path, recorded: dict, spec) -> None:
+    """CollectionError naming every setting where ``spec`` differs from the dataset's recorded one."""
+    diff = _spec_diff(recorded, spec)
+    if diff:
+        raise CollectionError(
+            f"cannot resume: the dataset at {root} was collected with other settings (dataset, "
+            f"requested): {diff}; pass the same flags or choose another --root"
+        )
+
+
 def _check_existing(root: Path, spec: CollectionSpec) -> int:
     """Episodes already in the dataset at ``root`` (which must match ``spec``)."""
     recorded = root / SPEC_FILE
     if recorded.is_file():  # written by every collection since this file exists; older ones: features only
-        diff = _spec_diff(json.loads(recorded.read_text())["spec"], spec)
-        if diff:
-            raise CollectionError(
-                f"cannot resume: the dataset at {root} was collected with other settings (dataset, "
-                f"requested): {diff}; pass the same flags or choose another --root"
-            )
+        check_recorded_spec(root, json.loads(recorded.read_text())["spec"], spec)
     info = json.loads((root / "meta" / "info.json").read_text())
     expected = dataset_features(spec.image_size, spec.video, objects=max_objects(spec.domain))
     have = info.get("features", {})

@@ -31,9 +31,9 @@ from lerobot_advcurio.data.collect import (
     SPEC_FILE,
     CollectionError,
     _jsonable,
-    _spec_diff,
     _write_atomic,
     build_from_staging,
+    check_recorded_spec,
     open_dataset,
     open_staging,
     prepare,
@@ -278,12 +278,7 @@ def check_existing_env_dataset(features: dict):
             raise CollectionError(
                 f"the dataset at {root} was not collected from a LeRobot env by advcurio-collect; choose another --root"
             )
-        diff = _spec_diff(json.loads(recorded.read_text())["spec"], spec)
-        if diff:
-            raise CollectionError(
-                f"cannot resume: the dataset at {root} was collected with other settings (dataset, requested): "
-                f"{diff}; pass the same flags or choose another --root"
-            )
+        check_recorded_spec(root, json.loads(recorded.read_text())["spec"], spec)
         info = json.loads((root / "meta" / "info.json").read_text())
         for key, ft in features.items():
             got = info["features"].get(key)
