@@ -83,7 +83,7 @@ shift || true
 case "$cmd" in
   main)
     setup
-    # Main job: a first run of the decisive curious-vs-random design (quick preset: one seed, N = 4;
+    # Main job: a first run of the decisive curious-vs-random design (quick preset: the small run's design, N = 2, at one seed;
     # 6 min on 2 idle AMD EPYC cores) and its report. Rerunning resumes: finished stages are skipped. Extra
     # flags go to advcurio-experiment.
     .venv/bin/advcurio-experiment --design=decisive --preset=quick --output_dir=outputs/decisive_quick "$@"

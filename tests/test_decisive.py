@@ -140,8 +140,9 @@ def _committed_endpoint_sd(source: str) -> float:
 def test_the_power_calculation_uses_the_spread_of_the_committed_run():
     """Each design's assumed SD is the one its source run measured (recomputed here, so it cannot
     drift from the file)."""
-    design = DESIGNS["small"]
-    assert design.assumed_sd_pct == pytest.approx(_committed_endpoint_sd(design.sd_source), abs=0.005)
+    for name in ("quick", "small"):
+        design = DESIGNS[name]
+        assert design.assumed_sd_pct == pytest.approx(_committed_endpoint_sd(design.sd_source), abs=0.005), name
     # the recomputation is the decisive report's own: its primary row's SD
     m = json.loads((Path(__file__).resolve().parents[1] / "docs/results/decisive_small/metrics.json").read_text())
     assert _committed_endpoint_sd("decisive_small") == pytest.approx(m["primary"]["sd"], rel=1e-9)

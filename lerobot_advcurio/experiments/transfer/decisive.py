@@ -120,7 +120,16 @@ class DecisiveDesign:
 
 DESIGNS: dict[str, DecisiveDesign] = {
     "tiny": DecisiveDesign(n=1, budget_grid=(2, 4), validation_seeds=1, validation_episodes=2),
-    "quick": DecisiveDesign(n=4, budget_grid=(20, 40), validation_seeds=1, validation_episodes=4, oracle_replans=4),
+    # ./run.sh main: small's design (N = 2, the same grid) at one seed, with one validation run and a short oracle
+    "quick": DecisiveDesign(
+        n=2,
+        budget_grid=(25, 50, 100),
+        validation_seeds=1,
+        validation_episodes=4,
+        oracle_replans=4,
+        assumed_sd_pct=7.21,
+        sd_source="decisive_small",
+    ),
     # N = 2: on validation data (docs/results/decisive_small2/validation_study.json) five episodes
     # already saturate a fine-tune (100-400 steps alike, and no worse than 20 in the first decisive
     # run), so the amount of data can only show at a few episodes; one episode is ~20 % worse
