@@ -14,7 +14,9 @@ advcurio CLI call it before any work):
 - otherwise the process takes, without waiting, as many of this machine's per-core lease files
   (``flock``, released by the kernel when the process ends, however it ends) as are free, and
   no more than the cores not already kept busy by other processes (``/proc/stat`` over a short
-  window), at least one; ``torch.set_num_threads`` is called with that count and never again.
+  window), at least one; a process that leased every core looks once more (a process started at
+  the same moment may have found no lease left and run one thread) and gives back what is now
+  busy; ``torch.set_num_threads`` is called with that count and never again.
 
 So a job alone on the machine uses every core, and jobs started beside it (together or later) use
 what is left, one thread at the least; the thread count never changes in the middle of a run.
@@ -133,6 +135,15 @@ def claim() -> Claim:
             busy = busy_cores() if cores > 1 else 0.0
             free = max(1, min(cores, int(cores - busy + 0.5)))
             fds = _take_leases(cores, free)
+            if len(fds) == cores > 1:
+                # every core leased: a process started at the same moment may have sampled the
+                # machine idle too and gone on with one thread (no lease left); look once more,
+                # and leave it its core (2 + 1 threads on 2 cores was 4 pairs in 10)
+                busy = busy_cores()
+                keep = max(1, min(cores, int(cores - busy + 0.5)))
+                for fd in fds[keep:]:
+                    os.close(fd)
+                fds = fds[:keep]
             _LEASE_FDS.extend(fds)
             threads = max(1, min(free, len(fds)))
             if threads != torch.get_num_threads():

@@ -64,6 +64,35 @@ def test_the_claim_is_made_once_per_process():
     assert claim() is first
 
 
+# a process that claims its threads and then keeps them busy for a moment, as a training would
+_BUSY_CLAIM = (
+    "import json, time, torch; from lerobot_advcurio.threads import claim; c = claim(); t = time.time()\n"
+    "while time.time() - t < 1.0: sum(range(10000))\n"
+    "print(json.dumps(c.as_dict()))"
+)
+
+
+@pytest.mark.slow
+def test_two_processes_started_at_the_same_moment_never_take_more_threads_than_cores(tmp_path):
+    """Both sampled the machine idle and one leased every core while the other, finding no lease,
+    ran one thread: 2 + 1 threads on 2 cores in 4 of 10 pairs, the oversubscription that stalls
+    steps and with them SIGINT. The process holding every lease now looks again: 1 pair in 44
+    (two starts just under a sampling window apart still slip through, hence the bound of 2 in 10;
+    the old rule passes it about 1 time in 6)."""
+    cores = len(os.sched_getaffinity(0))
+    if cores < 2:
+        pytest.skip("one core: nothing to share")
+    pairs = []
+    for i in range(10):
+        env = _env(tmp_path / str(i))
+        procs = [
+            subprocess.Popen([sys.executable, "-c", _BUSY_CLAIM], env=env, stdout=subprocess.PIPE, text=True)
+            for _ in range(2)
+        ]
+        pairs.append([json.loads(p.communicate(timeout=120)[0].strip().splitlines()[-1])["threads"] for p in procs])
+    assert sum(sum(pair) > cores for pair in pairs) <= 2, pairs
+
+
 @pytest.mark.slow
 def test_two_trainings_side_by_side_each_keep_their_share():
     """Fails without the thread claim: two default-threaded tiny trainings on 2 cores ran at ~0.2x."""
