@@ -8,7 +8,9 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-PACKAGE = Path(__file__).resolve().parents[1] / "lerobot_advcurio"
+from fixture_paths import ROOT
+
+PACKAGE = ROOT / "lerobot_advcurio"
 # Lowest first. `stock_cli` and `threads` are leaves (they import nothing of the package): every room may use them.
 ROOMS = [
     "stock_cli",
@@ -97,3 +99,64 @@ def test_no_import_circles():
         if m not in state:
             visit(m, [m])
     assert not circles, "import circles:\n" + "\n".join(circles)
+
+
+# ----------------------------------------------------------------------------------------------
+# size: a module says what it owns in a docstring and stays readable in one sitting
+
+MAX_MODULE_LINES = 500
+MAX_CLASS_LINES = 250
+# the modules and classes allowed past the limits, each with its reason (a test keeps the list true)
+LONG_MODULES = {
+    "lerobot_advcurio.policy.modeling_advcurio": "LeRobot builds one PreTrainedPolicy class per policy type, "
+    "and AdvCurioPolicy's training loss, planning and RTC interface live on it",
+    "lerobot_advcurio.policy.configuration_advcurio": "one LeRobot PreTrainedConfig: its fields are the "
+    "--policy.* flags, and most of the lines are their documentation",
+    "lerobot_advcurio.benchmarks.suite": "advcurio-benchmark's sections, one function each, share the "
+    "paired-timing helpers",
+    "lerobot_advcurio.data.collect": "collection's staging format is shared by the writer, resume and the "
+    "recorded-settings check",
+    "lerobot_advcurio.data.robonet": "RoboNet's HDF5 layout and its quirks in one reader and converter",
+    "lerobot_advcurio.models.predictor": "the SAVP-style predictor is one nn.Module with its rollout",
+}
+LONG_CLASSES = {
+    "lerobot_advcurio.policy.modeling_advcurio.AdvCurioPolicy": LONG_MODULES[
+        "lerobot_advcurio.policy.modeling_advcurio"
+    ],
+    "lerobot_advcurio.policy.configuration_advcurio.AdvCurioConfig": LONG_MODULES[
+        "lerobot_advcurio.policy.configuration_advcurio"
+    ],
+    "lerobot_advcurio.models.predictor.FlowPredictor": LONG_MODULES["lerobot_advcurio.models.predictor"],
+    "lerobot_advcurio.sim.env.BinArmEnv": "a gymnasium Env: reset, step, render and the LeRobot env hooks",
+    "lerobot_advcurio.experiments.state.explore.Explorer": "MAX's explore loop: model fitting, planning and "
+    "the SAC task policy share its buffers",
+}
+
+
+def _sizes():
+    modules, classes = {}, {}
+    for module, path in MODULES.items():
+        text = path.read_text()
+        modules[module] = len(text.splitlines())
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef):
+                classes[f"{module}.{node.name}"] = node.end_lineno - node.lineno + 1
+    return modules, classes
+
+
+def test_modules_and_classes_stay_small_or_are_named_exceptions():
+    modules, classes = _sizes()
+    long_modules = {m for m, n in modules.items() if n > MAX_MODULE_LINES}
+    long_classes = {c for c, n in classes.items() if n > MAX_CLASS_LINES}
+    assert long_modules <= set(LONG_MODULES), {m: modules[m] for m in long_modules - set(LONG_MODULES)}
+    assert long_classes <= set(LONG_CLASSES), {c: classes[c] for c in long_classes - set(LONG_CLASSES)}
+    # an exception that no longer needs its reason leaves the list
+    assert set(LONG_MODULES) <= long_modules, set(LONG_MODULES) - long_modules
+    assert set(LONG_CLASSES) <= long_classes, set(LONG_CLASSES) - long_classes
+
+
+def test_every_module_opens_with_a_docstring_saying_what_it_owns():
+    missing = [
+        m for m, p in MODULES.items() if p.read_text().strip() and not ast.get_docstring(ast.parse(p.read_text()))
+    ]
+    assert not missing, missing

@@ -8,13 +8,14 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from fixture_paths import ROOT
 
 
 def test_distribution_name_is_lerobot_plugin():
     dist = importlib.metadata.distribution("lerobot_policy_advcurio")
     assert dist.metadata["Name"] == "lerobot_policy_advcurio"
     scripts = {ep.name: ep for ep in dist.entry_points if ep.group == "console_scripts"}
-    declared = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert set(scripts) == set(declared) and "advcurio-collect" in scripts
     for name, ep in scripts.items():
         assert callable(ep.load()), name  # each command's module imports and has its entry point

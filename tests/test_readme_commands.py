@@ -17,8 +17,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from fixture_paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 pytestmark = pytest.mark.slow

@@ -34,59 +34,69 @@ def main(argv: list[str]) -> int:
         print(__doc__.split("\n\n")[1], file=sys.stderr)
         return 2
     out, study_json = Path(argv[0]), Path(argv[1])
-    from lerobot_advcurio.experiments.transfer.decisive import (
-        VALIDATION_B_SEED,
-        VALIDATION_EVAL_SEED,
-        DecisiveExperiment,
-        cosine_args,
-    )
-    from lerobot_advcurio.experiments.transfer.experiment import ExperimentConfig
+    from lerobot_advcurio.experiments.runner import Stage
+    from lerobot_advcurio.experiments.transfer.decisive import DecisiveExperiment, cosine_args
+    from lerobot_advcurio.experiments.transfer.presets import VALIDATION_B_SEED, VALIDATION_EVAL_SEED, ExperimentConfig
+    from lerobot_advcurio.experiments.transfer.stages import collection, evaluation, training
 
     exp = DecisiveExperiment(ExperimentConfig(preset="small", design="decisive", output_dir=str(out), progress=False))
     p = exp.p
-    exp.stage(
+
+    def stage(name, make, summary, kind):
+        return exp.runner.run_stage(Stage(name, make, summary, kind=kind))
+
+    stage(
         "collect_a",
-        lambda: exp.collect("a_random", "A", "random", p.domain_a_episodes, first_episode_seed=0),
+        lambda: collection.collect(exp, "a_random", "A", "random", p.domain_a_episodes, first_episode_seed=0),
         lambda r: f"domain A: {r['episodes']} random episodes",
+        "collect_random",
     )
-    exp.stage("pretrain", exp.pretrain, lambda r: f"pretrained M + D for {p.pretrain_steps} steps")
-    exp.stage(
+    stage(
+        "pretrain",
+        lambda: training.pretrain(exp),
+        lambda r: f"pretrained M + D for {p.pretrain_steps} steps",
+        "pretrain",
+    )
+    stage(
         "study_data",
-        lambda: exp.collect("study_random_0", "B", "random", 20, first_episode_seed=VALIDATION_B_SEED),
+        lambda: collection.collect(exp, "study_random_0", "B", "random", 20, first_episode_seed=VALIDATION_B_SEED),
         lambda r: f"validation data: {r['episodes']} random episodes",
+        "collect_random",
     )
-    exp.stage(
+    stage(
         "study_eval_set",
-        lambda: exp.collect("study_eval", "B", "random", 8, VALIDATION_EVAL_SEED),
+        lambda: collection.collect(exp, "study_eval", "B", "random", 8, VALIDATION_EVAL_SEED),
         lambda r: f"validation set: {r['episodes']} episodes",
+        "collect_random",
     )
-    repo_id, root = exp.dataset("study_random_0")
-    eval_repo, eval_root = exp.dataset("study_eval")
+    data, eval_set = exp.dataset("study_random_0"), exp.dataset("study_eval")
+
+    def l2(checkpoint: Path, path: Path) -> float:
+        return float(evaluation.evaluate_on(exp, checkpoint, eval_set, path)["l2"])
 
     def run(name: str) -> dict:
         schedule, episodes, steps, every = VARIANTS[name]
         folder = out / "study" / name
-        args = exp._finetune_args(repo_id, root, episodes, steps, seed=VALIDATION_B_SEED, save_freq=every)
+        args = training.finetune_args(exp, data, episodes, steps, seed=VALIDATION_B_SEED, save_freq=every)
         if schedule == "cosine":  # the pretrained policy's Adam (lr 1e-3, betas 0.9/0.999, clip 10), decayed
             args = cosine_args(steps, 1e-3, (0.9, 0.999), 10.0) + args
-        exp.train(folder, args, steps, f"study_{name}")
+        training.train(exp, folder, args, steps, f"study_{name}")
         curve = {}
         for s in range(every, steps + 1, every):
             ckpt = folder / "checkpoints" / f"{s:06d}" / "pretrained_model"
-            curve[str(s)] = exp._evaluate_on(ckpt, eval_repo, eval_root, folder / f"eval_{s}.json")
+            curve[str(s)] = l2(ckpt, folder / f"eval_{s}.json")
         return {"schedule": schedule, "episodes": episodes, "curve": curve}
 
-    pretrained = exp.stage(
+    pretrained = stage(
         "study_pretrained",
-        lambda: {
-            "l2": exp._evaluate_on(exp.pretrained(), eval_repo, eval_root, out / "study" / "eval_pretrained.json")
-        },
+        lambda: {"l2": l2(exp.pretrained(), out / "study" / "eval_pretrained.json")},
         lambda r: f"pretrained validation L2 {r['l2']:.5f}",
+        "evaluate",
     )["l2"]
     results = {}
     for name in VARIANTS:  # the file is rewritten after each, so a stopped study still tells
-        results[name] = exp.stage(
-            f"study_{name}", lambda name=name: run(name), lambda r: f"validation L2 by steps {r['curve']}"
+        results[name] = stage(
+            f"study_{name}", lambda name=name: run(name), lambda r: f"validation L2 by steps {r['curve']}", "finetune"
         )
         study = {
             "what": "validation L2 (8 random domain-B episodes from seed 975000) after fine-tuning the small "

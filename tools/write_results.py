@@ -23,7 +23,7 @@ USAGE = __doc__.split("\n\n")[1]
 def main(argv: list[str]) -> int:
     if len(argv) == 2 and argv[0] == "presets":  # the preset table, from the code
         from lerobot_advcurio.experiments.results_io import replace_block
-        from lerobot_advcurio.experiments.transfer.decisive import PRESET_TABLE_END, PRESET_TABLE_START, preset_table
+        from lerobot_advcurio.experiments.transfer.presets import PRESET_TABLE_END, PRESET_TABLE_START, preset_table
 
         replace_block(Path(argv[1]), PRESET_TABLE_START, PRESET_TABLE_END, preset_table())
         return 0
@@ -32,7 +32,7 @@ def main(argv: list[str]) -> int:
         return 2
     kind, target, source = argv[0], Path(argv[1]), Path(argv[2])
     if kind == "decisive":
-        from lerobot_advcurio.experiments.transfer.decisive_report import update_readme
+        from lerobot_advcurio.experiments.transfer.report.decisive import update_readme
     elif kind == "transfer":
         from lerobot_advcurio.experiments.transfer.report import update_readme
     elif kind == "state":

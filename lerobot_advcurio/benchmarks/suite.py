@@ -624,52 +624,33 @@ class _ComputeMeter:
         return metered
 
 
-def _stage_kind(name: str) -> str:
-    """The kind of an experiment stage, from its name (see ``Experiment._run``)."""
-    if name.endswith("_finetune"):
-        return "finetune"
-    if name.startswith("pretrain"):
-        return "pretrain"
-    if name.endswith("_evaluate") or name.startswith("evaluate"):
-        return "evaluate"
-    if "oracle" in name:
-        return "oracle"
-    if "control" in name:
-        return "control"
-    if name in ("heldout_task",) or any(
-        name.endswith(f"_collect_{arm}") for arm in ("curious", "curious_online", "disagreement")
-    ):
-        return "collect_planning"
-    if "collect" in name or name.startswith("heldout"):
-        return "collect_random"
-    return name  # report, ...
-
-
 def _run_tiny_experiment(out: Path, subprocess_training: bool, meter: _ComputeMeter | None = None) -> dict:
-    """The tiny experiment into ``out``: its wall time and, with ``meter``, each stage's."""
+    """The tiny experiment into ``out``: its wall time and, with ``meter``, each stage's (with its kind
+    from the plan)."""
     from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig
 
     exp = Experiment(
         ExperimentConfig(preset="tiny", output_dir=str(out), progress=False, subprocess_training=subprocess_training)
     )
     walls: dict[str, float] = {}
-    stage = exp.stage
+    kinds: dict[str, str] = {}
+    run_stage = exp.runner.run_stage
 
-    def timed_stage(name, fn, summary):
+    def timed_stage(stage):
         if meter is not None:
-            meter.current = name
+            meter.current = stage.name
         try:
-            result = stage(name, fn, summary)
+            result = run_stage(stage)
         finally:
             if meter is not None:
                 meter.current = None
-        walls[name] = result["seconds"]
+        walls[stage.name], kinds[stage.name] = result["seconds"], stage.kind
         return result
 
-    exp.stage = timed_stage
+    exp.runner.run_stage = timed_stage
     start = time.perf_counter()
     exp.run()
-    return {"seconds": time.perf_counter() - start, "stages": walls}
+    return {"seconds": time.perf_counter() - start, "stages": walls, "kinds": kinds}
 
 
 def bench_experiment(cfg: BenchmarkConfig) -> dict:
@@ -713,7 +694,7 @@ def bench_experiment(cfg: BenchmarkConfig) -> dict:
     kinds: dict = {}
     for name, wall in run["stages"].items():
         compute = meter.seconds.get(name, {})
-        row = kinds.setdefault(_stage_kind(name), {"stages": 0, "wall_s": 0.0, "compute_s": {}, "added_s": []})
+        row = kinds.setdefault(run["kinds"][name], {"stages": 0, "wall_s": 0.0, "compute_s": {}, "added_s": []})
         row["stages"] += 1
         row["wall_s"] += wall
         for kind, seconds in compute.items():

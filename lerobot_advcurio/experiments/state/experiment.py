@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_advcurio.experiments.results_io import jsonable, mean_se, write_json
+from lerobot_advcurio.experiments.runner import die_with_parent
 from lerobot_advcurio.experiments.state.envs import ENVS
 from lerobot_advcurio.experiments.state.explore import explore
 from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
@@ -218,24 +219,6 @@ def _run_one(settings, path: Path, progress: bool = False) -> str:
     return f"{_summary(result)} ({result['timing']['total']:.0f} s)"
 
 
-def _die_with(parent: int) -> None:
-    """On Linux, ask the kernel to SIGKILL this process when the sweep dies (PR_SET_PDEATHSIG):
-    a polling thread alone was seen to outlive a killed sweep by over 15 s on busy cores."""
-    import ctypes
-    import os
-    import signal
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:  # the sweep died before the request took effect
-        os._exit(1)
-
-
 def _worker_start(parent: int) -> None:
     """A sweep worker: one torch thread, and gone as soon as the sweep is (killed or not)."""
     import os
@@ -244,7 +227,9 @@ def _worker_start(parent: int) -> None:
     import torch
 
     torch.set_num_threads(1)
-    _die_with(parent)
+    # the kernel's SIGKILL on the sweep's death: a polling thread alone was seen to outlive a killed
+    # sweep by over 15 s on busy cores
+    die_with_parent(parent)
 
     def watch():  # where the kernel cannot do it (not Linux)
         while os.getppid() == parent:

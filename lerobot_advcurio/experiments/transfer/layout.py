@@ -1,6 +1,6 @@
 """Where the transfer experiment's stages write their results under ``<output_dir>``.
 
-The stages (``experiment.py``) write these files and the report (``report.py``) reads them; both
+The stages (``transfer.stages``) write these files and the report (``transfer.report``) reads them; both
 take the names from here, so the two cannot drift apart::
 
     calibration.json                          push-task distance and steps, chosen on validation seeds
