@@ -14,10 +14,19 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
-CLAIM = "import json; from lerobot_advcurio.threads import claim; print(json.dumps(claim().as_dict()))"
+# The child loads lerobot_advcurio/threads.py on its own: the package's import (LeRobot's configs,
+# ~3 s) is not what these tests look at, and threads.py imports nothing of the package.
+THREADS_PY = Path(__file__).resolve().parents[1] / "lerobot_advcurio" / "threads.py"
+CLAIM = (
+    "import importlib.util, json, sys\n"
+    f"spec = importlib.util.spec_from_file_location('advcurio_threads', {str(THREADS_PY)!r})\n"
+    "threads = sys.modules[spec.name] = importlib.util.module_from_spec(spec); spec.loader.exec_module(threads)\n"
+    "print(json.dumps(threads.claim().as_dict()))"
+)
 
 
 def _claim_in_child(env: dict) -> dict:
@@ -47,9 +56,16 @@ def test_a_process_beside_one_holding_every_core_lease_runs_one_thread(tmp_path)
             os.close(fd)
     assert got["threads"] == 1 and got["leased"] == 0, got
     assert "held by other advcurio processes" in got["reason"]
-    # the leases go with the process that held them: the next one gets the free cores
+    # the leases go with the process that held them: the next one gets the free cores, and once it
+    # has ended every lease is free again
     again = _claim_in_child(_env(tmp_path))
     assert again["leased"] >= 1 and again["threads"] >= 1
+    for i in range(cores):
+        fd = os.open(tmp_path / "leases" / f"core{i}", os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises if the ended child still held it
+        finally:
+            os.close(fd)
 
 
 def test_the_users_omp_num_threads_is_kept(tmp_path):

@@ -38,6 +38,7 @@ def b_dataset(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_collection_prints_no_ffmpeg_chatter(b_dataset):
     """FFmpeg printed "Starting second pass: moving the moov atom..." for every video LeRobot wrote
     (83 lines in a quick experiment): LeRobot restores FFmpeg's own terminal log after each one."""

@@ -5,11 +5,13 @@ The tests write their own files in RoboNet's layout: ``env/state``, ``policy/act
 ``shape``/``T``/``image_format``, ``metadata`` attrs ``robot``/``primitives``/``low_bound``/``high_bound``.
 """
 
+import contextlib
 import io
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import av
 import cv2
@@ -178,24 +180,16 @@ def robonet(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def converted(robonet, tmp_path_factory):
-    """The CLI run on the folder: sawyer only, PNG frames (lossless), so pixel checks see only decode + resize."""
+    """The CLI's main run on the folder in this process (a child would spend 4 s importing what this
+    process has), its output captured: sawyer only, PNG frames (lossless), so pixel checks see only
+    decode + resize."""
     src, _ = robonet
     root = tmp_path_factory.mktemp("out") / "sawyer"
-    cmd = [
-        sys.executable,
-        "-m",
-        "lerobot_advcurio.cli.convert_robonet",
-        f"--src={src}",
-        "--repo_id=local/robonet",
-        f"--root={root}",
-        "--robot=sawyer",
-        "--image_size=48,64",
-        "--video=false",
-        "--progress=false",
-    ]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return root, out
+    args = [f"--src={src}", "--repo_id=local/robonet", f"--root={root}", "--robot=sawyer", "--image_size=48,64"]
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        main([*args, "--video=false", "--progress=false"])  # returns: exit status 0
+    return root, SimpleNamespace(stdout=stdout.getvalue(), stderr=stderr.getvalue())
 
 
 def load(root, repo_id="local/robonet"):

@@ -35,7 +35,7 @@ def policy():
     return policy.eval()
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow)])  # a second case in the full suite
 def test_bf16_and_fp32_planning_rank_the_candidates_alike(policy, seed):
     c = policy.config
     g = torch.Generator().manual_seed(seed)

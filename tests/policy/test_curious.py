@@ -264,6 +264,7 @@ def _replay(monkeypatch, root, episode, seed):
     return np.asarray(seen, dtype=np.float32)
 
 
+@pytest.mark.slow
 def test_lerobot_replay_replays_a_collected_episode_on_the_sim_robot(tmp_path, monkeypatch):
     # collected datasets and the sim robot share feature names, so stock lerobot-replay sends the
     # recorded actions as they are; the episode's seed rebuilds its scene: the replay passes through

@@ -37,6 +37,12 @@ def data_a(tmp_path_factory):
     return make_dataset(tmp_path_factory.mktemp("a") / "ds", "A", 24, "local/a")
 
 
+@pytest.fixture(scope="module")
+def data_a8(tmp_path_factory):
+    """8 random domain-A episodes (240 frames): enough for the quick tests, a third of the build."""
+    return make_dataset(tmp_path_factory.mktemp("a8") / "ds", "A", 8, "local/a")
+
+
 def tiny_config(**kw) -> AdvCurioConfig:
     defaults = {"preset": "tiny", "device": "cpu", "scheduled_sampling_k": 50.0}
     return AdvCurioConfig(**{**defaults, **kw})
@@ -170,8 +176,8 @@ def assert_same_pinned_stats(pretrained: Path, finetuned: Path) -> None:
             assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
 
 
-def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
-    ds, policy, pre, _ = setup(data_a, tiny_config())
+def test_from_pretrained_reproduces_outputs_exactly(data_a8, tmp_path):
+    ds, policy, pre, _ = setup(data_a8, tiny_config())
     batch = batch_of([ds[i] for i in (3, 40, 95)], pre)
     opt = torch.optim.Adam(policy.get_optim_params())
     for _ in range(2):  # move away from the initialisation
@@ -200,8 +206,8 @@ def test_from_pretrained_reproduces_outputs_exactly(data_a, tmp_path):
     assert int(loaded.train_steps) == int(policy.train_steps) == 2
 
 
-def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config(adv_weight=1.0))
+def test_one_backward_gives_each_network_exactly_its_own_gradient(data_a8):
+    ds, policy, pre, _ = setup(data_a8, tiny_config(adv_weight=1.0))
     batch = batch_of([ds[i] for i in (5, 50, 100, 200)], pre)
     state = copy.deepcopy(policy.state_dict())
 
@@ -311,9 +317,9 @@ def test_select_action_batches_bounds_and_lowers_realism(data_a):
     assert not policy._queue and not policy._frames
 
 
-def test_chunked_scoring_matches_one_batch(data_a):
+def test_chunked_scoring_matches_one_batch(data_a8):
     # fp32 scoring: bf16 kernels may round differently for different batch sizes
-    ds, policy, pre, _ = setup(data_a, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5, cem_bf16=False))
+    ds, policy, pre, _ = setup(data_a8, tiny_config(cem_samples=24, cem_elites=4, cem_chunk_size=5, cem_bf16=False))
     policy.eval()
     obs = pre(
         {
@@ -337,9 +343,9 @@ def test_chunked_scoring_matches_one_batch(data_a):
     assert torch.get_num_threads() == threads  # the caller's thread count is kept
 
 
-def test_planning_score_is_d_of_the_predicted_clip(data_a):
+def test_planning_score_is_d_of_the_predicted_clip(data_a8):
     """Scoring reuses the context frames' D features across candidates: same as D on whole clips."""
-    ds, policy, pre, _ = setup(data_a, tiny_config(cem_bf16=False))
+    ds, policy, pre, _ = setup(data_a8, tiny_config(cem_bf16=False))
     policy.eval()
     x = policy._split(batch_of([ds[i] for i in range(3)], pre))
     with torch.no_grad():
@@ -369,8 +375,8 @@ def test_planning_precision_follows_the_config_and_the_hardware():
         tiny_config(cem_workers=-1)
 
 
-def test_bad_inputs_give_clear_errors(data_a, tmp_path):
-    meta = LeRobotDataset("local/a", root=data_a, video_backend="pyav").meta
+def test_bad_inputs_give_clear_errors(data_a8, tmp_path):
+    meta = LeRobotDataset("local/a", root=data_a8, video_backend="pyav").meta
     no_image = tiny_config()
     no_image.input_features = {"observation.state": PolicyFeature(FeatureType.STATE, (5,))}
     no_image.output_features = {"action": PolicyFeature(FeatureType.ACTION, (5,))}
@@ -395,8 +401,8 @@ def test_bad_inputs_give_clear_errors(data_a, tmp_path):
         AdvCurioPolicy.from_pretrained(tmp_path / "ckpt", config=cfg4)
 
 
-def test_non_finite_loss_raises_before_any_step(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config())
+def test_non_finite_loss_raises_before_any_step(data_a8):
+    ds, policy, pre, _ = setup(data_a8, tiny_config())
     batch = batch_of([ds[i] for i in (5, 6)], pre)
     batch["observation.images.top"][0, 3] = float("nan")
     before = {k: v.detach().clone() for k, v in policy.named_parameters()}
@@ -407,9 +413,9 @@ def test_non_finite_loss_raises_before_any_step(data_a):
     assert int(policy.train_steps) == steps
 
 
-def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data_a):
+def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data_a8):
     ds, policy, pre, _ = setup(
-        data_a,
+        data_a8,
         tiny_config(ensemble_size=2, planning_objective="disagreement", cem_samples=8, cem_elites=2, cem_iterations=1),
     )
     batch = batch_of([ds[i] for i in (5, 50)], pre)
@@ -433,7 +439,7 @@ def test_ensemble_trains_every_member_and_identical_members_do_not_disagree(data
     assert policy.last_plan_info["plan_score"].abs().item() == 0.0
 
 
-def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
+def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a8):
     """``planning_objective=random``: i.i.d. uniform scores, no model involved; the torch seed
     (what ``EnvPolicy.reset(seed)`` sets) fixes the plans. One scoring thread: with several,
     the threads draw the random scores from the global generator in a racy order (the xfail below).
@@ -447,7 +453,7 @@ def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
         "cem_workers": 1,
         "action_mode": "none",
     }
-    ds, policy, pre, _ = setup(data_a, tiny_config(**kw))
+    ds, policy, pre, _ = setup(data_a8, tiny_config(**kw))
     torch.manual_seed(1)
     other = make_policy(tiny_config(**kw), ds_meta=ds.meta)  # other weights: must not matter
     assert not all(torch.equal(x, y) for x, y in zip(policy.parameters(), other.parameters(), strict=True))
@@ -478,10 +484,10 @@ def test_random_objective_plans_in_bounds_and_follows_the_torch_seed(data_a):
     assert not torch.equal(b, a) and torch.all(b.abs() <= 1.0)  # another seed: other plans
 
 
-def test_env_policy_from_checkpoint_rejects_an_unknown_config_field(data_a, tmp_path):
+def test_env_policy_from_checkpoint_rejects_an_unknown_config_field(data_a8, tmp_path):
     from lerobot_advcurio.policy.runner import EnvPolicy
 
-    meta = LeRobotDataset("local/a", root=data_a, video_backend="pyav").meta
+    meta = LeRobotDataset("local/a", root=data_a8, video_backend="pyav").meta
     cfg = tiny_config()
     torch.manual_seed(0)
     policy = make_policy(cfg, ds_meta=meta)  # untrained: only the loading path matters
@@ -499,9 +505,9 @@ def test_env_policy_from_checkpoint_rejects_an_unknown_config_field(data_a, tmp_
     assert (actor.policy.config.cem_samples, actor.policy.config.cem_elites, actor.task) == (8, 2, "t")
 
 
-def test_random_objective_is_reproducible_with_scoring_threads(data_a):
+def test_random_objective_is_reproducible_with_scoring_threads(data_a8):
     ds, policy, pre, _ = setup(
-        data_a, tiny_config(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=4)
+        data_a8, tiny_config(planning_objective="random", cem_samples=16, cem_elites=4, cem_iterations=2, cem_workers=4)
     )
     policy.eval()
     obs = pre(
@@ -519,8 +525,8 @@ def test_random_objective_is_reproducible_with_scoring_threads(data_a):
     assert len(plans) == 1
 
 
-def test_instance_noise_reaches_d_in_training_only(data_a):
-    ds, policy, pre, _ = setup(data_a, tiny_config(d_instance_noise=0.1, scheduled_sampling_k=0.0))
+def test_instance_noise_reaches_d_in_training_only(data_a8):
+    ds, policy, pre, _ = setup(data_a8, tiny_config(d_instance_noise=0.1, scheduled_sampling_k=0.0))
     batch = batch_of([ds[i] for i in (3, 40)], pre)
     state = copy.deepcopy(policy.state_dict())
 

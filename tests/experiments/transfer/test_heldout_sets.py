@@ -122,9 +122,12 @@ def columns(ds) -> dict[str, np.ndarray]:
 
 @pytest.fixture(scope="module")
 def scripted(tmp_path_factory):
-    """3 scripted domain-B episodes with annotations (PNG frames), collected through the CLI."""
+    """3 scripted domain-B episodes with annotations (PNG frames), collected by the CLI's main in this
+    process (a child would spend 4 s importing what this process has; the tests below run it as one)."""
+    from lerobot_advcurio.cli.collect import main
+
     root = tmp_path_factory.mktemp("scripted") / "ds"
-    collect_cli(*SCRIPTED, "--episodes=3", f"--root={root}")
+    main(["--progress=false", *SCRIPTED, "--episodes=3", f"--root={root}"])
     return root
 
 

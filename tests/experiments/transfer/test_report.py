@@ -280,7 +280,7 @@ def _examples():
             "ground truth": frames(HORIZON),
             **{f"{arm} N=10": frames(HORIZON) for arm in ("pretrained", *ARMS)},
         }
-        for h in HELDOUT_SETS
+        for h in HELDOUT_SETS[:1]  # one set's panel (each takes ~1.5 s to draw); the tiny run draws all three
     }
 
 
@@ -460,7 +460,7 @@ def test_figures_are_pngs(two_seeds):
         m["figures"]["gripper_force"],
         *m["figures"]["predictions"].values(),
     ]
-    assert len(m["figures"]["predictions"]) == len(HELDOUT_SETS)
+    assert list(m["figures"]["predictions"]) == list(HELDOUT_SETS[:1])  # the sets that were given examples
     for rel in paths:
         data = (out / rel).read_bytes()
         assert data[:8] == PNG, rel
