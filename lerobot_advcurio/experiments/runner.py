@@ -117,6 +117,7 @@ class StageRunner:
         from tqdm.auto import tqdm
 
         check_plan(plan)
+        self.say_threads()
         self._bar = tqdm(
             total=len(plan), desc="experiment", unit="stage", disable=not self.progress, dynamic_ncols=True
         )
@@ -128,6 +129,21 @@ class StageRunner:
         finally:
             self._bar.close()
             self._bar = None
+
+    def say_threads(self) -> None:
+        """Where this process got fewer torch threads than cores (other jobs had them when it started),
+        say so: the count holds for the whole run, and a long run then takes up to twice as long."""
+        from lerobot_advcurio.threads import claim
+
+        try:
+            c = claim()
+        except ImportError:  # a process without torch (a test's stand-in) has no thread count
+            return
+        if c.threads < c.cores and not os.environ.get("OMP_NUM_THREADS"):  # not the user's own choice
+            self.say(
+                f"[threads] {c.reason}; the run keeps {c.threads} to its end: stop it (Ctrl-C) and rerun "
+                "the same command once the other jobs end to resume with every core, or set OMP_NUM_THREADS"
+            )
 
     def _advance(self, name: str) -> None:
         if self._bar is not None:

@@ -28,6 +28,35 @@ def test_a_plan_with_a_repeated_name_an_unknown_kind_or_a_later_input_is_refused
         check_plan([_stage("a", inputs=("b",)), _stage("b")])
 
 
+@pytest.mark.parametrize(
+    ("threads", "omp", "said"), [(1, None, True), (2, None, False), (1, "1", False)], ids=["short", "all", "user"]
+)
+def test_a_run_that_got_fewer_threads_than_cores_says_so_before_its_first_stage(
+    tmp_path, monkeypatch, threads, omp, said
+):
+    """A run started while other jobs held the cores kept one thread for two hours (the second
+    decisive run); nothing said so. Now its first line does, unless the user chose the count."""
+    from lerobot_advcurio import threads as threads_module
+    from lerobot_advcurio.experiments.runner import StageRunner
+
+    reason = f"{threads} torch thread(s): 1 of 2 cores in use by other processes"
+    monkeypatch.setattr(threads_module, "claim", lambda: threads_module.Claim(threads, 2, threads, 1.0, reason))
+    if omp:
+        monkeypatch.setenv("OMP_NUM_THREADS", omp)
+    else:
+        monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    runner = StageRunner(tmp_path, progress=False)
+    runner.run([_stage("a")])
+    assert runner.log_lines[-1].startswith("[a]")
+    assert (
+        runner.log_lines[0].startswith("[threads] 1 torch thread(s): 1 of 2 cores in use")
+        if said
+        else len(runner.log_lines) == 1
+    ), runner.log_lines
+    if said:
+        assert "Ctrl-C" in runner.log_lines[0] and "OMP_NUM_THREADS" in runner.log_lines[0]
+
+
 @pytest.mark.parametrize("preset", ["tiny", "small"])
 def test_every_stage_reads_only_what_earlier_stages_made(preset, tmp_path):
     """Both designs' plans pass the check; every fine-tune reads its arm's collection, every
