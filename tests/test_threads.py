@@ -21,12 +21,18 @@ import pytest
 # The child loads lerobot_advcurio/threads.py on its own: the package's import (LeRobot's configs,
 # ~3 s) is not what these tests look at, and threads.py imports nothing of the package.
 THREADS_PY = Path(__file__).resolve().parents[1] / "lerobot_advcurio" / "threads.py"
-CLAIM = (
-    "import importlib.util, json, sys\n"
-    f"spec = importlib.util.spec_from_file_location('advcurio_threads', {str(THREADS_PY)!r})\n"
-    "threads = sys.modules[spec.name] = importlib.util.module_from_spec(spec); spec.loader.exec_module(threads)\n"
-    "print(json.dumps(threads.claim().as_dict()))"
-)
+
+
+def _load_threads(path: Path = THREADS_PY) -> str:
+    """Child code that imports torch and loads ``path`` as the module ``threads``."""
+    return (
+        "import importlib.util, json, sys, time, torch\n"
+        f"spec = importlib.util.spec_from_file_location('advcurio_threads', {str(path)!r})\n"
+        "threads = sys.modules[spec.name] = importlib.util.module_from_spec(spec); spec.loader.exec_module(threads)\n"
+    )
+
+
+CLAIM = _load_threads() + "print(json.dumps(threads.claim().as_dict()))"
 
 
 def _claim_in_child(env: dict) -> dict:
@@ -80,33 +86,46 @@ def test_the_claim_is_made_once_per_process():
     assert claim() is first
 
 
-# a process that claims its threads and then keeps them busy for a moment, as a training would
+# a process that, once told to, claims its threads and keeps them busy for a moment, as a training would
 _BUSY_CLAIM = (
-    "import json, time, torch; from lerobot_advcurio.threads import claim; c = claim(); t = time.time()\n"
+    "print('ready', flush=True); sys.stdin.readline()\n"  # imported: wait for the common start
+    "c = threads.claim(); t = time.time()\n"
     "while time.time() - t < 1.0: sum(range(10000))\n"
     "print(json.dumps(c.as_dict()))"
 )
 
 
+def claim_pairs(tmp_path, n: int, threads_py: Path = THREADS_PY) -> list[list[int]]:
+    """Threads that each of two processes took, claiming at the same moment, ``n`` times."""
+    pairs = []
+    for i in range(n):
+        env = _env(tmp_path / str(i))
+        cmd = [sys.executable, "-c", _load_threads(threads_py) + _BUSY_CLAIM]
+        procs = [
+            subprocess.Popen(cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True) for _ in range(2)
+        ]
+        for p in procs:  # both have imported torch: their claims start together, not an import apart
+            assert p.stdout.readline().strip() == "ready"
+        for p in procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        pairs.append([json.loads(p.communicate(timeout=120)[0].strip().splitlines()[-1])["threads"] for p in procs])
+    return pairs
+
+
 @pytest.mark.slow
-def test_two_processes_started_at_the_same_moment_never_take_more_threads_than_cores(tmp_path):
+def test_two_processes_claiming_at_the_same_moment_never_take_more_threads_than_cores(tmp_path):
     """Both sampled the machine idle and one leased every core while the other, finding no lease,
-    ran one thread: 2 + 1 threads on 2 cores in 4 of 10 pairs, the oversubscription that stalls
-    steps and with them SIGINT. The process holding every lease now looks again: 1 pair in 44
-    (two starts just under a sampling window apart still slip through, hence the bound of 2 in 10;
-    the old rule passes it about 1 time in 6)."""
+    ran one thread: 2 + 1 threads on 2 cores, the oversubscription that stalls steps and with them
+    SIGINT. The process holding every lease now looks again and gives back what the other uses.
+    The two claims start together here (after their imports): started as plain processes they are
+    an import apart, up to a second and more on loaded cores, and one that claims after the other
+    has decided gets what is left, one thread at the least, by design."""
     cores = len(os.sched_getaffinity(0))
     if cores < 2:
         pytest.skip("one core: nothing to share")
-    pairs = []
-    for i in range(10):
-        env = _env(tmp_path / str(i))
-        procs = [
-            subprocess.Popen([sys.executable, "-c", _BUSY_CLAIM], env=env, stdout=subprocess.PIPE, text=True)
-            for _ in range(2)
-        ]
-        pairs.append([json.loads(p.communicate(timeout=120)[0].strip().splitlines()[-1])["threads"] for p in procs])
-    assert sum(sum(pair) > cores for pair in pairs) <= 2, pairs
+    pairs = claim_pairs(tmp_path, 10)
+    assert sum(sum(pair) > cores for pair in pairs) <= 1, pairs
 
 
 @pytest.mark.slow

@@ -45,7 +45,7 @@ class CollectConfig:
         episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
         repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``
             (``local/advcurio_<env type>_<policy>`` with ``env``).
-        root: dataset folder; default ``outputs/datasets/<repo_id>``.
+        root: dataset folder; default ``outputs/datasets/<name>`` (the repo id after its slash).
         seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data; >= 0.
         video: store the camera as MP4 video (``false``: PNG images).
         image_size: camera image ``H,W`` (RoboNet: 48,64; also ``48x64`` or ``[48,64]``), multiples of 8 from 8 to
@@ -101,7 +101,9 @@ class CollectConfig:
     def resolved(self) -> tuple[str, Path]:
         source = self.env.type if self.env is not None else self.domain.lower()
         repo_id = self.repo_id or f"local/advcurio_{source}_{self.policy}"
-        root = Path(self.root) if self.root else Path("outputs/datasets") / repo_id
+        from lerobot_advcurio.data.lerobot_io import default_root
+
+        root = Path(self.root) if self.root else default_root(repo_id)
         return repo_id, root
 
 

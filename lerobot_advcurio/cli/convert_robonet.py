@@ -33,7 +33,7 @@ class ConvertRoboNetConfig:
             searched recursively, or one ``.hdf5`` file. Required.
         repo_id: LeRobot dataset id, ``user/name``; default ``local/robonet`` (``local/robonet_<robot>``
             with ``--robot``).
-        root: dataset folder; default ``outputs/datasets/<repo_id>``. Must be new or empty, or hold a
+        root: dataset folder; default ``outputs/datasets/<name>`` (the repo id after its slash). Must be new or empty, or hold a
             dataset and ``--overwrite=true``.
         robot: keep only files whose ``metadata`` robot is this one (case-insensitive; ``a,b`` for
             several). Default: every robot (``robot_type`` is ``mixed`` when there are several).
@@ -73,7 +73,9 @@ class ConvertRoboNetConfig:
     def resolved(self) -> tuple[str, Path]:
         suffix = "_" + "_".join(self.robots()).lower() if self.robots() else ""
         repo_id = self.repo_id or f"local/robonet{suffix}"
-        root = Path(self.root) if self.root else Path("outputs/datasets") / repo_id
+        from lerobot_advcurio.data.lerobot_io import default_root
+
+        root = Path(self.root) if self.root else default_root(repo_id)
         return repo_id, root
 
 

@@ -100,6 +100,7 @@ def run_oracle(cfg: EvaluateConfig, path: Path) -> dict:
 
 def run(cfg: EvaluateConfig) -> dict:
     from lerobot_advcurio.data.collect import is_dataset
+    from lerobot_advcurio.data.lerobot_io import default_root
     from lerobot_advcurio.experiments.transfer.prediction import evaluate_prediction
     from lerobot_advcurio.policy.runner import load_policy
 
@@ -120,7 +121,7 @@ def run(cfg: EvaluateConfig) -> dict:
         raise ValueError(f"--policy_path {path or '(empty)'} is not a saved policy (no config.json)")
     if cfg.mode == "oracle":
         return run_oracle(cfg, path)
-    root = Path(cfg.dataset.root) if cfg.dataset.root else Path("outputs/datasets") / cfg.dataset.repo_id
+    root = Path(cfg.dataset.root) if cfg.dataset.root else default_root(cfg.dataset.repo_id)
     if not is_dataset(root):
         raise ValueError(f"--dataset.root {root} is not a LeRobot dataset (no meta/info.json)")
     policy, pre, _ = load_policy(path, device=cfg.device)

@@ -1,4 +1,5 @@
-"""Small helpers around LeRobot dataset I/O: a quiet video-backend probe and quieter encoders."""
+"""Small helpers around LeRobot dataset I/O: the default dataset folder, a quiet video-backend probe and
+quieter encoders."""
 
 from __future__ import annotations
 
@@ -8,6 +9,16 @@ import io
 import logging
 import os
 import warnings
+from pathlib import Path
+
+DATASETS_DIR = Path("outputs/datasets")
+
+
+def default_root(repo_id: str) -> Path:
+    """Where a dataset goes when no root is given: ``outputs/datasets/<name>``, ``<name>`` being the
+    repo id after its slash (``local/advcurio_a_random`` -> ``outputs/datasets/advcurio_a_random``),
+    the scheme of the recipes and of every example."""
+    return DATASETS_DIR / repo_id.rsplit("/", 1)[-1]
 
 
 @functools.cache
