@@ -90,7 +90,7 @@ case "$cmd" in
     echo "run.sh: the quick preset is a preview: one seed cannot give a verdict (the interval needs two or"
     echo "more). The committed answer comes from the pre-registered small run (docs/results/decisive_small2):"
     echo "  .venv/bin/advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small_v2 \\"
-    echo "    --seeds=[200,201,202,203,204,205,206,207,208,209,210,211,212,213,214,215,216,217,218]   # about 1.5-2 h, resumable"
+    echo "    --seeds=[200,201,202,203,204,205,206,207,208,209,210,211,212,213,214,215,216,217,218]   # 118 min in its committed run, resumable"
     ;;
   test)
     setup
