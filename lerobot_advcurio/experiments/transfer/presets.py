@@ -367,7 +367,8 @@ class DecisiveDesign:
             it should detect at 80 % power.
         sd_source: the committed metrics file (under ``docs/results``) that ``assumed_sd_pct`` comes
             from: ``small`` (the four-arm run, curious vs random at N = 10, the three sets averaged)
-            or ``decisive_small`` (the first decisive run's primary endpoint); a test recomputes it.
+            or a decisive run's folder (``decisive_small``, ``decisive_small2``: its primary
+            endpoint); a test recomputes it.
         schedule: the fine-tune learning rate over its steps: ``constant`` (the policy's training
             preset) or ``cosine`` (LeRobot's ``cosine_decay_with_warmup`` from the policy's rates to
             1 % of them at the last step, no warm-up). With ``cosine`` every grid value of the
@@ -419,8 +420,9 @@ DESIGNS: dict[str, DecisiveDesign] = {
         validation_seeds=2,
         validation_episodes=8,
         oracle_replans=32,
-        assumed_sd_pct=7.21,
-        sd_source="decisive_small",
+        # the second decisive run measured the endpoint's spread at this very design (N = 2, 100 steps)
+        assumed_sd_pct=6.22,
+        sd_source="decisive_small2",
     ),
 }
 
