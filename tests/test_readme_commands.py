@@ -39,7 +39,7 @@ NOT_RUN = {
     "./run.sh test": "this test suite itself",
     "advcurio-experiment --preset=tiny": "~3 min; run by the tiny experiment fixture (test_experiment)",
     "advcurio-experiment --preset=small": "1-2 h; the committed results (docs/results/small)",
-    "advcurio-experiment --design=decisive --preset=small": "~1.5-2 h; the committed results (docs/results/decisive_small2)",
+    "advcurio-experiment --design=decisive --preset=small": "~1.5 h; the committed results (docs/results/decisive_small3)",
     "advcurio-state-experiment --preset=small": "~2 h; the committed results (docs/results/state_small)",
     "advcurio-convert-robonet": "needs RoboNet HDF5 files; test_robonet converts synthetic ones",
 }

@@ -1,6 +1,6 @@
 """Writes the generated result blocks of README.md and docs/results.md from committed metrics.json files.
 
-    python tools/write_results.py decisive README.md docs/results/decisive_small2/metrics.json
+    python tools/write_results.py decisive README.md docs/results/decisive_small3/metrics.json
     python tools/write_results.py transfer docs/results.md docs/results/small/metrics.json
     python tools/write_results.py state docs/results.md docs/results/state_small/metrics.json
     python tools/write_results.py curiosity-checks docs/results.md docs/results/curiosity_small/metrics.json

@@ -155,10 +155,10 @@ def test_readme_decisive_block_is_the_rendering_of_the_committed_metrics():
     from lerobot_advcurio.experiments.transfer.report.decisive import README_END, README_START, readme_block
 
     root = ROOT
-    metrics = json.loads((root / "docs" / "results" / "decisive_small2" / "metrics.json").read_text())
+    metrics = json.loads((root / "docs" / "results" / "decisive_small3" / "metrics.json").read_text())
     assert read_block(root / "README.md", README_START, README_END) == readme_block(metrics).strip()
     # the committed runs are the pre-registered ones: each folder's pre-registration opens its report
-    for run in ("decisive_small", "decisive_small2"):
+    for run in ("decisive_small", "decisive_small2", "decisive_small3"):
         prereg = (root / "docs" / "results" / run / "preregistration.md").read_text()
         report = (root / "docs" / "results" / run / "report.md").read_text()
         assert prereg.split("\n\nSizing")[0].split("\n\nWhy N = 2")[0].strip() in report
