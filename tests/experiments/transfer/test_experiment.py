@@ -39,15 +39,20 @@ def _finite(obj, where="metrics"):
         assert math.isfinite(obj), f"{where} is {obj}"
 
 
+# A killed run is resumed with the decisive design at one seed: pretraining, the stage it is
+# killed in, is the same stage in both designs, and the plan after it is the cheapest there is.
+DECISIVE_CMD = [*CMD, "--design=decisive", "--seeds=[0]"]
+
+
 @pytest.fixture(scope="module")
-def experiment(tmp_path_factory):
-    """Run the tiny experiment, SIGKILL it in the middle of pretraining (which runs in its process),
-    once the first checkpoint is written, and rerun it to the end."""
+def killed_and_resumed(tmp_path_factory):
+    """Run a tiny experiment, SIGKILL it in the middle of pretraining (which runs in its process),
+    once the first checkpoint is written, and rerun the same command to the end."""
     out = tmp_path_factory.mktemp("exp") / "tiny"
     marker = out / "stages" / "pretrain.json"
     last = out / "train" / "pretrain" / "checkpoints" / "last"
     first = subprocess.Popen(
-        [*CMD, f"--output_dir={out}"],
+        [*DECISIVE_CMD, f"--output_dir={out}"],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -65,30 +70,30 @@ def experiment(tmp_path_factory):
     assert not marker.exists() and killed_at < EXPERIMENT_PRESETS["tiny"].pretrain_steps, (
         "killed too late to test a resume"
     )
-    second = subprocess.run([*CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
+    second = subprocess.run([*DECISIVE_CMD, f"--output_dir={out}"], capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
     return out, second.stdout, killed_at, second.stderr
 
 
 @pytest.mark.slow
-def test_killed_mid_pretraining_resumes_from_its_checkpoint(experiment):
-    out, log, killed_at, err = experiment
+def test_killed_mid_pretraining_resumes_from_its_checkpoint(killed_and_resumed):
+    out, log, killed_at, err = killed_and_resumed
     assert "[collect_a] done earlier" in log
     assert f"[pretrain] resuming from its step-{killed_at} checkpoint" in log
     step = json.loads(
         (out / "train" / "pretrain" / "checkpoints" / "last" / "training_state" / "training_step.json").read_text()
     )["step"]
     assert step == EXPERIMENT_PRESETS["tiny"].pretrain_steps
-    assert "[report] report ->" in log
+    assert "[report] report ->" in log and (out / "metrics.json").is_file()
     assert "step/s" not in err and "s/step" not in err  # --progress=false: no training bars
 
 
 @pytest.mark.slow
-def test_all_outputs_exist_and_metrics_have_every_key(experiment):
+def test_all_outputs_exist_and_metrics_have_every_key(tiny_four_arm):
     """The tiny run exercises every held-out set, arm and metric the report has."""
     from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS, PLANNING_ARMS
 
-    out = experiment[0]
+    out = tiny_four_arm[0]
     names = [
         "report.md",
         "metrics.json",
@@ -159,8 +164,8 @@ def test_all_outputs_exist_and_metrics_have_every_key(experiment):
 
 
 @pytest.mark.slow
-def test_every_arm_gets_the_same_budget(experiment):
-    out = experiment[0]
+def test_every_arm_gets_the_same_budget(tiny_four_arm):
+    out = tiny_four_arm[0]
     p = EXPERIMENT_PRESETS["tiny"]
     # the fine-tuning runs really used the same settings, apart from the dataset
     seed, n = p.seeds[0], p.sample_counts[-1]
@@ -207,8 +212,8 @@ def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(prese
 
 
 @pytest.mark.slow
-def test_heldout_sets_were_written_before_the_arms_collected(experiment):
-    out = experiment[0]
+def test_heldout_sets_were_written_before_the_arms_collected(tiny_four_arm):
+    out = tiny_four_arm[0]
     marks = {p.stem: p.stat().st_mtime_ns for p in (out / "stages").glob("*.json")}
     arms = [t for name, t in marks.items() if "_collect_" in name]
     assert arms and all(marks[h] < min(arms) for h in ("heldout_random", "heldout_interaction", "heldout_task"))
@@ -241,8 +246,8 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_with_other_settings_is_refused(experiment, tmp_path):
-    out = experiment[0]
+def test_resume_with_other_settings_is_refused(tiny_four_arm, tmp_path):
+    out = tiny_four_arm[0]
     proc = subprocess.run([*CMD, f"--output_dir={out}", "--finetune_steps=3"], capture_output=True, text=True)
     assert proc.returncode == 2 and "other settings" in proc.stderr
 
@@ -505,20 +510,20 @@ def test_a_stage_error_is_one_line(tmp_path, monkeypatch, capsys, error, code, w
 
 
 @pytest.mark.slow
-def test_the_stage_bar_counts_exactly_the_stages_that_run(experiment):
+def test_the_stage_bar_counts_exactly_the_stages_that_run(tiny_four_arm):
     """The experiment's overall bar (and its ETA) is sized by planned_stages: the stages run() wrote."""
-    out = experiment[0]
+    out = tiny_four_arm[0]
     planned = Experiment(ExperimentConfig(preset="tiny", output_dir=str(out), progress=False)).planned_stages()
     assert sorted(planned) == sorted(p.stem for p in (out / "stages").glob("*.json"))
     assert len(planned) == len(set(planned)) and planned[-1] == "report"
 
 
 @pytest.mark.slow
-def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(experiment):
+def test_an_evaluated_dataset_is_built_once_and_rebuilt_when_its_files_change(tiny_four_arm):
     from lerobot_advcurio.data.frames import dataset_windows, forget
     from lerobot_advcurio.policy.runner import load_policy
 
-    out = experiment[0]
+    out = tiny_four_arm[0]
     policy, _, _ = load_policy(out / "train" / "pretrain" / "checkpoints" / "last" / "pretrained_model")
     root = out / "datasets" / "heldout_random"
     forget(root)

@@ -5,6 +5,8 @@ the report's tables with no other change."""
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,8 +95,29 @@ def _still(ex, arm, env, domain, first_episode_seed):
     return Collector(HoldStill(), "still")
 
 
+def _resume_shared_stages(exp, done: Path) -> list[str]:
+    """Put the shared stages (domain A, pretraining, held-out sets, the push task) of the finished
+    tiny run ``done`` into ``exp``'s folder, outputs and markers, as a rerun of an interrupted run
+    finds them; the names of the stages copied."""
+    from lerobot_advcurio.experiments.transfer.plan import shared_stages
+
+    names = []
+    for stage in shared_stages(exp):
+        top = Path(*stage.output.relative_to(exp.out).parts[:2])  # datasets/<name>, train/<run>, a file
+        src, dst = done / top, exp.out / top
+        if src.is_dir():
+            shutil.copytree(src, dst, symlinks=True)
+        else:
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst)
+        (exp.out / "stages").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(done / "stages" / f"{stage.name}.json", exp.out / "stages" / f"{stage.name}.json")
+        names.append(stage.name)
+    return names
+
+
 @pytest.mark.slow
-def test_a_toy_arm_added_as_one_entry_reaches_metrics_and_the_report(tmp_path):
+def test_a_toy_arm_added_as_one_entry_reaches_metrics_and_the_report(tmp_path, tiny_four_arm):
     arms = (ARM_ENTRIES[0], Arm("still", "holds still (a toy arm)", _still))  # random and the toy arm
     out = tmp_path / "toy"
     exp = Experiment(ExperimentConfig(preset="tiny", output_dir=str(out), progress=False), arms=arms)
@@ -102,7 +125,11 @@ def test_a_toy_arm_added_as_one_entry_reaches_metrics_and_the_report(tmp_path):
     assert "seed0_collect_still" in stages and "seed0_still_n2_finetune" in stages and "seed0_control_still" in stages
     assert not any("curious" in s for s in stages)  # arms not in the list do not run
     assert "pretrain_ensemble" not in stages  # no arm plans with the ensemble: it is not trained
+    # the stages every arm list shares are the session's tiny run's (made once); the arms' run here
+    shared = _resume_shared_stages(exp, tiny_four_arm[0])
+    assert {"collect_a", "pretrain", "heldout_random", "calibrate_control"} <= set(shared)
     exp.run()
+    assert all(any(line.startswith(f"[{name}] done earlier") for line in exp.runner.log_lines) for name in shared)
 
     m = json.loads((out / "metrics.json").read_text())
     assert m["arms"] == ["random", "still"]

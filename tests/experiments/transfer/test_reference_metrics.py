@@ -48,9 +48,9 @@ def test_the_tiny_decisive_run_gives_the_stored_metrics(decisive_tiny):
 
 
 @pytest.mark.slow
-def test_the_tiny_four_arm_run_gives_the_stored_metrics(tmp_path):
-    out = tmp_path / "tiny"
-    ref.run("tiny", out)
+def test_the_tiny_four_arm_run_gives_the_stored_metrics(tiny_four_arm):
+    out, finished = tiny_four_arm
+    assert (out / "metrics.json").read_bytes() == finished, "a test sharing the run rewrote its metrics.json"
     mode, diffs = ref.compare("tiny", out)
     assert not diffs, f"{mode} comparison with tests/fixtures/metrics/tiny.json:\n" + "\n".join(diffs)
 
