@@ -119,12 +119,29 @@ def _take_leases(cores: int, want: int) -> list[int]:
     return fds
 
 
+def drop_inherited_realtime() -> bool:
+    """Run this thread at the normal policy where it inherited a real-time one; whether it did.
+
+    A libsvtav1 video encode as root (LeRobotDataset's encoder) leaves the encoding thread at
+    SCHED_FIFO 99, and every process started from it after that inherits it: CPU-bound FIFO
+    processes of one priority are never preempted by each other, so two on 2 cores starve every
+    other thread (a sibling OpenMP thread, a parent waiting to send a signal) for minutes."""
+    try:
+        if os.sched_getscheduler(0) not in (os.SCHED_FIFO, os.SCHED_RR):
+            return False
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        return True
+    except (AttributeError, OSError):  # no such call here, or not allowed: keep what there is
+        return False
+
+
 def claim() -> Claim:
     """Fix this process's torch thread count (once; later calls return the first decision)."""
     global _CLAIM
     with _LOCK:
         if _CLAIM is not None and _CLAIM[0] == os.getpid():
             return _CLAIM[1]
+        drop_inherited_realtime()
         import torch
 
         cores = usable_cores()

@@ -160,3 +160,25 @@ def test_a_training_stops_on_a_signal_while_it_steps_beside_another(tmp_path, si
             if p.poll() is None:
                 p.kill()
                 p.wait()
+
+
+def test_a_process_started_from_a_real_time_one_runs_at_the_normal_policy(tmp_path):
+    """A libsvtav1 encode as root leaves the encoding thread at SCHED_FIFO 99 and every child after
+    it inherits that (the signal tests below then starved for minutes): a claiming child drops it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except (AttributeError, OSError):
+        pytest.skip("this process may not take a real-time policy")
+    try:
+        code = _load_threads() + "threads.claim(); print(json.dumps({'policy': os.sched_getscheduler(0)}))"
+        out = subprocess.run(
+            [sys.executable, "-c", "import os; " + code],
+            env=_env(tmp_path),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1])["policy"] == os.SCHED_OTHER
