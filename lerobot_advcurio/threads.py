@@ -28,6 +28,7 @@ which leaves torch's process-wide count alone.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import fcntl
 import logging
@@ -133,6 +134,31 @@ def drop_inherited_realtime() -> bool:
         return True
     except (AttributeError, OSError):  # no such call here, or not allowed: keep what there is
         return False
+
+
+def _policy() -> tuple[int, int] | None:
+    """This thread's (scheduling policy, real-time priority), or None where they cannot be read."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
+@contextlib.contextmanager
+def policy_kept():
+    """Run the block, then give this thread back the scheduling policy it had, where the block changed it.
+
+    Wrap every in-process video encode (``save_episode``, ``finalize``): libsvtav1 as root turns the
+    encoding thread into SCHED_FIFO 99, and that process would then keep both cores from every
+    other thread of the machine while it computes. A policy the thread had before (a user's own
+    real-time choice) is what comes back; nothing else is touched."""
+    before = _policy()
+    try:
+        yield
+    finally:
+        if before is not None and _policy() != before:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
 
 
 def claim() -> Claim:

@@ -162,6 +162,28 @@ def test_a_training_stops_on_a_signal_while_it_steps_beside_another(tmp_path, si
                 p.wait()
 
 
+def _set_policy(policy: int, priority: int) -> None:
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (AttributeError, OSError):
+        pytest.skip("this process may not take a real-time policy")
+
+
+@pytest.mark.parametrize("before", [(os.SCHED_OTHER, 0), (os.SCHED_FIFO, 1)], ids=["normal", "users-real-time"])
+def test_the_policy_a_block_changed_is_given_back_and_a_users_own_is_kept(before):
+    """What an in-process video encode does to its thread (FIFO 99) is undone after the block; a
+    real-time policy the thread had before the block is what it keeps."""
+    from lerobot_advcurio import threads
+
+    _set_policy(*before)
+    try:
+        with threads.policy_kept():
+            _set_policy(os.SCHED_FIFO, 99)
+        assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def test_a_process_started_from_a_real_time_one_runs_at_the_normal_policy(tmp_path):
     """A libsvtav1 encode as root leaves the encoding thread at SCHED_FIFO 99 and every child after
     it inherits that (the signal tests below then starved for minutes): a claiming child drops it."""

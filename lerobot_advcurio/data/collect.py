@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from lerobot_advcurio.data import lerobot_io
 from lerobot_advcurio.data.folders import (
     FolderError,
     Layout,
@@ -701,14 +702,14 @@ def _write_dataset(
                     "task": domain.task,
                 }
             )
-        ds.save_episode()
+        lerobot_io.save_episode(ds)
         if spec.heldout_annotations:
             ann_parts.append(_episode_annotations(arrays, i, first_frame + frames, staging))
             contacts += int(arrays["contact"].sum())
         frames += len(arrays["action"])
         grasped += int(arrays["grasped"].sum())
         force_sum += float(arrays["gripper_force"].sum())
-    ds.finalize()
+    lerobot_io.finalize(ds)
     if spec.heldout_annotations:
         from lerobot_advcurio.data import annotations
 

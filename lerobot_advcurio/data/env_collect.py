@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from lerobot_advcurio.data import lerobot_io
 from lerobot_advcurio.data.collect import (
     SPEC_FILE,
     CollectionError,
@@ -343,10 +344,10 @@ def _write(root, staging, building, spec, env_cfg, features, task, done, episode
             arrays = {k: ep[k] for k in ep.files}
         for t in range(len(arrays["action"])):
             ds.add_frame({**{k: arrays[k][t] for k in features}, "task": task})
-        ds.save_episode()
+        lerobot_io.save_episode(ds)
         a = arrays["action"]
         outside += int(((a < low - 1e-6) | (a > high + 1e-6)).any(axis=1).sum())
         frames += len(a)
-    ds.finalize()
+    lerobot_io.finalize(ds)
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
     return {"frames": frames, "actions_outside_bounds": outside}

@@ -1,5 +1,5 @@
-"""Small helpers around LeRobot dataset I/O: the default dataset folder, a quiet video-backend probe and
-quieter encoders."""
+"""Small helpers around LeRobot dataset I/O: the default dataset folder, a quiet video-backend probe,
+quieter encoders, and episode writes that leave this thread's scheduling policy as they found it."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import logging
 import os
 import warnings
 from pathlib import Path
+
+from lerobot_advcurio.threads import policy_kept
 
 DATASETS_DIR = Path("outputs/datasets")
 
@@ -55,6 +57,19 @@ def quiet_writers() -> None:
     av.logging.set_libav_level(av.logging.WARNING)
 
     datasets.disable_progress_bars()
+
+
+def save_episode(ds) -> None:
+    """``ds.save_episode()``, this thread's scheduling policy kept (:func:`threads.policy_kept`: the
+    video encode would leave it at SCHED_FIFO 99 when run as root)."""
+    with policy_kept():
+        ds.save_episode()
+
+
+def finalize(ds) -> None:
+    """``ds.finalize()`` (which may encode the last videos), this thread's scheduling policy kept."""
+    with policy_kept():
+        ds.finalize()
 
 
 class PushError(RuntimeError):

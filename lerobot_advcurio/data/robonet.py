@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from lerobot_advcurio.data import lerobot_io
 from lerobot_advcurio.data.collect import (
     IMAGE_KEY,
     dataset_features,
@@ -646,7 +647,7 @@ def convert(
                         "task": traj.task,
                     }
                 )
-            ds.save_episode()
+            lerobot_io.save_episode(ds)
             sources.append(
                 {
                     "episode_index": len(sources),
@@ -674,11 +675,11 @@ def convert(
                     f"{', '.join(f'{r} x{c}' for r, c in sorted(filtered.items()))})"
                 )
             raise NothingConvertedError(f"nothing was converted from {src}{why}. {counts}")
-        ds.finalize()
+        lerobot_io.finalize(ds)
     except BaseException:
         if ds is not None:
             with contextlib.suppress(Exception):
-                ds.finalize()  # close the writers before the folder goes
+                lerobot_io.finalize(ds)  # close the writers before the folder goes
         discard_build(lay)
         raise
     finally:
