@@ -167,7 +167,11 @@ def claim() -> Claim:
     with _LOCK:
         if _CLAIM is not None and _CLAIM[0] == os.getpid():
             return _CLAIM[1]
-        drop_inherited_realtime()
+        if drop_inherited_realtime():
+            logging.getLogger("lerobot_advcurio.threads").warning(
+                "advcurio: this process inherited a real-time scheduling policy; it runs at the normal one "
+                "(CPU-bound real-time jobs on shared cores starve every other thread)"
+            )
         import torch
 
         cores = usable_cores()

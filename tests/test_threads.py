@@ -139,6 +139,23 @@ def test_two_trainings_side_by_side_each_keep_their_share():
     assert r["ratio"] >= GOAL_RATIO, f"alone {r['alone']['steps_per_s']:.2f} steps/s, side by side {rates}"
 
 
+def _start_with_sigint_heard(cmd, env) -> subprocess.Popen:
+    """Start ``cmd`` with SIGINT not ignored, however the suite was started.
+
+    A shell's background job (``nohup pytest &`` in a script) runs with SIGINT ignored, an ignored
+    signal stays ignored across exec, and Python then installs no KeyboardInterrupt handler: the
+    worker would rightly never stop on SIGINT. Here the test process's own disposition is a handler
+    while the child starts (exec turns a handler into the default), so the child hears SIGINT."""
+    before = signal.getsignal(signal.SIGINT)
+    if before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    finally:
+        if before == signal.SIG_IGN:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_training_stops_on_a_signal_while_it_steps_beside_another(tmp_path, sig):
@@ -146,7 +163,7 @@ def test_a_training_stops_on_a_signal_while_it_steps_beside_another(tmp_path, si
     from lerobot_advcurio.benchmarks.contention import worker_command
 
     cmd = worker_command(steps=100000)
-    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+    procs = [_start_with_sigint_heard(cmd, env) for _ in range(2)]
     try:
         time.sleep(15)  # both are past start-up, inside their training loops
         assert all(p.poll() is None for p in procs)
@@ -204,3 +221,4 @@ def test_a_process_started_from_a_real_time_one_runs_at_the_normal_policy(tmp_pa
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1])["policy"] == os.SCHED_OTHER
+    assert "inherited a real-time scheduling policy" in out.stderr  # said, not silent
