@@ -69,7 +69,8 @@ SETTINGS
 # create, nothing is uninstalled: it says what to do.
 check_torchcodec() {
   .venv/bin/python -c 'import importlib.util, sys; sys.exit(0 if importlib.util.find_spec("torchcodec") else 1)' || return 0
-  if .venv/bin/python -c 'import torchcodec' >/dev/null 2>&1; then return 0; fi
+  # torchcodec >= 0.17 imports without FFmpeg and says so in ffmpeg_major_version (LeRobot's own probe)
+  if .venv/bin/python -c 'import sys, torchcodec._core as c; sys.exit(getattr(c, "ffmpeg_major_version", True) is None)' >/dev/null 2>&1; then return 0; fi
   if [ -f .venv/.advcurio-created ]; then
     echo "[setup] torchcodec cannot load (no system FFmpeg libraries): removing it from .venv; LeRobot decodes videos with PyAV"
     .venv/bin/python -m pip uninstall --yes --quiet torchcodec

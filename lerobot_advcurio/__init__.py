@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 # Torch's thread count is not set here: the policy and the CLIs fix it once per process from the
 # cores that are free (lerobot_advcurio.threads), so that jobs side by side do not stall each other.

@@ -24,6 +24,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 
+GYM_ID = "jointarm/JointArm-v0"  # registered below; LeRobot imports "jointarm" to find it
 JOINT_LIMIT = 1.2
 SIZE = 84
 JOINTS = [f"j{i}.pos" for i in range(4)]
@@ -59,12 +60,12 @@ def _draw(u: float, v: float, shade: float, grip: float) -> np.ndarray:
 
 
 class JointArmEnv(gym.Env):
-    metadata = {"render_fps": 10}
+    metadata = {"render_fps": 10, "render_modes": []}
     state_names = STATE_NAMES
     action_names = ACTION_NAMES
 
     def __init__(self, episode_length: int = 20):
-        self.episode_length = episode_length
+        self.episode_length = self._max_episode_steps = episode_length
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict(
@@ -129,9 +130,15 @@ class JointArmEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict:
         return {"episode_length": self.episode_length}
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False):
-        vec = gym.vector.SyncVectorEnv([lambda: JointArmEnv(self.episode_length) for _ in range(n_envs)])
-        return {self.type: {0: vec}}
+    @property
+    def gym_id(self) -> str:
+        return GYM_ID
+
+    def sim_settings(self) -> dict:
+        # LeRobot 0.7 builds env plugins from their sim settings: the gym id, absolute joint targets, names
+        settings = super().sim_settings()
+        settings.update(control_mode="position", state_names=tuple(STATE_NAMES), action_names=tuple(ACTION_NAMES))
+        return settings
 
 
 @RobotConfig.register_subclass("advcurio_jointarm")
@@ -197,3 +204,6 @@ class JointArmRobot(Robot):
 
 
 JointArmRobot.all_sent = []  # across instances: lerobot-rollout makes its own
+
+if GYM_ID not in gym.registry:
+    gym.register(id=GYM_ID, entry_point=JointArmEnv, max_episode_steps=None)

@@ -40,6 +40,9 @@ TIMING_KEYS = {
     "stage_seconds_total",
 }
 NOT_SHAPE = {"verdict", "decision", "sanity_verdict"}  # strings that follow the numbers
+# search logs whose length follows the numbers (the control calibration stops at the first candidate in
+# its band): on another machine class only their entries' shapes are compared
+LENGTH_FOLLOWS_NUMBERS = {"candidates"}
 
 
 def config(name: str, out: Path):
@@ -110,6 +113,8 @@ def shape_differences(stored, got, where: str = "metrics") -> list[str]:
             return [f"{where}: keys {sorted(set(stored) ^ set(got))} differ"]
         return [d for k in stored for d in shape_differences(stored[k], got[k], f"{where}.{k}")]
     if isinstance(stored, list):
+        if where.rsplit(".", 1)[-1] in LENGTH_FOLLOWS_NUMBERS and stored and got:
+            return [d for item in got for d in shape_differences(stored[0], item, f"{where}[*]")]
         if len(stored) != len(got):
             return [f"{where}: {len(stored)} items vs {len(got)}"]
         return [

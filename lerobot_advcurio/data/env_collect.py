@@ -1,10 +1,13 @@
 """Collection from any LeRobot env: ``advcurio-collect --env.type=<registered env>``.
 
 The sim collector (``data.collect``) knows the bin arm: its objects, gripper force and annotations.
-This one knows only what LeRobot's env contract gives: a gymnasium vector env from
-``EnvConfig.create_envs`` (LeRobot's env factory; plugin envs register their config type), whose
-observations ``lerobot.envs.utils.preprocess_observation`` understands (``pixels`` as one image or a
-dict of cameras, ``agent_pos``, ``environment_state``) and whose action space is a bounded ``Box``.
+This one knows only what LeRobot's env contract gives: the simulator an env config's
+``sim_settings()`` names (LeRobot 0.7's env API; plugin envs register their config type), built by
+that simulator's LeRobot integration (``lerobot.sim.integrations.<type>.env_fns``), whose
+observations the integration maps to LeRobot keys (``pixels`` as one image or a dict of cameras,
+``agent_pos``, ``environment_state``) and whose action space is a bounded ``Box``. The env is kept
+as the simulator gives it, not wrapped in LeRobot's ``LocalVectorEnv``: that one's action space is
+unbounded, and random collection draws inside the env's own bounds.
 
 The dataset holds each camera (``observation.images.<name>``, or ``observation.image``), the
 state (``observation.state``), ``observation.environment_state`` when the env gives one, and the
@@ -74,23 +77,41 @@ def env_settings(env_cfg) -> str:
 
 
 def make_vector_env(env_cfg):
-    """One env of ``env_cfg`` from LeRobot's factory (the first suite and task of a benchmark)."""
-    from lerobot.envs.factory import make_env
+    """A one-env vector env of ``env_cfg``'s simulator, built as LeRobot builds it (the config's
+    ``sim_settings()`` through the simulator's integration; the first suite and task of a benchmark).
+    Its ``sim_config`` attribute holds the resolved settings (fps, state and action names)."""
+    import importlib
 
-    suites = make_env(env_cfg, n_envs=1)
-    suite = next(iter(suites.values()))
-    return next(iter(suite.values()))
+    import gymnasium as gym
+    from lerobot.sim import SimConfig, SimSettings
+    from lerobot.sim.integrations import simulator_required
+
+    settings = SimSettings(**env_cfg.sim_settings())
+    with simulator_required(settings.type):
+        integration = importlib.import_module(f"lerobot.sim.integrations.{settings.type}")
+        if not hasattr(integration, "env_fns"):
+            raise CollectionError(
+                f"LeRobot's {settings.type} simulator steps whole batches only (no env_fns); advcurio-collect "
+                "steps one env: collect from another env"
+            )
+        factories = integration.env_fns(task=settings.task, n_envs=1, **settings.kwargs)
+        suite = next(iter(factories))
+        make = next(iter(factories[suite].values()))[0]
+        vec = gym.vector.SyncVectorEnv([make])
+        vec.sim_config = SimConfig.resolve(settings, suite)
+    return vec
 
 
 # -- what the env gives -----------------------------------------------------------------------
 def _names(env_cfg, vec, attr: str, size: int, prefix: str) -> list[str]:
-    names = getattr(env_cfg, attr, None)
-    if names is None:
+    """The component names the env declares: its LeRobot settings', its config's or its own, else numbered."""
+    names = list(getattr(getattr(vec, "sim_config", None), attr, None) or ()) or getattr(env_cfg, attr, None)
+    if not names:
         try:
             names = vec.get_attr(attr)[0]
         except (AttributeError, NotImplementedError):
             names = None
-    if names is None:
+    if not names:
         return [f"{prefix}_{i}" for i in range(size)]
     names = [str(n) for n in names]
     if len(names) != size:

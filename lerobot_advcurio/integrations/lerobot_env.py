@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import gymnasium as gym
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_advcurio.sim import GYM_ID
-from lerobot_advcurio.sim.domains import DOMAINS, check_domain
+from lerobot_advcurio.sim.domains import DOMAINS, check_domain, get_domain
+from lerobot_advcurio.sim.spec import ACTION_NAMES, STATE_NAMES
 
 
 @EnvConfig.register_subclass("advcurio")
@@ -68,17 +68,25 @@ class AdvCurioEnvConfig(EnvConfig):
             "episode_length": self.episode_length,
         }
 
-    def create_envs(self, n_envs: int, use_async_envs: bool = False):
-        """``{"advcurio": {0: VectorEnv}}`` of ``n_envs`` sims of ``domain``."""
-        env_cls = gym.vector.AsyncVectorEnv if (use_async_envs and n_envs > 1) else gym.vector.SyncVectorEnv
-        kwargs = self.gym_kwargs
-
-        def make_one():
-            return gym.make(self.gym_id, disable_env_checker=self.disable_env_checker, **kwargs)
-
-        extra = {"context": "forkserver"} if env_cls is gym.vector.AsyncVectorEnv else {}
-        vec = env_cls([make_one for _ in range(n_envs)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **extra)
-        return {self.type: {0: vec}}
+    def sim_settings(self) -> dict:
+        """The sim as LeRobot 0.7 builds it (``make_env``, ``lerobot-eval``, ``--robot.type=sim``, the
+        env server): the gym id with these kwargs, delta actions, and the datasets' state and action
+        names and robot type, so a policy trained on collected data reads and drives it as collected."""
+        return {
+            "type": "gym",
+            "task": self.task,
+            "fps": self.fps,
+            "control_mode": "delta",
+            "semantics": "advcurio-delta-v1",
+            "state_names": tuple(STATE_NAMES),
+            "action_names": tuple(ACTION_NAMES),
+            "robot_type": get_domain(self.domain).robot_type,
+            "kwargs": {
+                "gym_id": self.gym_id,
+                "gym_kwargs": self.gym_kwargs,
+                "disable_env_checker": self.disable_env_checker,
+            },
+        }
 
 
 __all__ = ["AdvCurioEnvConfig", "DOMAINS"]

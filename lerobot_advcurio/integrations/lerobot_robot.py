@@ -56,6 +56,10 @@ class AdvCurioSimRobotConfig(RobotConfig):
 class AdvCurioSimRobot(Robot):
     config_class = AdvCurioSimRobotConfig
     name = "advcurio_sim"
+    # lerobot-rollout holds the robot while it waits for actions (required by --inference.type=remote,
+    # used by --inference.type=rtc): delta actions have no position target to resend, so the robot
+    # holds itself (see hold)
+    supports_command_hold = True
 
     def __init__(self, config: AdvCurioSimRobotConfig):
         self.name = get_domain(config.domain).robot_type  # what datasets record as robot_type
@@ -132,6 +136,12 @@ class AdvCurioSimRobot(Robot):
         if terminated or truncated:
             self._reset()
         return {n: float(v) for n, v in zip(ACTION_KEYS, info["action"], strict=True)}
+
+    def hold(self) -> None:
+        """Stay where it is: the simulated arm moves only when an action steps it, so holding is
+        not stepping it (the next observation is the current one)."""
+        if not self.is_connected:
+            raise ConnectionError("advcurio_sim is not connected; call connect() first")
 
     def _towards(self, pose: dict) -> np.ndarray:
         """The delta action that moves the grasp point and yaw towards ``pose`` (as far as one step

@@ -52,7 +52,7 @@ class _TorchcodecFallbackFilter:
     said = False
 
     def filter(self, record) -> bool:
-        if "'torchcodec' is installed but cannot be loaded" in str(record.msg):
+        if "'torchcodec' is installed but cannot" in str(record.msg):  # "be loaded" (0.6), "decode videos" (0.7)
             if self.said:  # LeRobot probes once per config it builds: say it once
                 return False
             self.said = True

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import torch
 from lerobot.configs import NormalizationMode
+from lerobot.policies import ChunkPolicySpec, ExecutionMode
 from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor, nn
@@ -546,6 +547,16 @@ class AdvCurioPolicy(PreTrainedPolicy):
         """LeRobot's background (RTC) inference may call :meth:`predict_action_chunk` with the
         actions still to execute (``lerobot-rollout --inference.type=rtc``)."""
         return True
+
+    def chunk_inference_spec(self) -> ChunkPolicySpec:
+        """What LeRobot's chunk runners (local RTC, ``lerobot-policy-server``) may expect: plans of
+        ``horizon`` actions from the current observation alone, ``replan_interval`` of them executed
+        per plan. Only the RTC call form is declared: a plain chunk call (no ``inference_delay``)
+        plans from the history that :meth:`select_action` keeps, which a runner never updates."""
+        c = self.config
+        return ChunkPolicySpec(
+            prediction_steps=c.horizon, execution_steps=c.replan_interval, modes=(ExecutionMode.RTC_GUIDED,)
+        )
 
     @torch.no_grad()
     def predict_action_chunk(

@@ -30,7 +30,8 @@ of the run (policy, optimizer, data loader) stays referenced once it returns.
 
 Not supported here (refused with the option's name; use lerobot-train): multi-process or remote
 training, reward models, PEFT, streaming datasets, held-out eval splits, env evaluation during
-training, wandb, sample weighting, pushing to the hub.
+training, tracking (``--trackio.enable=true``: LeRobot 0.7 tracks with trackio by default, this
+process does not track), sample weighting, pushing to the hub.
 """
 
 import contextlib
@@ -135,7 +136,14 @@ def parse_train_args(args: list[str]):
     return cfg
 
 
-def _unsupported(cfg) -> list[str]:
+def _asked_for_tracking(args: list[str]) -> bool:
+    """Whether ``args`` turn tracking on in so many words (trackio is on by default in LeRobot 0.7's
+    config; a run that does not ask for it trains here untracked)."""
+    flags = [a.split("=", 1)[1].strip().lower() for a in args if a.startswith("--trackio.enable=")]
+    return bool(flags) and flags[-1] in ("true", "1", "yes")
+
+
+def _unsupported(cfg, args: list[str]) -> list[str]:
     policy = cfg.policy
     checks = {
         "--job.target (remote)": cfg.job.is_remote,
@@ -144,34 +152,12 @@ def _unsupported(cfg) -> list[str]:
         "--dataset.streaming": cfg.dataset.streaming,
         "--dataset.eval_split": cfg.dataset.eval_split > 0 or cfg.eval_steps > 0,
         "--env (evaluation during training)": cfg.env is not None and cfg.env_eval_freq > 0,
-        "--wandb.enable": bool(cfg.wandb.enable and cfg.wandb.project),
+        "--trackio.enable=true": _asked_for_tracking(args),
         "--sample_weighting": cfg.sample_weighting is not None,
         "--policy.push_to_hub": bool(getattr(policy, "push_to_hub", False)),
         "--save_checkpoint_to_hub": cfg.save_checkpoint_to_hub,
     }
     return [name for name, bad in checks.items() if bad]
-
-
-def _make_accelerator(cfg):
-    """The Accelerator lerobot-train makes when given none: CPU when the policy's device is, mixed
-    precision from the policy's ``dtype`` (or its ``use_amp``)."""
-    from accelerate import Accelerator
-    from accelerate.utils import DistributedDataParallelKwargs
-
-    active = cfg.trainable_config
-    if hasattr(active, "dtype"):
-        mixed = {"bfloat16": "bf16", "float16": "fp16", "float32": "no"}.get(active.dtype)
-    elif getattr(active, "use_amp", False):
-        amp = torch.get_autocast_dtype(torch.device(active.device).type)
-        mixed = {torch.bfloat16: "bf16", torch.float16: "fp16"}[amp]
-    else:
-        mixed = None
-    return Accelerator(
-        step_scheduler_with_optimizer=False,
-        mixed_precision=mixed,
-        kwargs_handlers=[DistributedDataParallelKwargs(find_unused_parameters=True)],
-        cpu=active.device == "cpu",
-    )
 
 
 @contextlib.contextmanager
@@ -203,11 +189,13 @@ def train(args: list[str], progress: bool = True, desc: str = "train") -> dict:
     ``progress``: a tqdm bar over the steps (rate and ETA), else silent.
     """
     cfg = parse_train_args(args)
-    bad = _unsupported(cfg)
+    bad = _unsupported(cfg, args)
     if bad:
         raise NotImplementedError(f"in-process training does not support {', '.join(bad)}; run lerobot-train")
+    from lerobot.distributed import make_accelerator
+
     with _restored_process_state():
-        accelerator = _make_accelerator(cfg)
+        accelerator = make_accelerator(cfg)  # lerobot-train's own: device, precision, topology
         if accelerator.num_processes != 1:
             raise NotImplementedError("in-process training runs one process; use accelerate launch lerobot-train")
         try:
@@ -219,19 +207,19 @@ def train(args: list[str], progress: bool = True, desc: str = "train") -> dict:
 def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
     from lerobot.common.train_utils import (
         get_step_checkpoint_dir,
-        load_training_batch_size,
-        load_training_num_processes,
-        load_training_state,
+        resume_after_prepare,
+        resume_before_prepare,
         save_checkpoint,
         should_save_checkpoint,
         update_last_checkpoint,
     )
-    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
     from lerobot.datasets.factory import make_train_eval_datasets
+    from lerobot.distributed import ParallelDims, finalize_sharded_policy
     from lerobot.optim.factory import make_optimizer_and_scheduler
     from lerobot.policies import make_policy, make_pre_post_processors
-    from lerobot.scripts.lerobot_train import update_policy
-    from lerobot.utils.collate import lerobot_collate_fn
+    from lerobot.processor import rename_batch_keys, rename_stats
+    from lerobot.scripts.lerobot_train import make_dataloaders, update_policy
+    from lerobot.utils.constants import PRETRAINED_MODEL_DIR
     from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
     from lerobot.utils.random_utils import set_seed
     from lerobot.utils.utils import cycle
@@ -240,23 +228,29 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
 
     started = time.perf_counter()
     # -- the order of lerobot-train's train(): each piece draws from the seeded streams in turn --
+    parallel_dims = ParallelDims.from_config(cfg.parallelism, accelerator.num_processes, accelerator.device.type)
     if cfg.seed is not None:
         set_seed(cfg.seed, accelerator=accelerator)
     device = accelerator.device
     torch.backends.cudnn.deterministic = bool(cfg.cudnn_deterministic)
     torch.backends.cudnn.benchmark = not cfg.cudnn_deterministic
-    torch.backends.cuda.matmul.allow_tf32 = True
+    if cfg.tf32 is not None:
+        torch.backends.cuda.matmul.allow_tf32 = cfg.tf32
+        torch.backends.cudnn.allow_tf32 = cfg.tf32
 
-    dataset, _ = make_train_eval_datasets(cfg)
+    dataset, eval_dataset = make_train_eval_datasets(cfg)
     dataset = cached_frames_dataset(dataset)
-    policy = make_policy(cfg=cfg.policy, ds_meta=dataset.meta, rename_map=cfg.rename_map)
-
+    # a resumed run takes its weights and processors from the checkpoint
+    resume_dir = cfg.checkpoint_path / PRETRAINED_MODEL_DIR if cfg.resume and cfg.checkpoint_path else None
     active = cfg.trainable_config
-    pretrained = active.pretrained_path
+    policy = make_policy(cfg=active, ds_meta=dataset.meta, rename_map=cfg.rename_map, pretrained_path=resume_dir)
+
+    processors_from = resume_dir or active.pretrained_path
+    stats = rename_stats(dataset.meta.stats, cfg.rename_map)
     kwargs: dict = {}
-    if not pretrained or not cfg.resume:
-        kwargs["dataset_stats"] = dataset.meta.stats
-    if pretrained is not None:
+    if not processors_from or not cfg.resume:
+        kwargs["dataset_stats"] = stats
+    if processors_from is not None:
         features = {**policy.config.input_features, **policy.config.output_features}
         pre_over = {
             "device_processor": {"device": device.type},
@@ -270,8 +264,8 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
             }
         }
         if not cfg.resume:  # a resumed run keeps the checkpoint's statistics
-            pre_over["normalizer_processor"]["stats"] = dataset.meta.stats
-            post_over["unnormalizer_processor"]["stats"] = dataset.meta.stats
+            pre_over["normalizer_processor"]["stats"] = stats
+            post_over["unnormalizer_processor"]["stats"] = stats
         if getattr(active, "use_relative_actions", False):
             pre_over["relative_actions_processor"] = {
                 "enabled": True,
@@ -281,46 +275,22 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
             post_over["absolute_actions_processor"] = {"enabled": True}
         kwargs["preprocessor_overrides"], kwargs["postprocessor_overrides"] = pre_over, post_over
     preprocessor, postprocessor = make_pre_post_processors(
-        policy_cfg=cfg.policy,
-        pretrained_path=pretrained,
-        pretrained_revision=getattr(cfg.policy, "pretrained_revision", None),
+        policy_cfg=active,
+        pretrained_path=processors_from,
+        pretrained_revision=getattr(active, "pretrained_revision", None),
         **kwargs,
     )
     optimizer, lr_scheduler = make_optimizer_and_scheduler(cfg, policy)
 
-    step = 0
-    if cfg.resume:
-        step, optimizer, lr_scheduler = load_training_state(cfg.checkpoint_path, optimizer, lr_scheduler)
+    step = resume_before_prepare(cfg) if cfg.resume else 0  # the step and the random states
     start_step = step
-
-    sampler = EpisodeAwareSampler(
-        dataset.meta.episodes["dataset_from_index"],
-        dataset.meta.episodes["dataset_to_index"],
-        episode_indices_to_use=dataset.episodes,
-        drop_n_last_frames=getattr(active, "drop_n_last_frames", 0),
-        shuffle=True,
-        seed=cfg.seed if cfg.seed is not None else 0,
-        absolute_to_relative_idx=dataset.absolute_to_relative_idx,
-    )
-    if cfg.resume and step > 0:
-        saved_batch = load_training_batch_size(cfg.checkpoint_path) or cfg.batch_size
-        saved_procs = load_training_num_processes(cfg.checkpoint_path) or accelerator.num_processes
-        sampler.load_state_dict(compute_sampler_state(step, len(sampler), saved_batch, saved_procs))
-    dataloader = torch.utils.data.DataLoader(
-        dataset,
-        num_workers=cfg.num_workers,
-        batch_size=cfg.batch_size,
-        shuffle=False,
-        sampler=sampler,
-        pin_memory=device.type == "cuda",
-        drop_last=False,
-        collate_fn=lerobot_collate_fn if dataset.meta.has_language_columns else None,
-        # worker-only options only when there are workers (as lerobot-train passes them)
-        prefetch_factor=cfg.prefetch_factor if cfg.num_workers > 0 else None,
-        persistent_workers=cfg.persistent_workers and cfg.num_workers > 0,
-        multiprocessing_context=cfg.dataloader_multiprocessing_context if cfg.num_workers > 0 else None,
-    )
+    dataloader, _ = make_dataloaders(cfg, dataset, eval_dataset, step, parallel_dims)
+    sampler = dataloader.sampler
     policy, optimizer, dataloader, lr_scheduler = accelerator.prepare(policy, optimizer, dataloader, lr_scheduler)
+    finalize_sharded_policy(policy, parallel_dims)
+    if cfg.resume:
+        resume_after_prepare(cfg, accelerator, policy, optimizer, lr_scheduler, None)
+        dataloader.set_epoch(sampler.state_dict()["epoch"])
 
     tracker = MetricsTracker(
         cfg.batch_size,
@@ -334,7 +304,7 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
             "dataloading_s": AverageMeter("data_s", ":.3f", reduction="max"),
         },
         initial_step=step,
-        accelerator=accelerator,
+        dp_world_size=parallel_dims.dp_world_size,
     )
     camera_keys = list(dataset.meta.camera_keys)
     dl_iter = cycle(dataloader)
@@ -351,7 +321,7 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
             for key in camera_keys:
                 if key in batch and batch[key].dtype == torch.uint8:
                     batch[key] = batch[key].to(dtype=torch.float32) / 255.0
-            batch = preprocessor(batch)
+            batch = preprocessor(rename_batch_keys(batch, cfg.rename_map))
             tracker.dataloading_s = time.perf_counter() - t0
             tracker, output = update_policy(
                 tracker,
@@ -376,13 +346,12 @@ def _run(cfg, accelerator, progress: bool, desc: str) -> dict:
                     checkpoint_dir=where,
                     step=step,
                     cfg=cfg,
-                    policy=accelerator.unwrap_model(policy),
+                    policy=policy,
                     optimizer=optimizer,
                     scheduler=lr_scheduler,
                     preprocessor=preprocessor,
                     postprocessor=postprocessor,
-                    num_processes=accelerator.num_processes,
-                    batch_size=cfg.batch_size,
+                    accelerator=accelerator,
                 )
                 update_last_checkpoint(where)
                 checkpoints.append(str(where))

@@ -112,7 +112,7 @@ def _train(data_root: Path, out: Path) -> Path:
             "--batch_size=4",
             "--save_freq=20",
             "--num_workers=0",
-            "--wandb.enable=false",
+            "--trackio.enable=false",
             "--seed=0",
             f"--output_dir={out}",
         ],

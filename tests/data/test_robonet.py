@@ -391,7 +391,7 @@ def test_converted_dataset_trains_with_lerobot_train(converted, tmp_path):
         "--policy.type=advcurio",
         "--policy.preset=tiny",
         "--policy.device=cpu",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         "--num_workers=0",
         "--policy.push_to_hub=false",
         "--dataset.repo_id=local/robonet",

@@ -52,7 +52,7 @@ def checkpoint(tmp_path_factory):
         "--batch_size=2",
         "--policy.push_to_hub=false",
         f"--output_dir={tmp / 'train'}",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         "--num_workers=0",
         "--save_freq=3",
     )

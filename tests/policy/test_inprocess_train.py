@@ -55,7 +55,7 @@ def _common(repo_id, root, out: Path, steps: int, seed: int, episodes=None) -> l
         "--save_freq=2",
         "--log_freq=1",
         "--num_workers=0",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         f"--seed={seed}",
         f"--output_dir={out}",
     ]
@@ -277,6 +277,6 @@ def test_bad_or_unsupported_arguments_are_errors_not_exits(tmp_path):
     ]
     with pytest.raises(TrainArgsError, match="no_such_flag"):
         parse_train_args([*base, "--no_such_flag=1"])
-    with pytest.raises(NotImplementedError, match="--wandb.enable"):
-        train([*base, "--wandb.enable=true", "--wandb.project=p"], progress=False)
+    with pytest.raises(NotImplementedError, match="--trackio.enable"):
+        train([*base, "--trackio.enable=true", "--trackio.project=p"], progress=False)
     assert not (tmp_path / "out").exists()

@@ -67,7 +67,7 @@ def lerobot_train(*args, timeout=600):
         "-m",
         "lerobot.scripts.lerobot_train",
         "--policy.device=cpu",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         "--num_workers=0",
         *args,
     ]

@@ -20,7 +20,7 @@ def _policy() -> tuple[AdvCurioPolicy, dict]:
 
 
 def test_lerobot_sees_rtc_support():
-    from lerobot.rollout.inference.rtc import supports_rtc_inference
+    from lerobot.inference import supports_rtc_inference
 
     policy, _ = _policy()
     assert supports_rtc_inference(policy)

@@ -197,18 +197,26 @@ def test_bad_actions_are_rejected_and_out_of_range_clipped(envs):
 def test_lerobot_make_env_builds_the_sim():
     from lerobot.envs.configs import EnvConfig
     from lerobot.envs.factory import make_env
-    from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+    from lerobot.envs.utils import env_to_policy_features, prepare_canonical_observation
+
+    from lerobot_advcurio.sim.spec import ACTION_NAMES, STATE_NAMES
 
     cfg = EnvConfig.get_choice_class("advcurio")(domain="B")
     envs = make_env(cfg, n_envs=2)
-    vec = envs["advcurio"][0]
+    vec = envs["BinArm-v0"][0]  # suites are keyed by task
     obs, _ = vec.reset(seed=0)
-    batch = preprocess_observation(obs)
+    batch = prepare_canonical_observation(obs)
     assert batch["observation.images.top"].shape == (2, 3, 48, 64)
     assert batch["observation.state"].shape == (2, 5)
+    # LeRobot describes the sim as the datasets do: names, delta actions, the domain's robot
+    d = vec.descriptor
+    assert list(d.action_feature.names) == ACTION_NAMES and d.control_mode == "delta"
+    assert [list(f.names) for f in d.features if f.name == "observation.state"] == [STATE_NAMES]
+    assert d.robot_type == "advcurio_baxter_sim" and d.fps == 10
     features = env_to_policy_features(cfg)
     assert features["observation.images.top"].shape == (3, 48, 64)
     assert vec.call("_max_episode_steps")[0] == 30
+    vec.step(np.zeros((2, 5), dtype=np.float32))
     vec.close()
     with pytest.raises(ValueError, match="valid domains"):
         EnvConfig.get_choice_class("advcurio")(domain="X")

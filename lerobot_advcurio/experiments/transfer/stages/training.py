@@ -86,7 +86,7 @@ def pretrain_args(ex, steps: int | None = None) -> list[str]:
         f"--save_freq={max(1, steps // 4)}",
         f"--log_freq={max(1, steps // 10)}",
         "--num_workers=0",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         "--seed=1000",
     ]
 
@@ -120,6 +120,6 @@ def finetune_args(
         f"--save_freq={save_freq or steps}",
         f"--log_freq={max(1, steps // 5)}",
         "--num_workers=0",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         f"--seed={seed}",
     ]
