@@ -181,13 +181,19 @@ def test_train_config_recipes_run_with_stock_lerobot_train(checkpoint, tmp_path)
         assert (tmp_path / out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
-def _rollout_args(checkpoint, root) -> list[str]:
+SIM_ROBOTS = {
+    "advcurio_sim": ["--robot.type=advcurio_sim", "--robot.domain=B"],
+    # LeRobot 0.7's own sim robot, driving the env through its sim_settings()
+    "lerobot_sim": ["--robot.type=sim", "--robot.env.type=advcurio", "--robot.env.domain=B"],
+}
+
+
+def _rollout_args(checkpoint, root, robot: str = "advcurio_sim") -> list[str]:
     """lerobot-rollout on the sim robot with a small CEM budget (episodes and inference added by the caller)."""
     return [
         "lerobot.scripts.lerobot_rollout",
         "--strategy.type=episodic",
-        "--robot.type=advcurio_sim",
-        "--robot.domain=B",
+        *SIM_ROBOTS[robot],
         f"--policy.path={checkpoint}",
         "--policy.device=cpu",
         "--policy.cem_samples=8",
@@ -206,13 +212,18 @@ def _rollout_args(checkpoint, root) -> list[str]:
 
 
 @pytest.mark.slow
-def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path):
+@pytest.mark.parametrize("robot", list(SIM_ROBOTS))
+def test_lerobot_rollout_records_episodes_on_the_sim_robot(checkpoint, tmp_path, robot):
+    """Either sim robot records the same dataset schema: names, robot type, actions in bounds."""
     root = tmp_path / "rollout"
-    out = run(*_rollout_args(checkpoint, root), "--dataset.num_episodes=2", "--dataset.episode_time_s=2")
+    out = run(*_rollout_args(checkpoint, root, robot), "--dataset.num_episodes=2", "--dataset.episode_time_s=2")
     printed = out.stdout + out.stderr
-    # the stock tool is quiet too: the plugin sets FFmpeg's level when LeRobot imports it, and the
-    # README's flags leave no return-to-initial-position complaint
-    assert "moov atom" not in printed and "return to initial position" not in printed.lower()
+    # the stock tool is quiet too: the plugin sets FFmpeg's level when LeRobot imports it
+    assert "moov atom" not in printed
+    if robot == "advcurio_sim":  # the README's flags leave no return-to-initial-position complaint
+        assert "return to initial position" not in printed.lower()
+    else:  # LeRobot's sim robot takes only delta actions: between episodes it cannot go back (docs/cli.md)
+        assert "could not return to initial position" in printed.lower()
     ds = LeRobotDataset("local/rollout_sim", root=root, video_backend="pyav")
     # the README's form: the dataset's fps is --dataset.fps (without it: 30); 2 s at 10 fps is at
     # most ~20 frames per episode, fewer when replans make steps late (episodes are wall-clock timed)
