@@ -41,6 +41,17 @@ def goal_rows(results: dict) -> list[dict]:
                         False,
                     )
                 )
+    for preset, row in (results.get("train") or {}).items():
+        if isinstance(row, dict) and row.get("goal_of_matmul") is not None:
+            rows.append(
+                _row(
+                    "train",
+                    f"{preset}: training step GFLOP/s / fp32 matmul",
+                    row.get("of_matmul"),
+                    row["goal_of_matmul"],
+                    True,
+                )
+            )
     for preset, row in (results.get("planning") or {}).items():
         if not (isinstance(row, dict) and "goals" in row):
             continue

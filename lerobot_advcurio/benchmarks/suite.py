@@ -13,7 +13,9 @@ Sections (``--only`` takes a comma list):
   and video encoding (goal <= 30 s on 2 cores).
 - ``train``: one advcurio training step (forward + backward + Adam), L1 only vs L1 + GAN (goal:
   ratio <= 1.35 in time and in memory). Memory = bytes of activations saved for backward (exact
-  and device independent); on CUDA also the allocator's peak.
+  and device independent); on CUDA also the allocator's peak. And the step's achieved rate: GFLOP
+  per step (FlopCounterMode), seconds per step, GFLOP/s, this run's fp32 matmul GFLOP/s and their
+  ratio (goals: ``tiny`` >= 0.30, ``small`` >= 0.60).
 - ``planning``: one replan (CEM, 200 samples x 3 iterations, H = 10, 48x64) for a bare predictor
   rollout of the same candidates, curiosity (goals <= 1 s tiny, <= 5 s small on 2 cores;
   curiosity/rollout <= 1.2) and disagreement with K = 1, 2, 4, 8 (goal >= 0.8 K x rollout), with
@@ -217,6 +219,8 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
 
     device = _device(cfg)
     out: dict = {"device": str(device), "batch_size": cfg.train_batch_size}
+    matmul = _matmul_gflops(device)["float32"]
+    out["matmul_gflops_fp32"] = matmul
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row, steps = {}, {}
         for name, overrides in (("l1_only", {"adv_weight": 0.0, "discriminator_weight": 0.0}), ("l1_gan", {})):
@@ -241,6 +245,7 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
                 loss, _ = policy.forward(batch)
             del loss
             row[f"{name}_saved_activation_mb"] = saved[0] / 2**20
+            row[f"{name}_gflop_per_step"] = _train_step_flops(policy, batch) / 1e9
             steps[name] = step
         times = _interleaved_times(steps, cfg.repeats)
         for name, t in times.items():
@@ -249,11 +254,32 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
                 torch.cuda.reset_peak_memory_stats()
                 steps[name]()
                 row[f"{name}_cuda_peak_mb"] = torch.cuda.max_memory_allocated() / 2**20
+        # the achieved rate of a training step (forward, backward, Adam) against this run's fp32 matmul
+        row["gflops_per_s"] = row["l1_gan_gflop_per_step"] / row["l1_gan_step_s"]
+        row["of_matmul"] = row["gflops_per_s"] / matmul
+        row["goal_of_matmul"] = TRAIN_RATE_GOALS.get(preset)
         row["time_ratio"] = _paired_ratio(times["l1_gan"], times["l1_only"])
         row["memory_ratio"] = row["l1_gan_saved_activation_mb"] / row["l1_only_saved_activation_mb"]
         row["goal_ratio"] = 1.35
         out[preset] = row
     return out
+
+
+# achieved GFLOP/s of a training step as a share of the same run's fp32 matmul rate (issue: training
+# at the machine's speed); presets without an entry are measured without a goal
+TRAIN_RATE_GOALS = {"tiny": 0.30, "small": 0.60}
+
+
+def _train_step_flops(policy, batch) -> float:
+    """FLOPs of one training step's forward and backward (torch's FlopCounterMode: convolutions and
+    matmuls; Adam's elementwise update is not counted)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        loss, _ = policy.forward(batch)
+        loss.backward()
+    policy.zero_grad(set_to_none=True)
+    return float(counter.get_total_flops())
 
 
 def _matmul_gflops(device) -> dict:

@@ -69,7 +69,22 @@ def test_the_goal_table_says_met_or_not_per_goal():
         "env": {"steps_per_s": 250.0, "goal_steps_per_s": 300},
         "contended": {"ratio": 0.45, "goal_ratio": 0.4},
         "rollout": {"goal_ratio": 1.0, "sync": {"ratio": 0.69}, "rtc": {"ratio": 1.0}},
-        "train": {"tiny": {"time_ratio": 1.3, "memory_ratio": 1.4, "goal_ratio": 1.35}},
+        "train": {
+            "tiny": {
+                "time_ratio": 1.3,
+                "memory_ratio": 1.4,
+                "goal_ratio": 1.35,
+                "of_matmul": 0.12,
+                "goal_of_matmul": 0.3,
+            },
+            "small": {
+                "time_ratio": 1.2,
+                "memory_ratio": 1.3,
+                "goal_ratio": 1.35,
+                "of_matmul": 0.65,
+                "goal_of_matmul": 0.6,
+            },
+        },
     }
     met = {r["goal"]: r["met"] for r in goal_rows(results)}
     assert met == {
@@ -79,8 +94,12 @@ def test_the_goal_table_says_met_or_not_per_goal():
         "rtc: frames / commanded": True,
         "tiny: L1 + GAN / L1 only, time": True,
         "tiny: L1 + GAN / L1 only, memory": False,
+        "small: L1 + GAN / L1 only, time": True,
+        "small: L1 + GAN / L1 only, memory": True,
+        "tiny: training step GFLOP/s / fp32 matmul": False,
+        "small: training step GFLOP/s / fp32 matmul": True,
     }
-    assert goal_table(results).endswith("3 of 6 goals met")
+    assert goal_table(results).endswith("6 of 10 goals met")
 
 
 def test_cli_unknown_section_exits_2_with_one_line_naming_the_valid_ones(tmp_path, capsys):
