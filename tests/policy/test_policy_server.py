@@ -11,6 +11,7 @@ asks for ``--inference.mode=rtc_guided``.
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -21,11 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fixture_paths import ROOT
+from fixture_paths import ROOT, TINY_CHECKPOINT
 
-from lerobot_advcurio.data.collect import CollectionSpec, collect
-from lerobot_advcurio.data.random_policy import RandomPolicy
-from lerobot_advcurio.sim.env import BinArmEnv
 from lerobot_advcurio.sim.spec import ACTION_NAMES, FPS, STATE_NAMES
 
 pytest.importorskip("zenoh", reason="lerobot-policy-server needs LeRobot's remote extra (eclipse-zenoh)")
@@ -124,39 +122,8 @@ def _wait_ready(proc: subprocess.Popen, log: Path, timeout: float) -> None:
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
-    """A tiny advcurio model trained for a few steps on domain A with stock lerobot-train (as the
-    rollout tests of test_curious.py make theirs)."""
-    tmp = tmp_path_factory.mktemp("ckpt")
-    spec = CollectionSpec("A", "random", 0, (48, 64), False, 30, True, "local/a")
-    env = BinArmEnv("A")
-    collect(env, RandomPolicy(0), spec, tmp / "a", 4, progress=False)
-    env.close()
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "lerobot.scripts.lerobot_train",
-            "--policy.type=advcurio",
-            "--policy.preset=tiny",
-            "--policy.device=cpu",
-            "--dataset.repo_id=local/a",
-            f"--dataset.root={tmp / 'a'}",
-            "--steps=3",
-            "--batch_size=2",
-            "--policy.push_to_hub=false",
-            f"--output_dir={tmp / 'train'}",
-            "--trackio.enable=false",
-            "--num_workers=0",
-            "--save_freq=3",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=ROOT,
-        env=_env(),
-    )
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
-    return tmp / "train" / "checkpoints" / "last" / "pretrained_model"
+    """A copy of the committed tiny checkpoint (domain A, 48x64): the server loads it as any checkpoint."""
+    return shutil.copytree(TINY_CHECKPOINT, tmp_path_factory.mktemp("c") / "ckpt")
 
 
 @pytest.mark.slow
