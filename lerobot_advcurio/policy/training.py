@@ -10,15 +10,17 @@ sequence and the weights come out equal to float tolerance (a test compares them
 - the arguments are parsed by LeRobot's parser into a ``TrainPipelineConfig`` (``--policy.path``,
   ``--config_path=.../train_config.json --resume=true`` and every other flag mean what they mean
   to lerobot-train) and validated by it;
-- seeding (``set_seed``), the accelerate ``Accelerator`` (built from the policy's device and
-  dtype as lerobot-train builds it), the dataset (``make_train_eval_datasets``), the policy
-  (``make_policy``), the processors (``make_pre_post_processors`` with lerobot-train's
-  overrides), optimizer and scheduler (``make_optimizer_and_scheduler``), the resume state
-  (``load_training_state``, the ``EpisodeAwareSampler`` position), the DataLoader, the update
-  step (lerobot-train's own ``update_policy``) and the checkpoints (``save_checkpoint`` +
-  ``update_last_checkpoint``: ``checkpoints/<step>/{pretrained_model,training_state}`` and the
-  ``last`` link), so a checkpoint written here is a stock one: ``lerobot-train --policy.path``
-  and ``--config_path=... --resume=true`` take it, and this resumes theirs;
+- seeding (``set_seed``), the accelerate ``Accelerator`` (LeRobot's own ``make_accelerator``:
+  device, precision and topology from the config), the dataset (``make_train_eval_datasets``),
+  the policy (``make_policy``; a resume takes the checkpoint's weights), the processors
+  (``make_pre_post_processors`` with lerobot-train's overrides), optimizer and scheduler
+  (``make_optimizer_and_scheduler``), the resume state (``resume_before_prepare`` /
+  ``resume_after_prepare``), the DataLoader and its sampler position (lerobot-train's
+  ``make_dataloaders``), the update step (lerobot-train's own ``update_policy``) and the
+  checkpoints (``save_checkpoint`` + ``update_last_checkpoint``:
+  ``checkpoints/<step>/{pretrained_model,training_state}`` and the ``last`` link), so a
+  checkpoint written here is a stock one: ``lerobot-train --policy.path`` and
+  ``--config_path=... --resume=true`` take it, and this resumes theirs;
 - one difference: the dataset's camera frames come from :mod:`lerobot_advcurio.data.frames`
   (decoded once per process, the samples equal to LeRobotDataset's).
 
@@ -197,7 +199,9 @@ def train(args: list[str], progress: bool = True, desc: str = "train") -> dict:
     with _restored_process_state():
         accelerator = make_accelerator(cfg)  # lerobot-train's own: device, precision, topology
         if accelerator.num_processes != 1:
-            raise NotImplementedError("in-process training runs one process; use accelerate launch lerobot-train")
+            raise NotImplementedError(
+                "in-process training runs one process; use torchrun --nproc_per_node=N -m lerobot.scripts.lerobot_train"
+            )
         try:
             return _run(cfg, accelerator, progress, desc)
         finally:
