@@ -15,7 +15,9 @@ Sections (``--only`` takes a comma list):
   ratio <= 1.35 in time and in memory). Memory = bytes of activations saved for backward (exact
   and device independent); on CUDA also the allocator's peak. And the step's achieved rate: GFLOP
   per step (FlopCounterMode), seconds per step, GFLOP/s, this run's fp32 matmul GFLOP/s and their
-  ratio (goals: ``tiny`` >= 0.30, ``small`` >= 0.60).
+  ratio (goals: ``tiny`` >= 0.30, ``small`` >= 0.60). Where the device computes bf16 natively, also
+  the same L1 + GAN step under bf16 autocast (what LeRobot's ``--accelerator.mixed_precision=bf16``
+  runs), timed in turns with the fp32 one: ``bf16_speedup``, no goal.
 - ``planning``: one replan (CEM, 200 samples x 3 iterations, H = 10, 48x64) for a bare predictor
   rollout of the same candidates, curiosity (goals <= 1 s tiny, <= 5 s small on 2 cores;
   curiosity/rollout <= 1.2) and disagreement with K = 1, 2, 4, 8 (goal >= 0.8 K x rollout), with
@@ -218,9 +220,12 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
     import torch
 
     device = _device(cfg)
-    out: dict = {"device": str(device), "batch_size": cfg.train_batch_size}
-    matmul = _matmul_gflops(device)["float32"]
+    out: dict = {"device": str(device), "batch_size": cfg.train_batch_size, "torch_threads": torch.get_num_threads()}
+    rates = _matmul_gflops(device)
+    matmul = rates["float32"]
     out["matmul_gflops_fp32"] = matmul
+    if "bfloat16" in rates:
+        out["matmul_gflops_bf16"] = rates["bfloat16"]
     for preset in [p.strip() for p in cfg.presets.split(",") if p.strip()]:
         row, steps = {}, {}
         for name, overrides in (("l1_only", {"adv_weight": 0.0, "discriminator_weight": 0.0}), ("l1_gan", {})):
@@ -241,6 +246,18 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
                 opt.step()
 
             step()  # warm-up
+            if name == "l1_gan" and _native_bf16(device):
+                # the same policy's step as LeRobot's --accelerator.mixed_precision=bf16 runs it
+                # (the forward under bf16 autocast)
+                def step_bf16(policy=policy, opt=opt, batch=batch, device=device):
+                    with torch.autocast(device.type, dtype=torch.bfloat16):
+                        loss, _ = policy.forward(batch)
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+
+                step_bf16()
+                steps["l1_gan_bf16"] = step_bf16
             with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
                 loss, _ = policy.forward(batch)
             del loss
@@ -250,6 +267,8 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
         times = _interleaved_times(steps, cfg.repeats)
         for name, t in times.items():
             row[f"{name}_step_s"] = min(t)
+            if name == "l1_gan_bf16":
+                continue
             if device.type == "cuda":  # one more step on its own for the allocator's peak
                 torch.cuda.reset_peak_memory_stats()
                 steps[name]()
@@ -259,6 +278,8 @@ def bench_train(cfg: BenchmarkConfig) -> dict:
         row["of_matmul"] = row["gflops_per_s"] / matmul
         row["goal_of_matmul"] = TRAIN_RATE_GOALS.get(preset)
         row["time_ratio"] = _paired_ratio(times["l1_gan"], times["l1_only"])
+        if "l1_gan_bf16" in times:  # fp32 step time / bf16 step time, paired by round
+            row["bf16_speedup"] = 1.0 / _paired_ratio(times["l1_gan_bf16"], times["l1_gan"])
         row["memory_ratio"] = row["l1_gan_saved_activation_mb"] / row["l1_only_saved_activation_mb"]
         row["goal_ratio"] = 1.35
         out[preset] = row
@@ -280,6 +301,17 @@ def _train_step_flops(policy, batch) -> float:
         loss.backward()
     policy.zero_grad(set_to_none=True)
     return float(counter.get_total_flops())
+
+
+def _native_bf16(device) -> bool:
+    """Whether ``device`` computes bf16 natively (a GPU with bf16; a CPU with AVX512-BF16 or AMX)."""
+    import torch
+
+    from lerobot_advcurio.policy.configuration_advcurio import native_cpu_bf16
+
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    return device.type == "cpu" and native_cpu_bf16()
 
 
 def _matmul_gflops(device) -> dict:
