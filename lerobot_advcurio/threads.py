@@ -209,6 +209,41 @@ def claim() -> Claim:
         return c
 
 
+class ThreadsUnavailableError(RuntimeError):
+    """This process cannot run with the torch thread count a run fixed (one line, with the fix)."""
+
+
+def require(threads: int) -> Claim:
+    """Make this process run with exactly ``threads`` torch threads (a results run fixes the count:
+    it changes a trained model's bits), or raise :class:`ThreadsUnavailableError` without changing anything.
+
+    More than ``threads`` claimed: torch is set to ``threads`` and the surplus leases go back. Fewer:
+    the run must not go on with them (its model would differ), so it stops with what to do.
+    """
+    import torch
+
+    c = claim()
+    if os.environ.get("OMP_NUM_THREADS") and torch.get_num_threads() != threads:
+        raise ThreadsUnavailableError(
+            f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} gives {torch.get_num_threads()} torch thread(s) but this "
+            f"run fixes {threads}: unset OMP_NUM_THREADS (or set it to {threads}) and rerun the same command"
+        )
+    if c.threads < threads:
+        raise ThreadsUnavailableError(
+            f"this run fixes {threads} torch threads per training stage but got {c.threads} ({c.reason}): "
+            "stop the other jobs and rerun the same command (it resumes)"
+        )
+    if torch.get_num_threads() != threads:
+        global _CLAIM
+        torch.set_num_threads(threads)
+        with _LOCK:
+            while len(_LEASE_FDS) > threads:
+                os.close(_LEASE_FDS.pop())
+            c = Claim(threads, c.cores, min(c.leased, threads), c.busy, f"{threads} torch thread(s): fixed by the run")
+            _CLAIM = (os.getpid(), c)
+    return c
+
+
 def claimed_threads() -> int:
     """Torch threads this process runs with (claiming them first if nothing has)."""
     return claim().threads

@@ -222,3 +222,66 @@ def test_a_process_started_from_a_real_time_one_runs_at_the_normal_policy(tmp_pa
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1])["policy"] == os.SCHED_OTHER
     assert "inherited a real-time scheduling policy" in out.stderr  # said, not silent
+
+
+# --------------------------------------------------------------------------------------------
+# A results run fixes its training stages' thread count
+
+
+def _stage_ex(threads: int):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(
+        cfg=SimpleNamespace(train_threads=threads, subprocess_training=False, progress=False), say=print
+    )
+
+
+def test_a_training_stage_offered_fewer_threads_than_the_run_fixes_does_not_train(tmp_path, monkeypatch):
+    import lerobot_advcurio.policy.training as in_process
+    from lerobot_advcurio import threads
+    from lerobot_advcurio.experiments.transfer.presets import ExperimentError
+    from lerobot_advcurio.experiments.transfer.stages import training
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    busy = threads.Claim(1, 2, 1, 1.0, "1 torch thread(s): 1 of 2 cores in use by other processes")
+    monkeypatch.setattr(threads, "claim", lambda: busy)
+    calls = []
+    monkeypatch.setattr(in_process, "train", lambda *a, **k: calls.append(a))
+    out = tmp_path / "pretrain"
+    with pytest.raises(ExperimentError) as exc:
+        training.train(_stage_ex(2), out, ["--steps=4"], 4, "pretrain")
+    message = str(exc.value)
+    assert "\n" not in message
+    assert message.startswith("[pretrain] this run fixes 2 torch threads per training stage but got 1")
+    assert "rerun the same command" in message
+    assert calls == [] and not out.exists()  # nothing trained, nothing written
+
+
+def test_a_users_omp_num_threads_that_differs_from_the_runs_count_is_refused(monkeypatch):
+    import torch
+
+    from lerobot_advcurio import threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    monkeypatch.setattr(threads, "claim", lambda: threads.Claim(1, 2, 0, 0.0, "OMP_NUM_THREADS is set"))
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 1)
+    with pytest.raises(threads.ThreadsUnavailableError, match="OMP_NUM_THREADS=1 gives 1 torch thread"):
+        threads.require(2)
+
+
+def test_more_threads_than_the_run_fixes_are_cut_to_its_count(monkeypatch):
+    import torch
+
+    from lerobot_advcurio import threads
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setattr(threads, "claim", lambda: threads.Claim(2, 2, 2, 0.0, "2 torch thread(s): all 2 cores free"))
+    monkeypatch.setattr(threads, "_CLAIM", threads._CLAIM)  # this process's real claim and leases stay
+    monkeypatch.setattr(threads, "_LEASE_FDS", [])
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        assert threads.require(1).threads == 1
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -198,12 +198,14 @@ def die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def run_lerobot_train(args: list[str]) -> None:
+def run_lerobot_train(args: list[str], threads: int | None = None) -> None:
     """``lerobot-train ARGS`` as a child that never outlives this process: on Linux the kernel kills it
     when this process dies; SIGINT / SIGTERM sent to this process are passed on to it and, once it has
     exited, take their usual effect here. It inherits the output-dir lock, so that lock stays taken
-    while it lives."""
+    while it lives. ``threads``: the child's torch threads, fixed (``OMP_NUM_THREADS``)."""
     env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    if threads is not None:
+        env["OMP_NUM_THREADS"] = str(threads)
     cmd = lerobot_train_command() + list(args)
     if sys.platform.startswith("linux"):
         cmd = [sys.executable, "-I", "-S", "-c", _DIE_WITH_PARENT, str(os.getpid()), *cmd]

@@ -38,11 +38,13 @@ from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS
 from lerobot_advcurio.experiments.transfer.presets import (
     B_SEED_BASE,
     COLLECTIONS,
+    DEFAULT_PRETRAIN_SEED,
     DESIGNS,
     RUNS,
     VALIDATION_B_SEED,
     VALIDATION_EVAL_SEED,
     ExperimentError,
+    reproducibility_flags,
 )
 from lerobot_advcurio.experiments.transfer.stages import evaluation, training
 
@@ -260,9 +262,23 @@ class DecisiveExperiment(Experiment):
                 f"alone (three); the oracle on the pretrained model that planned every curious arm, "
                 f"{d.oracle_replans} replans: Spearman rho(D's unrealism, M's true error) and the same with the "
                 "commanded motion partialled out (two).",
+                *self.reproducibility_lines(),
                 f"- **Command**: `{command}`",
             ]
         )
+
+    def reproducibility_lines(self) -> list[str]:
+        """The pre-registration's lines on the pretraining seed and the training threads, where the
+        run sets them (runs before these flags existed pre-registered neither)."""
+        lines = []
+        if self.cfg.pretrain_seed != DEFAULT_PRETRAIN_SEED:
+            lines.append(f"- **Pretraining seed**: {self.cfg.pretrain_seed}.")
+        if self.cfg.train_threads is not None:
+            lines.append(
+                f"- **Threads**: every training stage runs with {self.cfg.train_threads} torch thread(s), "
+                "fixed (the count changes a trained model's bits); a stage that cannot have them stops."
+            )
+        return lines
 
     def report(self, *_) -> dict:
         from lerobot_advcurio.experiments.transfer.report.decisive import write_decisive_results
@@ -310,4 +326,5 @@ def decisive_command(cfg) -> str:
     args = ["advcurio-experiment", "--design=decisive", f"--preset={cfg.preset}", f"--output_dir={cfg.output_dir}"]
     if cfg.seeds is not None:
         args.append(f"--seeds=[{','.join(map(str, cfg.seeds))}]")
+    args += reproducibility_flags(cfg)
     return " ".join(args)

@@ -46,6 +46,7 @@ from lerobot_advcurio.experiments.transfer import layout
 from lerobot_advcurio.experiments.transfer.arms import ARM_ENTRIES, HELDOUT_COLLECTORS, Arm, arm_budgets
 from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS
 from lerobot_advcurio.experiments.transfer.presets import (
+    DEFAULT_PRETRAIN_SEED,
     EXPERIMENT_PRESETS,
     ExperimentConfig,
     ExperimentError,
@@ -111,6 +112,11 @@ class Experiment:
         }
         if [a.name for a in self.arms] != [a.name for a in self.ARMS]:
             settings["arms"] = [a.name for a in self.arms]
+        # recorded where they differ from the defaults, so that older runs' settings still match
+        if self.cfg.pretrain_seed != DEFAULT_PRETRAIN_SEED:
+            settings["pretrain_seed"] = self.cfg.pretrain_seed
+        if self.cfg.train_threads is not None:
+            settings["train_threads"] = self.cfg.train_threads
         path = self.out / "settings.json"
         if path.exists():
             old = json.loads(path.read_text())

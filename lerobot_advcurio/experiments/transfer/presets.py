@@ -199,6 +199,10 @@ EXPERIMENT_PRESETS: dict[str, ExperimentPreset] = {
 }
 
 
+# the pretraining's --seed unless --pretrain_seed says otherwise (every run before it had this one)
+DEFAULT_PRETRAIN_SEED = 1000
+
+
 @dataclass
 class ExperimentConfig:
     """``advcurio-experiment`` settings.
@@ -220,6 +224,11 @@ class ExperimentConfig:
             presets ``tiny``, ``quick``, ``small``).
         preregistration: with ``--design=decisive``, write the run's pre-registration to this file
             and exit (commit it before the run).
+        pretrain_seed: ``--seed`` of the pretraining (M and D's initial weights, its data order and
+            draws): a pretrained model is a unit of a results run, and each has its own seed.
+        train_threads: torch threads of every training stage (pretraining, fine-tunes), fixed: the
+            count changes a trained model's bits. A stage that cannot have them stops with one line
+            instead of training with fewer. None: as many as are free when the run starts.
         subprocess_training: run each pretraining / fine-tune as its own ``lerobot-train`` process
             (the stock CLI). By default they run in this process, built from lerobot-train's own
             pieces (``policy.training``): the same weights and the same stock checkpoints,
@@ -239,6 +248,8 @@ class ExperimentConfig:
     subprocess_training: bool = False
     design: str = "arms"
     preregistration: str | None = None
+    pretrain_seed: int = DEFAULT_PRETRAIN_SEED
+    train_threads: int | None = None
 
     def resolve(self) -> ExperimentPreset:
         """The preset with this config's overrides, validated."""
@@ -264,6 +275,16 @@ class ExperimentConfig:
         for name in ("pretrain_steps", "finetune_steps"):
             if getattr(p, name) < 1:
                 raise ExperimentError(f"--{name} must be >= 1, got {getattr(p, name)}")
+        if self.pretrain_seed < 0:
+            raise ExperimentError(f"--pretrain_seed must be a non-negative integer, got {self.pretrain_seed}")
+        if self.train_threads is not None:
+            from lerobot_advcurio.threads import usable_cores
+
+            if not 1 <= self.train_threads <= usable_cores():
+                raise ExperimentError(
+                    f"--train_threads={self.train_threads}: this machine has {usable_cores()} usable core(s); "
+                    f"give 1 to {usable_cores()}"
+                )
         if (self.domain_a_repo_id is None) != (self.domain_a_root is None):
             raise ExperimentError("give both --domain_a_repo_id and --domain_a_root (an existing dataset), or neither")
         if self.domain_a_root is not None and not (Path(self.domain_a_root) / "meta" / "info.json").is_file():
@@ -271,6 +292,16 @@ class ExperimentConfig:
         if self.domain_a_root is not None:
             check_domain_a_features(Path(self.domain_a_root))
         return p
+
+
+def reproducibility_flags(cfg: ExperimentConfig) -> list[str]:
+    """``--pretrain_seed`` and ``--train_threads`` as a command gives them, where not the defaults."""
+    flags = []
+    if getattr(cfg, "pretrain_seed", DEFAULT_PRETRAIN_SEED) != DEFAULT_PRETRAIN_SEED:
+        flags.append(f"--pretrain_seed={cfg.pretrain_seed}")
+    if getattr(cfg, "train_threads", None) is not None:
+        flags.append(f"--train_threads={cfg.train_threads}")
+    return flags
 
 
 def cem_overrides(p: ExperimentPreset) -> dict:

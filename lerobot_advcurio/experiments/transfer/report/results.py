@@ -9,6 +9,7 @@ from pathlib import Path
 from lerobot_advcurio.experiments.results_io import write_json
 from lerobot_advcurio.experiments.transfer import figures
 from lerobot_advcurio.experiments.transfer.layout import ARMS, HELDOUT_SETS
+from lerobot_advcurio.experiments.transfer.presets import reproducibility_flags
 from lerobot_advcurio.experiments.transfer.report.markdown import render_markdown
 from lerobot_advcurio.experiments.transfer.report.sections import (
     budget_mismatches,
@@ -38,6 +39,7 @@ def reproduce_command(cfg) -> str:
             args.append(f"--{name}={getattr(cfg, name)}")
     if getattr(cfg, "device", "cpu") != "cpu":
         args.append(f"--device={cfg.device}")
+    args += reproducibility_flags(cfg)
     return " ".join(shlex.quote(a) for a in args)
 
 

@@ -15,6 +15,7 @@ def train(ex, output_dir: Path, args: list[str], steps: int, name: str = "train"
     """One ``lerobot-train ARGS`` run, resumed from its last checkpoint (a run killed before its first
     checkpoint starts over). In this process by default, else as a child process
     (``--subprocess_training``); either way LeRobot's training and stock checkpoints."""
+    threads = _fixed_threads(ex, name)  # before anything is touched: fewer threads never train
     last = output_dir / "checkpoints" / "last" / "pretrained_model"
     step_file = output_dir / "checkpoints" / "last" / "training_state" / "training_step.json"
     done = json.loads(step_file.read_text())["step"] if step_file.is_file() else 0
@@ -30,12 +31,31 @@ def train(ex, output_dir: Path, args: list[str], steps: int, name: str = "train"
         _lerobot_train(ex, args + [f"--output_dir={output_dir}"], name)
     if not (last / "model.safetensors").is_file():
         raise RuntimeError(f"lerobot-train finished without a checkpoint at {last}")
-    return {"checkpoint": str(last)}
+    result = {"checkpoint": str(last)}
+    if threads is not None:
+        result["torch_threads"] = threads
+    return result
+
+
+def _fixed_threads(ex, name: str) -> int | None:
+    """The run's fixed training thread count (``--train_threads``), made this process's (in-process
+    training) or None. A process that cannot have them raises :class:`ExperimentError` (one line)."""
+    threads = getattr(ex.cfg, "train_threads", None)
+    if threads is None or ex.cfg.subprocess_training:  # a child gets them through OMP_NUM_THREADS
+        return threads
+    from lerobot_advcurio.experiments.transfer.presets import ExperimentError
+    from lerobot_advcurio.threads import ThreadsUnavailableError, require
+
+    try:
+        require(threads)
+    except ThreadsUnavailableError as e:
+        raise ExperimentError(f"[{name}] {e}") from None
+    return threads
 
 
 def _lerobot_train(ex, args: list[str], name: str) -> None:
     if ex.cfg.subprocess_training:
-        run_lerobot_train(args)
+        run_lerobot_train(args, threads=getattr(ex.cfg, "train_threads", None))
     else:
         from lerobot_advcurio.policy.training import train as train_in_process
 
@@ -87,7 +107,7 @@ def pretrain_args(ex, steps: int | None = None) -> list[str]:
         f"--log_freq={max(1, steps // 10)}",
         "--num_workers=0",
         "--trackio.enable=false",
-        "--seed=1000",
+        f"--seed={ex.cfg.pretrain_seed}",
     ]
 
 
