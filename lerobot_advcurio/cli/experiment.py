@@ -8,6 +8,7 @@ Examples::
     advcurio-experiment --preset=paper --device=cuda --output_dir=outputs/experiment_paper
     advcurio-experiment --domain_a_repo_id=local/robonet_sawyer --domain_a_root=outputs/datasets/robonet_sawyer
     advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small
+    advcurio-experiment --design=models --preset=small --output_dir=outputs/models_small --units=[2001]
 
 Rerun the same command after an interruption: finished stages are skipped. One experiment at a time
 per ``--output_dir`` (``<output_dir>/.lock``). Training runs lerobot-train's pipeline in this
@@ -34,11 +35,24 @@ def main(argv: list[str] | None = None) -> None:
 
     cfg = parse(ExperimentConfig, PROG, argv)
     try:
-        if cfg.design not in ("arms", "decisive"):
-            raise ExperimentError(f"--design must be arms or decisive, got {cfg.design!r}")
-        if cfg.preregistration is not None and cfg.design != "decisive":
-            raise ExperimentError("--preregistration needs --design=decisive")
-        if cfg.design == "decisive":
+        if cfg.design not in ("arms", "decisive", "models"):
+            raise ExperimentError(f"--design must be arms, decisive or models, got {cfg.design!r}")
+        if cfg.preregistration is not None and cfg.design == "arms":
+            raise ExperimentError("--preregistration needs --design=decisive or --design=models")
+        if cfg.units is not None and cfg.design != "models":
+            raise ExperimentError("--units needs --design=models")
+        if cfg.design == "models":
+            from lerobot_advcurio.experiments.transfer.models import ModelsExperiment
+
+            experiment = ModelsExperiment(cfg)
+            if cfg.preregistration is not None:
+                from pathlib import Path
+
+                Path(cfg.preregistration).parent.mkdir(parents=True, exist_ok=True)
+                Path(cfg.preregistration).write_text(experiment.preregistration() + "\n")
+                print(f"pre-registration: {cfg.preregistration}")
+                return
+        elif cfg.design == "decisive":
             from lerobot_advcurio.experiments.transfer.decisive import DecisiveExperiment, decisive_command
 
             experiment = DecisiveExperiment(cfg)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -49,3 +50,50 @@ def replace_block(path: Path, start: str, end: str, block: str) -> None:
 def read_block(path: Path, start: str, end: str) -> str:
     """The text between the markers ``start`` and ``end`` of file ``path``, stripped."""
     return Path(path).read_text().split(start, 1)[1].split(end, 1)[0].strip()
+
+
+def provenance() -> dict:
+    """What a result depends on beyond its settings: the project's commit (and whether its tracked
+    files had changes), the CPU, its SIMD flags, and the torch, LeRobot and Python versions."""
+    import platform
+    import subprocess
+
+    import torch
+
+    repo = Path(__file__).resolve().parents[2]
+
+    def git(*args: str) -> str | None:
+        try:
+            return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True).stdout.strip()
+        except (OSError, subprocess.CalledProcessError):
+            return None
+
+    cpu_model, flags = platform.processor() or platform.machine(), []
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name") and cpu_model in ("", platform.processor(), platform.machine()):
+                cpu_model = line.split(":", 1)[1].strip()
+            if line.startswith("flags"):
+                wanted = ("avx2", "avx512f", "avx512_bf16", "avx512_vnni", "avx_vnni", "amx_tile", "amx_bf16")
+                flags = [f for f in line.split(":", 1)[1].split() if f in wanted]
+                break
+    except OSError:
+        pass
+    try:
+        import lerobot
+
+        lerobot_version = lerobot.__version__
+    except (ImportError, AttributeError):
+        lerobot_version = None
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {
+        "commit": git("rev-parse", "HEAD"),
+        "tracked_changes": None if status is None else bool(status),
+        "cpu_model": cpu_model,
+        "cpu_flags": flags,
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "cpus": os.cpu_count(),
+        "torch": torch.__version__,
+        "lerobot": lerobot_version,
+        "python": platform.python_version(),
+    }

@@ -102,10 +102,17 @@ class StageRunner:
             self.say(f"[{stage.name}] done earlier ({result['seconds']:.0f} s): skipped")
             self._advance(stage.name)
             return result
+        started = self.stages_dir / f"{stage.name}.started"
+        if started.exists():  # begun by an earlier process that did not finish it
+            self.record_event({"event": "rerun after an interruption", "stage": stage.name})
+        else:
+            started.parent.mkdir(parents=True, exist_ok=True)
+            started.touch()
         t0 = time.perf_counter()
         result = stage.make() or {}
         result["seconds"] = time.perf_counter() - t0
         write_json(marker, result)
+        started.unlink(missing_ok=True)
         self.timings[stage.name] = result["seconds"]
         self.say(f"[{stage.name}] {stage.summary(result)} ({result['seconds']:.0f} s)")
         self._advance(stage.name)
@@ -149,6 +156,20 @@ class StageRunner:
         if self._bar is not None:
             self._bar.set_postfix_str(name, refresh=False)
             self._bar.update(1)
+
+    def record_event(self, event: dict) -> None:
+        """Append ``event`` (with the time) to ``stages/events.jsonl``: a run's interruptions and resumes,
+        for its provenance."""
+        self.stages_dir.mkdir(parents=True, exist_ok=True)
+        with open(self.stages_dir / "events.jsonl", "a") as f:
+            f.write(json.dumps({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **event}) + "\n")
+
+    def events(self) -> list[dict]:
+        """Every event :meth:`record_event` appended, oldest first."""
+        path = self.stages_dir / "events.jsonl"
+        if not path.is_file():
+            return []
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
     def say(self, line: str) -> None:
         self.log_lines.append(line)

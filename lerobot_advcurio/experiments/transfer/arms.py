@@ -106,6 +106,15 @@ def task_collector(ex, arm: Arm, env, domain: str, first_episode_seed: int) -> C
     return collector
 
 
+def scripted_task_collector(ex, arm: Arm, env, domain: str, first_episode_seed: int) -> Collector:
+    """The push task of each episode's seed solved by a straight scripted push (no model): the held-out
+    task set of a model-level run, at the largest push distance the presets try."""
+    from lerobot_advcurio.experiments.transfer.control import ScriptedPushPerEpisode
+
+    distance = max(ex.p.control_distances)
+    return Collector(ScriptedPushPerEpisode(env, distance), f"scripted_push{distance}")
+
+
 # the four arms, the baseline first (every other arm is compared with it)
 ARM_ENTRIES: tuple[Arm, ...] = (
     Arm("random", "random Gaussian deltas (RoboNet's collection policy)", random_collector),
@@ -130,6 +139,7 @@ HELDOUT_COLLECTORS: dict[str, Arm] = {
     "random": Arm("random", "random episodes", random_collector),
     "interaction": Arm("scripted", "scripted grasps and pushes", scripted_collector),
     "task": Arm("task", "the pretrained model's push-to-goal rollouts", task_collector, "pretrained", "goal_distance"),
+    "task_scripted": Arm("task_scripted", "the push tasks solved by a straight scripted push", scripted_task_collector),
 }
 DOMAIN_A_COLLECTOR = HELDOUT_COLLECTORS["random"]
 

@@ -176,12 +176,46 @@ class GoalPerEpisode:
         return self.policy(observation)
 
 
+class ScriptedPushPerEpisode:
+    """The push task of every episode's seed, solved by a fixed procedure, no model: the held-out
+    ``task`` set that is the same bytes whichever model runs the experiment.
+
+    ``reset_options(seed)`` makes the task of that seed (``make_push_tasks`` with ``distance``: the
+    scene, the gripper low behind the object) and gives the collector its reset options; each step
+    then moves the commanded gripper pose in a straight line towards the pose the goal image shows
+    (the object pushed ``distance`` along it), at most one action unit per step on each axis, and
+    holds it there. No noise: the episode is a function of its seed.
+    """
+
+    def __init__(self, env, distance: float):
+        self.env, self.distance = env, distance
+        self._task: PushTask | None = None
+
+    def reset_options(self, seed: int) -> dict:
+        self._task = make_push_tasks(self.env, 1, seed=int(seed), distance=self.distance)[0]
+        return self._task.reset_options
+
+    def reset(self, seed: int | None = None) -> None:
+        if self._task is None or self._task.seed != int(seed):
+            raise RuntimeError("ScriptedPushPerEpisode.reset(seed) needs reset_options(seed) before the env's reset")
+
+    def __call__(self, observation) -> np.ndarray:
+        from lerobot_advcurio.sim.spec import XYZ_PER_UNIT
+
+        target = self.env.target_pose[:3]
+        goal = np.asarray(self._task.ee_goal[:3])
+        action = np.zeros(5, dtype=np.float32)
+        action[:3] = np.clip((goal - target) / XYZ_PER_UNIT, -1.0, 1.0)
+        return action
+
+
 __all__ = [
     "PUSH_CLEARANCE",
     "PUSH_HEIGHT",
     "SUCCESS_RADIUS",
     "GoalPerEpisode",
     "PushTask",
+    "ScriptedPushPerEpisode",
     "goal_image",
     "evaluate_control",
     "goal_tensor",

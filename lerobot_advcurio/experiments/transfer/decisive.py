@@ -43,10 +43,13 @@ from lerobot_advcurio.experiments.transfer.presets import (
     RUNS,
     VALIDATION_B_SEED,
     VALIDATION_EVAL_SEED,
+    DecisiveDesign,
     ExperimentError,
     reproducibility_flags,
 )
 from lerobot_advcurio.experiments.transfer.stages import evaluation, training
+
+REPO_ROOT = Path(__file__).resolve().parents[3]  # a fixed budget's source is a committed file
 
 
 def cosine_args(steps: int, lr: float, betas: tuple[float, float], grad_clip_norm: float) -> list[str]:
@@ -82,13 +85,13 @@ class DecisiveExperiment(Experiment):
 
     ARMS = tuple(a for a in ARM_ENTRIES if a.name in COLLECTIONS)
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, design: DecisiveDesign | None = None):
         super().__init__(cfg)
-        if cfg.preset not in DESIGNS:
+        if design is None and cfg.preset not in DESIGNS:
             raise ExperimentError(
                 f"--design=decisive has no design for preset {cfg.preset!r}; presets with one: {', '.join(DESIGNS)}"
             )
-        self.design = DESIGNS[cfg.preset]
+        self.design = DESIGNS[cfg.preset] if design is None else design
         self.p = dataclasses.replace(self.p, oracle_replans=self.design.oracle_replans)
         if self.cfg.domain_a_root is not None:
             raise ExperimentError("--design=decisive pretrains on its own sim domain-A data: drop --domain_a_root")
@@ -103,7 +106,7 @@ class DecisiveExperiment(Experiment):
         """The four-arm experiment's settings check, the design's, and the pre-registration's."""
         super().prepare()
         path = self.out / "design.json"
-        design = {"design": "decisive", **dataclasses.asdict(self.design)}
+        design = {"design": "decisive", **self.design.record()}
         if path.exists() and json.loads(path.read_text()) != json.loads(json.dumps(design)):
             raise ExperimentError(f"{self.out} holds a decisive run of another design; use another --output_dir")
         write_json(path, design)
@@ -175,8 +178,23 @@ class DecisiveExperiment(Experiment):
                 curve[steps] = self._evaluate_on(checkpoint, out / f"eval_{steps}.json")
         return {"curve": {str(k): v for k, v in curve.items()}}
 
+    @property
+    def scripted_task(self) -> bool:
+        """Whether the held-out task set is made without a model (``task_set="scripted"``)."""
+        return self.design.task_set == "scripted"
+
     def choose(self) -> dict:
         d = self.design
+        if d.budget_steps is not None:  # fixed before the run by a committed validation study
+            study = json.loads((REPO_ROOT / d.budget_source).read_text())
+            result = {
+                "steps": d.budget_steps,
+                "rule": f"fixed before the run, chosen at N = {d.n} on a validation model ({d.budget_source})",
+                "mean_validation_l2": study["mean_curve_n"],
+                "runs": len([r for r in study["runs"].values() if r["episodes"] == d.n]),
+            }
+            write_json(self.budget_file(), result)
+            return result
         curves = [
             {
                 int(k): v
@@ -254,31 +272,28 @@ class DecisiveExperiment(Experiment):
                     else "cosine-decayed from the pretrained policy's rates to 1 % of them at the last step"
                 )
                 + ".",
-                f"- **Fine-tune steps, chosen on validation data only**: {d.validation_seeds} run(s) of random "
-                f"2N episodes from validation seeds ({VALIDATION_B_SEED}+), validation set of "
-                f"{d.validation_episodes} episodes ({VALIDATION_EVAL_SEED}+); grid {list(d.budget_grid)}; the "
-                f"smallest value after which the next improves mean validation L2 by < {d.stop_improvement:.0%}.",
+                (
+                    f"- **Fine-tune steps, chosen on validation data only**: {d.validation_seeds} run(s) of random "
+                    f"2N episodes from validation seeds ({VALIDATION_B_SEED}+), validation set of "
+                    f"{d.validation_episodes} episodes ({VALIDATION_EVAL_SEED}+); grid {list(d.budget_grid)}; the "
+                    f"smallest value after which the next improves mean validation L2 by < {d.stop_improvement:.0%}."
+                    if d.budget_steps is None
+                    else f"- **Fine-tune steps, fixed before the run**: {d.budget_steps}, chosen at N = {d.n} on a "
+                    f"validation model (`{d.budget_source}`)."
+                ),
+                *(
+                    ["- **Held-out task set**: the push tasks solved by a straight scripted push (no model)."]
+                    if d.task_set == "scripted"
+                    else []
+                ),
                 "- **Secondary, each family Holm-corrected**: the primary comparison on each held-out set "
                 f"alone (three); the oracle on the pretrained model that planned every curious arm, "
                 f"{d.oracle_replans} replans: Spearman rho(D's unrealism, M's true error) and the same with the "
                 "commanded motion partialled out (two).",
-                *self.reproducibility_lines(),
+                *reproducibility_lines(self.cfg),
                 f"- **Command**: `{command}`",
             ]
         )
-
-    def reproducibility_lines(self) -> list[str]:
-        """The pre-registration's lines on the pretraining seed and the training threads, where the
-        run sets them (runs before these flags existed pre-registered neither)."""
-        lines = []
-        if self.cfg.pretrain_seed != DEFAULT_PRETRAIN_SEED:
-            lines.append(f"- **Pretraining seed**: {self.cfg.pretrain_seed}.")
-        if self.cfg.train_threads is not None:
-            lines.append(
-                f"- **Threads**: every training stage runs with {self.cfg.train_threads} torch thread(s), "
-                "fixed (the count changes a trained model's bits); a stage that cannot have them stops."
-            )
-        return lines
 
     def report(self, *_) -> dict:
         from lerobot_advcurio.experiments.transfer.report.decisive import write_decisive_results
@@ -296,7 +311,7 @@ class DecisiveExperiment(Experiment):
         }
         return write_decisive_results(
             self.out,
-            design=dataclasses.asdict(self.design),
+            design=self.design.record(),
             preset=self.cfg.preset,
             seeds=list(self.p.seeds),
             l2=l2,
@@ -319,6 +334,20 @@ def _gcd(values) -> int:
     for v in values:
         g = math.gcd(g, int(v))
     return g
+
+
+def reproducibility_lines(cfg) -> list[str]:
+    """The pre-registration's lines on the pretraining seed and the training threads, where the
+    run sets them (runs before these flags existed pre-registered neither)."""
+    lines = []
+    if cfg.pretrain_seed != DEFAULT_PRETRAIN_SEED:
+        lines.append(f"- **Pretraining seed**: {cfg.pretrain_seed}.")
+    if cfg.train_threads is not None:
+        lines.append(
+            f"- **Threads**: every training stage runs with {cfg.train_threads} torch thread(s), "
+            "fixed (the count changes a trained model's bits); a stage that cannot have them stops."
+        )
+    return lines
 
 
 def decisive_command(cfg) -> str:

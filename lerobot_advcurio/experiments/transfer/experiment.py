@@ -148,6 +148,11 @@ class Experiment:
         return self.out / "train" / run / "checkpoints" / "last" / "pretrained_model"
 
     @property
+    def scripted_task(self) -> bool:
+        """Whether the held-out task set is made without a model (a model-level run's units)."""
+        return False
+
+    @property
     def needs_ensemble(self) -> bool:
         return any(a.checkpoint == "ensemble" for a in self.arms)
 

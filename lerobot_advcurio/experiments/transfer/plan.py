@@ -81,6 +81,48 @@ def shared_stages(ex) -> list[Stage]:
                 output=layout.heldout_dataset(out, heldout),
             )
         )
+    if not ex.scripted_task:
+        plan += _planned_task_stages(ex)
+    else:  # the task set without a model: no calibration, nothing read from the pretraining
+        plan.append(
+            Stage(
+                "heldout_task",
+                lambda: collection.collect(
+                    ex,
+                    "heldout_task",
+                    "B",
+                    "task_scripted",
+                    p.heldout_episodes,
+                    HELDOUT_SEEDS["task"],
+                    annotations=True,
+                ),
+                lambda r: (
+                    f"held-out task: {r['episodes']} scripted straight pushes (seeds from {HELDOUT_SEEDS['task']})"
+                ),
+                kind="collect_random",
+                group="task",
+                output=layout.heldout_dataset(out, "task"),
+            )
+        )
+    plan.append(
+        Stage(
+            "evaluate_pretrained",
+            lambda: evaluation.evaluate(ex, ex.pretrained(), {h: layout.pretrained_eval(out, h) for h in HELDOUT_SETS}),
+            lambda r: "pretrained only: L2 " + _l2_line(r),
+            kind="evaluate",
+            group=layout.PRETRAINED_ONLY,
+            inputs=("pretrain", *(f"heldout_{h}" for h in HELDOUT_SETS)),
+            output=layout.pretrained_eval(out, HELDOUT_SETS[0]).parent,
+        )
+    )
+    return plan
+
+
+def _planned_task_stages(ex) -> list[Stage]:
+    """The push task's calibration on the pretrained model, then the held-out task set of its
+    push-to-goal rollouts."""
+    p, out = ex.p, ex.out
+    plan = []
     plan.append(
         Stage(
             "calibrate_control",
@@ -106,17 +148,6 @@ def shared_stages(ex) -> list[Stage]:
             group="task",
             inputs=("pretrain", "calibrate_control"),
             output=layout.heldout_dataset(out, "task"),
-        )
-    )
-    plan.append(
-        Stage(
-            "evaluate_pretrained",
-            lambda: evaluation.evaluate(ex, ex.pretrained(), {h: layout.pretrained_eval(out, h) for h in HELDOUT_SETS}),
-            lambda r: "pretrained only: L2 " + _l2_line(r),
-            kind="evaluate",
-            group=layout.PRETRAINED_ONLY,
-            inputs=("pretrain", *(f"heldout_{h}" for h in HELDOUT_SETS)),
-            output=layout.pretrained_eval(out, HELDOUT_SETS[0]).parent,
         )
     )
     return plan
@@ -288,12 +319,11 @@ def _seed_stages(ex, seed: int) -> list[Stage]:
     return plan
 
 
-def decisive_plan(ex) -> list[Stage]:
-    """The decisive design (``transfer.decisive``): the shared stages, the fine-tune budget from
-    validation data only (before any fine-tune meets a held-out set), per seed random (2 N) and curious
-    (N) data with three fine-tunes, then the oracle on the model that planned, and the report."""
-    p, d, out = ex.p, ex.design, ex.out
-    plan = shared_stages(ex)
+def _validation_stages(ex) -> list[Stage]:
+    """The fine-tune budget's validation runs (random 2 N data from validation seeds, their own
+    validation set): what ``choose_budget`` reads when the design does not fix the budget."""
+    d, out = ex.design, ex.out
+    plan = []
     plan.append(
         Stage(
             "validation_eval_set",
@@ -317,13 +347,23 @@ def decisive_plan(ex) -> list[Stage]:
                 output=out / "validation" / f"run_{v}",
             )
         )
+    return plan
+
+
+def decisive_plan(ex) -> list[Stage]:
+    """The decisive design (``transfer.decisive``): the shared stages, the fine-tune budget from
+    validation data only (before any fine-tune meets a held-out set), per seed random (2 N) and curious
+    (N) data with three fine-tunes, then the oracle on the model that planned, and the report."""
+    p, d, out = ex.p, ex.design, ex.out
+    plan = shared_stages(ex)
+    plan += _validation_stages(ex) if d.budget_steps is None else []
     plan.append(
         Stage(
             "choose_budget",
             ex.choose,
             lambda r: f"fine-tune budget: {r['steps']} steps ({r['rule']})",
             kind="choose",
-            inputs=tuple(f"validation_{v}" for v in range(d.validation_seeds)),
+            inputs=tuple(f"validation_{v}" for v in range(d.validation_seeds)) if d.budget_steps is None else (),
             output=ex.budget_file(),
         )
     )

@@ -199,8 +199,7 @@ EXPERIMENT_PRESETS: dict[str, ExperimentPreset] = {
 }
 
 
-# the pretraining's --seed unless --pretrain_seed says otherwise (every run before it had this one)
-DEFAULT_PRETRAIN_SEED = 1000
+DEFAULT_PRETRAIN_SEED = 1000  # the pretraining's --seed (every run before --pretrain_seed had it)
 
 
 @dataclass
@@ -224,11 +223,10 @@ class ExperimentConfig:
             presets ``tiny``, ``quick``, ``small``).
         preregistration: with ``--design=decisive``, write the run's pre-registration to this file
             and exit (commit it before the run).
-        pretrain_seed: ``--seed`` of the pretraining (M and D's initial weights, its data order and
-            draws): a pretrained model is a unit of a results run, and each has its own seed.
-        train_threads: torch threads of every training stage (pretraining, fine-tunes), fixed: the
-            count changes a trained model's bits. A stage that cannot have them stops with one line
-            instead of training with fewer. None: as many as are free when the run starts.
+        pretrain_seed: ``--seed`` of the pretraining (initial weights, data order, draws).
+        train_threads: torch threads of every training stage, fixed (the count changes a trained
+            model's bits); a stage that cannot have them stops. None: what is free at the start.
+        units: with ``--design=models``, only the models with these pretraining seeds.
         subprocess_training: run each pretraining / fine-tune as its own ``lerobot-train`` process
             (the stock CLI). By default they run in this process, built from lerobot-train's own
             pieces (``policy.training``): the same weights and the same stock checkpoints,
@@ -250,6 +248,7 @@ class ExperimentConfig:
     preregistration: str | None = None
     pretrain_seed: int = DEFAULT_PRETRAIN_SEED
     train_threads: int | None = None
+    units: list[int] | None = None
 
     def resolve(self) -> ExperimentPreset:
         """The preset with this config's overrides, validated."""
@@ -377,6 +376,8 @@ VALIDATION_EVAL_SEED = 975_000
 COLLECTIONS = ("random", "curious")  # the two arms that collect; random is fine-tuned at N and at 2 N
 RUNS = ("random_n", "random_2n", "curious_n")  # the three fine-tunes of every seed
 SCHEDULES = ("constant", "cosine")
+# the held-out task set: the pretrained model's push rollouts, or a scripted push (model-free)
+TASK_SETS = ("planned", "scripted")
 
 
 @dataclass(frozen=True)
@@ -420,6 +421,10 @@ class DecisiveDesign:
     effect_pct: float = 5.0
     sd_source: str = "small"
     schedule: str = "constant"
+    # a model-level run's units: the task set made without a model, the budget fixed by a study
+    task_set: str = "planned"
+    budget_steps: int | None = None
+    budget_source: str | None = None
 
     def __post_init__(self):
         if self.n < 1 or not self.budget_grid or list(self.budget_grid) != sorted(set(self.budget_grid)):
@@ -428,6 +433,18 @@ class DecisiveDesign:
             raise ExperimentError(f"budget grid, validation seeds and episodes must be positive, got {self}")
         if self.schedule not in SCHEDULES:
             raise ExperimentError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+        if self.task_set not in TASK_SETS:
+            raise ExperimentError(f"task_set must be one of {', '.join(TASK_SETS)}, got {self.task_set!r}")
+        if (self.budget_steps is None) != (self.budget_source is None) or (self.budget_steps or 1) < 1:
+            raise ExperimentError("a fixed budget needs budget_steps >= 1 and the budget_source it was chosen in")
+
+    def record(self) -> dict:
+        """``design.json``: every field but the unit-only ones at their defaults (older runs match)."""
+        record = dataclasses.asdict(self)
+        for name, default in (("task_set", "planned"), ("budget_steps", None), ("budget_source", None)):
+            if record[name] == default:
+                del record[name]
+        return record
 
 
 DESIGNS: dict[str, DecisiveDesign] = {

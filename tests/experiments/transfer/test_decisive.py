@@ -38,7 +38,7 @@ def _main(argv, capsys):
 
 def test_bad_designs_are_one_line_errors(tmp_path, capsys):
     code, err = _main(["--design=bogus", f"--output_dir={tmp_path / 'x'}"], capsys)
-    assert code == 2 and err.count("\n") == 0 and "--design must be arms or decisive" in err
+    assert code == 2 and err.count("\n") == 0 and "--design must be arms, decisive or models" in err
     code, err = _main(["--design=decisive", "--preset=paper", f"--output_dir={tmp_path / 'x'}"], capsys)
     assert code == 2 and "no design for preset 'paper'" in err
     code, err = _main(["--preregistration=p.md", f"--output_dir={tmp_path / 'x'}"], capsys)

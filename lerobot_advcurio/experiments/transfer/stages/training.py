@@ -23,10 +23,12 @@ def train(ex, output_dir: Path, args: list[str], steps: int, name: str = "train"
         pass  # finished before the stage marker was written
     elif (last / "train_config.json").is_file():
         ex.say(f"[{name}] resuming from its step-{done} checkpoint")
+        _record(ex, {"event": "training resumed", "stage": name, "from_step": done})
         _lerobot_train(ex, [f"--config_path={last / 'train_config.json'}", "--resume=true"], name)
     else:
         if output_dir.exists():  # died before the first checkpoint: start over
             ex.say(f"[{name}] no checkpoint from the interrupted run: starting over")
+            _record(ex, {"event": "training restarted (no checkpoint)", "stage": name})
             shutil.rmtree(output_dir)
         _lerobot_train(ex, args + [f"--output_dir={output_dir}"], name)
     if not (last / "model.safetensors").is_file():
@@ -35,6 +37,12 @@ def train(ex, output_dir: Path, args: list[str], steps: int, name: str = "train"
     if threads is not None:
         result["torch_threads"] = threads
     return result
+
+
+def _record(ex, event: dict) -> None:
+    runner = getattr(ex, "runner", None)
+    if runner is not None:
+        runner.record_event(event)
 
 
 def _fixed_threads(ex, name: str) -> int | None:
