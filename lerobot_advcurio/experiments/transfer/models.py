@@ -344,6 +344,10 @@ class ModelsExperiment:
                 "rerun recorded.",
                 "- **Code**: the commit this pre-registration is committed in, checked out for every unit "
                 "(each unit records its commit, CPU and torch).",
+                "- **Machines**: the run may continue on other CPU classes. Each unit records its machine; before "
+                "the first unit on a new CPU class, `tools/fingerprint.py` remakes a committed unit's pretrained "
+                "model there and records whether its pretrained-only L2 is equal. Units are analysed as they are "
+                "either way; the report names each unit's CPU.",
                 f"- **Command**: `{self.command()}` (one model: add `--units=[SEED]`)",
             ]
         )
