@@ -338,7 +338,8 @@ class ModelsExperiment:
                 f"planned ({u.oracle_replans} replans). Also reported, not tested: sigma_between, sigma_within, ICC, "
                 "the number of models with a positive mean.",
                 "- **Units and stopping**: each model is a unit, its record committed as it finishes "
-                "(`unit_results/model_<seed>.json`), never edited; the analysis reads only committed unit files. "
+                f"(`unit_results/model_<seed>.json`, to `docs/results/models_{self.cfg.preset}/units/`), never edited; "
+                "the analysis reads only committed unit files. "
                 "If the run stops early, the verdict is the rule applied to the committed units at their m - 1 df, "
                 "labelled as an early stop. A unit is never dropped; one that fails is rerun from its start and the "
                 "rerun recorded.",
