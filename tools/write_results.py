@@ -6,6 +6,10 @@
     python tools/write_results.py curiosity-checks docs/results.md docs/results/curiosity_small/metrics.json
     python tools/write_results.py curiosity-summary OUTPUT_DIR docs/results/curiosity_small/metrics.json
     python tools/write_results.py presets docs/cli.md
+    python tools/write_results.py models small docs/results/models_small
+
+``models PRESET FOLDER`` writes FOLDER/metrics.json and FOLDER/report.md of a model-level run from
+the unit files committed in FOLDER/units (and its FOLDER/preregistration.md), nothing else.
 
 Each block sits between its ``<!-- ...:start -->`` / ``<!-- ...:end -->`` markers; a test pins every
 block to its metrics file, so rerun this after committing new metrics.
@@ -26,6 +30,14 @@ def main(argv: list[str]) -> int:
         from lerobot_advcurio.experiments.transfer.presets import PRESET_TABLE_END, PRESET_TABLE_START, preset_table
 
         replace_block(Path(argv[1]), PRESET_TABLE_START, PRESET_TABLE_END, preset_table())
+        return 0
+    if len(argv) == 3 and argv[0] == "models":  # a model-level run's analysis, from its committed units
+        from lerobot_advcurio.experiments.transfer.models import ModelsExperiment
+        from lerobot_advcurio.experiments.transfer.presets import ExperimentConfig
+
+        folder = Path(argv[2])
+        run = ModelsExperiment(ExperimentConfig(preset=argv[1], design="models", output_dir=str(folder)))
+        print(json.dumps(run.analyse(folder / "units")["primary"]))
         return 0
     if len(argv) != 3 or argv[0] not in ("decisive", "transfer", "state", "curiosity-checks", "curiosity-summary"):
         print(f"usage:\n{USAGE}", file=sys.stderr)

@@ -158,3 +158,20 @@ def test_the_small_designs_budget_is_the_committed_validation_studys_and_not_at_
     assert min(curve) < near_min < max(curve)
     assert design.last_seed < 600 and len(design.pretrain_seeds) == 16
     assert VALIDATION_MODEL_SEED not in design.pretrain_seeds  # the study's model is not a unit
+
+
+def test_the_analysis_of_committed_units_reads_only_the_unit_files(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("write_results", REPO / "tools" / "write_results.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    (tmp_path / "units").mkdir()
+    for k, ps in enumerate(MODELS_DESIGNS["tiny"].pretrain_seeds):
+        (tmp_path / "units" / f"model_{ps}.json").write_text(json.dumps(_unit(ps, [1.0 + k, 2.0 + k], 0.1 * k)))
+    assert tool.main(["models", "tiny", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["models"] == [2001, 2002] and metrics["primary"]["mean"] == pytest.approx(2.0)  # (1.5 + 2.5) / 2
+    (tmp_path / "units" / "model_9.json").write_text(json.dumps(_unit(9, [1.0], 0.0)))
+    with pytest.raises(ExperimentError, match="is not a unit of this design"):
+        tool.main(["models", "tiny", str(tmp_path)])
