@@ -89,9 +89,8 @@ case "$cmd" in
     # flags go to advcurio-experiment.
     .venv/bin/advcurio-experiment --design=decisive --preset=quick --output_dir=outputs/decisive_quick "$@"
     echo "run.sh: the quick preset is a preview: one seed cannot give a verdict (the interval needs two or"
-    echo "more). The committed answer comes from the pre-registered small run (docs/results/decisive_small2):"
-    echo "  .venv/bin/advcurio-experiment --design=decisive --preset=small --output_dir=outputs/decisive_small_v2 \\"
-    echo "    --seeds=[200,201,202,203,204,205,206,207,208,209,210,211,212,213,214,215,216,217,218]   # 118 min in its committed run, resumable"
+    echo "more). The committed answers come from pre-registered runs; the newest, as its pre-registration names it:"
+    .venv/bin/python -c 'from lerobot_advcurio.experiments.results_io import newest_run_hint; print(newest_run_hint())'
     ;;
   test)
     setup

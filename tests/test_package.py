@@ -90,3 +90,24 @@ def test_the_activated_shell_has_run_sh_settings():
         timeout=60,
     )
     assert out.stdout.split() == ["1", "egl"], out.stdout + out.stderr
+
+
+def test_run_sh_main_names_the_newest_committed_preregistered_run():
+    """./run.sh main's closing hint comes from the newest pre-registration git knows, not a fixed name."""
+    import subprocess
+
+    from lerobot_advcurio.experiments.results_io import newest_preregistered_run, newest_run_hint
+
+    repo = Path(__file__).resolve().parents[1]
+    assert "newest_run_hint()" in (repo / "run.sh").read_text()
+    newest = subprocess.run(
+        ["git", "log", "-1", "--name-only", "--format=", "--", "docs/results/*/preregistration.md"],
+        cwd=repo,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    run = newest_preregistered_run()
+    assert f"{run['folder']}/preregistration.md" in newest
+    assert run["command"] in (repo / run["folder"] / "preregistration.md").read_text()
+    assert run["command"] in newest_run_hint() and run["folder"] in newest_run_hint()

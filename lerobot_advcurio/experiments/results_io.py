@@ -97,3 +97,43 @@ def provenance() -> dict:
         "lerobot": lerobot_version,
         "python": platform.python_version(),
     }
+
+
+def newest_preregistered_run(results: Path | None = None) -> dict | None:
+    """The newest committed pre-registered run under ``docs/results`` (by the commit time of its
+    ``preregistration.md``; the file's modification time where git does not know it): its folder,
+    the command its pre-registration names, and whether its ``report.md`` exists yet."""
+    import re
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[2]
+    results = results or repo / "docs" / "results"
+    runs = []
+    for prereg in sorted(results.glob("*/preregistration.md")):
+        try:
+            out = subprocess.run(
+                ["git", "log", "-1", "--format=%ct", "--", str(prereg)], cwd=repo, capture_output=True, text=True
+            ).stdout.strip()
+        except OSError:
+            out = ""
+        when = float(out) if out else prereg.stat().st_mtime
+        match = re.search(r"\*\*Command\*\*: `([^`]+)`", prereg.read_text())
+        if match:
+            runs.append((when, prereg.parent, match.group(1)))
+    if not runs:
+        return None
+    when, folder, command = max(runs, key=lambda r: r[0])
+    return {
+        "folder": str(folder.relative_to(repo)) if folder.is_relative_to(repo) else str(folder),
+        "command": command,
+        "finished": (folder / "report.md").is_file(),
+    }
+
+
+def newest_run_hint() -> str:
+    """Two lines for ``./run.sh main``: the newest pre-registered run's folder and state, its command."""
+    run = newest_preregistered_run()
+    if run is None:
+        return "  (no pre-registered run is committed)"
+    state = "finished: see its report.md" if run["finished"] else "under way: its units are committed as they finish"
+    return f"  ({run['folder']}, {state})\n  .venv/bin/{run['command']}   # resumable"

@@ -84,6 +84,7 @@ class DecisiveExperiment(Experiment):
     """The decisive design on top of the four-arm experiment's stage bodies (see the module doc)."""
 
     ARMS = tuple(a for a in ARM_ENTRIES if a.name in COLLECTIONS)
+    DESIGN = "decisive"
 
     def __init__(self, cfg, design: DecisiveDesign | None = None):
         super().__init__(cfg)

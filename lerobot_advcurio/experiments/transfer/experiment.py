@@ -54,6 +54,29 @@ from lerobot_advcurio.experiments.transfer.presets import (
 )
 
 
+def folder_design(out: Path) -> tuple[str, str | None] | None:
+    """(design, preset) of the experiment run in ``out``, or None for a folder without one: its
+    ``design.json`` (decisive and model-level runs), else its ``settings.json`` (a four-arm run)."""
+    design, settings = out / "design.json", out / "settings.json"
+    preset = json.loads(settings.read_text()).get("preset") if settings.is_file() else None
+    if design.is_file():
+        record = json.loads(design.read_text())
+        return record.get("design", "decisive"), record.get("preset", preset)
+    if settings.is_file():
+        return "arms", preset
+    return None
+
+
+def check_folder_design(out: Path, design: str, preset: str) -> None:
+    """Raise :class:`ExperimentError` (one line naming both) if ``out`` holds a run of another design."""
+    held = folder_design(out)
+    if held is not None and held[0] != design:
+        raise ExperimentError(
+            f"{out} holds a --design={held[0]} run (preset {held[1]}); this is a --design={design} run (preset "
+            f"{preset}): use another --output_dir"
+        )
+
+
 class Experiment:
     """One transfer experiment in ``cfg.output_dir``: its resolved preset, arms, paths and plan.
 
@@ -64,6 +87,7 @@ class Experiment:
     """
 
     ARMS: tuple[Arm, ...] = ARM_ENTRIES
+    DESIGN = "arms"  # what ``--design`` names this class's runs
 
     def __init__(self, cfg: ExperimentConfig, arms: tuple[Arm, ...] | None = None):
         self.cfg = cfg
@@ -103,7 +127,9 @@ class Experiment:
             unlock_output_dir(lock)
 
     def prepare(self) -> None:
-        """A resumed experiment must use the settings it started with (``settings.json``)."""
+        """A resumed experiment must use the settings it started with (``settings.json``), and a folder
+        holds one design: another one is refused before anything is written."""
+        check_folder_design(self.out, self.DESIGN, self.cfg.preset)
         settings = {
             "preset": self.cfg.preset,
             **jsonable(dataclasses.asdict(self.p)),

@@ -219,6 +219,9 @@ class ModelsExperiment:
     # -- the run --------------------------------------------------------------------------------
     def prepare(self) -> None:
         """The folder holds this design (``design.json``) and its pre-registration, or neither."""
+        from lerobot_advcurio.experiments.transfer.experiment import check_folder_design
+
+        check_folder_design(self.out, "models", self.cfg.preset)
         path = self.out / "design.json"
         record = {"design": "models", "preset": self.cfg.preset, **self.design.record()}
         if path.exists() and json.loads(path.read_text()) != json.loads(json.dumps(record)):

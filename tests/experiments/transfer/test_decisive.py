@@ -162,3 +162,35 @@ def test_readme_decisive_block_is_the_rendering_of_the_committed_metrics():
         prereg = (root / "docs" / "results" / run / "preregistration.md").read_text()
         report = (root / "docs" / "results" / run / "report.md").read_text()
         assert prereg.split("\n\nSizing")[0].split("\n\nWhy N = 2")[0].strip() in report
+
+
+def _listing(root):
+    """Every file with its size, but the folder's lock (which every run of the folder takes)."""
+    return sorted((str(p.relative_to(root)), p.stat().st_size) for p in root.rglob("*") if p.name != ".lock")
+
+
+@pytest.mark.parametrize(
+    ("first", "second", "phrase"),
+    [
+        ("arms", "decisive", "holds a --design=arms run (preset tiny); this is a --design=decisive run"),
+        ("decisive", "arms", "holds a --design=decisive run"),
+        ("decisive", "models", "holds a --design=decisive run"),
+    ],
+)
+def test_a_folder_holds_one_design_and_another_is_refused_before_anything_is_written(
+    tmp_path, capsys, first, second, phrase
+):
+    from lerobot_advcurio.cli import experiment as cli
+    from lerobot_advcurio.experiments.transfer.decisive import DecisiveExperiment
+    from lerobot_advcurio.experiments.transfer.experiment import Experiment
+
+    out = tmp_path / "run"
+    cfg = ExperimentConfig(preset="tiny", design=first, output_dir=str(out), progress=False)
+    (DecisiveExperiment(cfg) if first == "decisive" else Experiment(cfg)).prepare()  # the folder a first run starts
+    before = _listing(out)
+    with pytest.raises(SystemExit) as exc:
+        cli.main([f"--design={second}", "--preset=tiny", f"--output_dir={out}", "--progress=false"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert phrase in err and "use another --output_dir" in err and "\n" not in err
+    assert _listing(out) == before
