@@ -349,6 +349,16 @@ def push(repo_id: str, root: Path) -> None:
     push_dataset(repo_id, root, retry_hint="push it later with --resume=true --push_to_hub=true")
 
 
+def _staged_episodes(root) -> int:
+    """How many collected episodes wait in ``root``'s staging folder (0 where there is none)."""
+    from lerobot_advcurio.data.folders import layout
+
+    try:
+        return len(list(layout(root).staging.glob("ep_*.npz")))
+    except OSError:
+        return 0
+
+
 def main(argv: list[str] | None = None) -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
 
@@ -365,29 +375,40 @@ def main(argv: list[str] | None = None) -> None:
         summary = run(cfg)
     except (CollectionError, PushError) as e:
         fail("advcurio-collect", str(e), 2 if isinstance(e, CollectionError) else 3)
+    except KeyboardInterrupt:  # Ctrl-C: what is kept and how to go on, in one line
+        staged = _staged_episodes(cfg.resolved()[1])
+        kept = f"{staged} episode(s) are staged" if staged else "nothing was staged yet"
+        fail("advcurio-collect", f"interrupted: {kept}; rerun the same command with --resume=true to go on", 130)
     except OSError as e:  # disk full, read-only --root, ...: staged episodes stay, nothing half-written does
         root = cfg.resolved()[1].resolve()
+        staged = _staged_episodes(root)
         fail(
             "advcurio-collect",
             os_error(
                 e,
                 root,
-                rerun="rerun with --resume=true: the staged episodes are kept",
+                rerun=f"rerun with --resume=true: the {staged} staged episode(s) are kept"
+                if staged
+                else "rerun the same command",
                 not_writable="choose a writable --root",
             ),
             ENVIRONMENT,
         )
+    earlier = summary.get("staged_before") or 0
+    new = f"{summary.get('new_episodes', 0)} new episodes" + (
+        f" (+{earlier} staged by an earlier run)" if earlier else ""
+    )
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
     elif cfg.env is not None:
         print(
-            f"collected {summary['new_episodes']} new episodes ({summary['episodes']} in total) from env "
+            f"collected {new} ({summary['episodes']} in total) from env "
             f"{cfg.env.type} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
             f"{summary['actions_outside_bounds']} actions outside the env's action bounds"
         )
     else:
         print(
-            f"collected {summary['new_episodes']} new episodes ({summary['episodes']} in total) of domain "
+            f"collected {new} ({summary['episodes']} in total) of domain "
             f"{cfg.domain} with policy {cfg.policy} -> {summary['root']} ({summary['repo_id']}); "
             f"grasping in {100 * summary['grasp_fraction']:.1f}% of frames, "
             f"mean gripper force {summary['mean_gripper_force']:.2f} N"

@@ -23,10 +23,21 @@ folder): fix that and rerun the same command.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from lerobot_advcurio.cli._cli import ENVIRONMENT, fail, one_line, os_error, parse
 from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig, ExperimentError
 
 PROG = "advcurio-experiment"
+
+
+def _finished_stages(output_dir: str) -> bool:
+    """Whether a run in ``output_dir`` has finished stages a rerun keeps (its own, or its units')."""
+    try:
+        out = Path(output_dir)
+        return any(out.glob("stages/*.json")) or any(out.glob("units/*/stages/*.json"))
+    except OSError:
+        return False
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -76,7 +87,8 @@ def main(argv: list[str] | None = None) -> None:
             os_error(
                 e,
                 cfg.output_dir,
-                rerun="rerun the same command (finished stages are kept)",
+                rerun="rerun the same command"
+                + (" (finished stages are kept)" if _finished_stages(cfg.output_dir) else ""),
                 not_writable="choose a writable --output_dir",
             ),
             ENVIRONMENT,

@@ -602,7 +602,14 @@ def collect(
     remove_owned(staging, "staged episodes", last=(MANIFEST,))
     if refit is not None:
         stats.update(refit.summary())
-    return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False, **stats}
+    return {
+        "root": str(root),
+        "episodes": episodes,
+        "new_episodes": len(todo),  # collected by this call
+        "staged_before": episodes - done - len(todo),  # collected by an interrupted run, written now
+        "up_to_date": False,
+        **stats,
+    }
 
 
 def open_staging(lay: Layout, spec, done: int) -> Path:
@@ -641,6 +648,20 @@ def build_from_staging(lay: Layout, write: Callable[[Path], dict]) -> dict:
         raise
     swap_into_place(lay)
     return stats
+
+
+@contextlib.contextmanager
+def finished_on_error(ds):
+    """On any exception (Ctrl-C included), flush LeRobot's writers of ``ds`` (images, pending videos,
+    parquet, metadata) before it propagates: into the build folder the caller then deletes. Left to
+    the garbage collector, their finalisers would write after that cleanup and recreate the folder
+    without our marker, which a resume then refuses."""
+    try:
+        yield ds
+    except BaseException:
+        with contextlib.suppress(Exception):
+            lerobot_io.finalize(ds)
+        raise
 
 
 def open_dataset(root: Path, building: Path, repo_id: str, done: int, **create):
@@ -682,6 +703,14 @@ def _write_dataset(
         robot_type=domain.robot_type,
         use_videos=spec.video,
     )
+    with finished_on_error(ds):
+        return _write_episodes(ds, root, staging, building, spec, done, episodes, progress)
+
+
+def _write_episodes(
+    ds, root: Path, staging: Path, building: Path, spec: CollectionSpec, done: int, episodes: int, progress: bool
+) -> dict:
+    domain = get_domain(spec.domain)
     frames = grasped = contacts = 0
     force_sum = 0.0
     first_frame = int(ds.meta.total_frames)  # the global index of the first frame added here

@@ -38,6 +38,7 @@ from lerobot_advcurio.data.collect import (
     _write_atomic,
     build_from_staging,
     check_recorded_spec,
+    finished_on_error,
     open_dataset,
     open_staging,
     prepare,
@@ -344,7 +345,14 @@ def collect_env(
 
     stats = build_from_staging(lay, write)
     remove_owned(staging, "staged episodes", last=("manifest.json",))
-    return {"root": str(root), "episodes": episodes, "new_episodes": episodes - done, "up_to_date": False, **stats}
+    return {
+        "root": str(root),
+        "episodes": episodes,
+        "new_episodes": len(todo),  # collected by this call
+        "staged_before": episodes - done - len(todo),  # collected by an interrupted run, written now
+        "up_to_date": False,
+        **stats,
+    }
 
 
 def _write(root, staging, building, spec, env_cfg, features, task, done, episodes, bounds, progress) -> dict:
@@ -360,15 +368,16 @@ def _write(root, staging, building, spec, env_cfg, features, task, done, episode
     )
     frames = outside = 0
     low, high = bounds
-    for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
-        with np.load(staging / f"ep_{i:06d}.npz") as ep:
-            arrays = {k: ep[k] for k in ep.files}
-        for t in range(len(arrays["action"])):
-            ds.add_frame({**{k: arrays[k][t] for k in features}, "task": task})
-        lerobot_io.save_episode(ds)
-        a = arrays["action"]
-        outside += int(((a < low - 1e-6) | (a > high + 1e-6)).any(axis=1).sum())
-        frames += len(a)
-    lerobot_io.finalize(ds)
+    with finished_on_error(ds):
+        for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
+            with np.load(staging / f"ep_{i:06d}.npz") as ep:
+                arrays = {k: ep[k] for k in ep.files}
+            for t in range(len(arrays["action"])):
+                ds.add_frame({**{k: arrays[k][t] for k in features}, "task": task})
+            lerobot_io.save_episode(ds)
+            a = arrays["action"]
+            outside += int(((a < low - 1e-6) | (a > high + 1e-6)).any(axis=1).sum())
+            frames += len(a)
+        lerobot_io.finalize(ds)
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
     return {"frames": frames, "actions_outside_bounds": outside}

@@ -500,7 +500,7 @@ def test_disk_full_or_read_only_is_one_line_exit_1_nothing_half_written(
         monkeypatch.setattr(np, "savez", savez)
         phrases = [
             f"no space left on device writing {parent}/ds.partial/ep_000001.npz; free space and rerun "
-            "with --resume=true: the staged episodes are kept"
+            "with --resume=true: the 1 staged episode(s) are kept"
         ]
     elif case.endswith("full-frames"):
 
@@ -636,3 +636,21 @@ def test_collect_names_a_missing_checkpoint_before_the_dataset_folder(tmp_path, 
     )
     assert code == 2 and "is not a saved policy" in line, line
     assert (root / "notes.txt").read_text() == "the user's"
+
+
+@pytest.mark.parametrize(
+    ("module", "flags", "false_hint"),
+    [
+        ("lerobot_advcurio.cli.collect", ["--episodes=1", "--root=/proc/advcurio_x"], "staged"),
+        (
+            "lerobot_advcurio.cli.experiment",
+            ["--preset=tiny", "--output_dir=/proc/advcurio_x"],
+            "finished stages are kept",
+        ),
+    ],
+)
+def test_an_unwritable_folder_gives_no_resume_hint_where_nothing_was_kept(module, flags, false_hint):
+    res = subprocess.run([sys.executable, "-m", module, *flags], cwd=ROOT, capture_output=True, text=True)
+    err = res.stderr.strip()
+    assert res.returncode == 1 and err.count("\n") == 0, err
+    assert "rerun the same command" in err and false_hint not in err

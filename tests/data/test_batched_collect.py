@@ -162,7 +162,7 @@ def test_a_killed_side_by_side_run_resumes_to_the_same_dataset(actor, reference,
     monkeypatch.setattr(collect_module, "_write_atomic", real)
     envs = [EndsEarly() for _ in range(2)]
     summary = run(envs, actor, tmp_path / "ds", resume=True)  # another number of envs
-    assert summary["new_episodes"] == EPISODES
+    assert summary["new_episodes"] == EPISODES - 2 and summary["staged_before"] == 2  # what this call collected
     assert sum(env.resets for env in envs) == EPISODES - 2  # only the missing episodes again
     assert files(tmp_path / "ds") == reference
 

@@ -219,3 +219,29 @@ def test_curious_collection_at_another_frame_size_than_the_checkpoint_s(tmp_path
     assert "collected 1 new episodes" in out.stdout
     assert tuple(load(root).meta.features["observation.images.top"]["shape"]) == (96, 128, 3)
     assert not list(tmp_path.glob("big.*"))  # no staging or build folder left
+
+
+@pytest.mark.slow
+def test_sigint_while_the_dataset_is_written_resumes_to_the_uninterrupted_dataset(tmp_path):
+    """Ctrl-C in the write phase: the cleanup must leave nothing that the resume refuses (LeRobot's
+    metadata finaliser used to flush into the deleted build folder and recreate it unmarked)."""
+    root = tmp_path / "ds"
+    building = tmp_path / "ds.building"
+    args = ["--domain=A", "--episodes=30", "--repo_id=local/test", f"--root={root}", "--seed=3"]  # video: on
+    cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(building.glob("dataset/*")):  # the write phase has begun
+        time.sleep(0.002)
+    time.sleep(0.5)  # a few episodes into it (LeRobot buffers their metadata)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    assert not (root / "meta" / "info.json").exists()  # nothing half-written in place
+    assert not building.exists() or (building / ".advcurio-owned").is_file()  # nothing unmarked left
+    assert "Traceback" not in err and "--resume=true" in err, err[-2000:]
+    assert err.strip().count("\n") == 0 and "episode(s) are staged" in err
+    collect(*args, "--resume=true")
+    fresh = tmp_path / "fresh"
+    collect(*args[:3], f"--root={fresh}", *args[4:])
+    assert np.array_equal(episode_columns(load(root))["action"], episode_columns(load(fresh))["action"])
