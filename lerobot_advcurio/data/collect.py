@@ -602,11 +602,17 @@ def collect(
     remove_owned(staging, "staged episodes", last=(MANIFEST,))
     if refit is not None:
         stats.update(refit.summary())
+    return collection_summary(root, episodes, done, len(todo), stats)
+
+
+def collection_summary(root: Path, episodes: int, done: int, collected: int, stats: dict) -> dict:
+    """What a finished collection returns: ``collected`` episodes by this call, the rest of the
+    ``episodes - done`` it wrote staged by an interrupted run before it."""
     return {
         "root": str(root),
         "episodes": episodes,
-        "new_episodes": len(todo),  # collected by this call
-        "staged_before": episodes - done - len(todo),  # collected by an interrupted run, written now
+        "new_episodes": collected,
+        "staged_before": episodes - done - collected,
         "up_to_date": False,
         **stats,
     }

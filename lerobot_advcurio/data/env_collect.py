@@ -38,6 +38,7 @@ from lerobot_advcurio.data.collect import (
     _write_atomic,
     build_from_staging,
     check_recorded_spec,
+    collection_summary,
     finished_on_error,
     open_dataset,
     open_staging,
@@ -345,14 +346,7 @@ def collect_env(
 
     stats = build_from_staging(lay, write)
     remove_owned(staging, "staged episodes", last=("manifest.json",))
-    return {
-        "root": str(root),
-        "episodes": episodes,
-        "new_episodes": len(todo),  # collected by this call
-        "staged_before": episodes - done - len(todo),  # collected by an interrupted run, written now
-        "up_to_date": False,
-        **stats,
-    }
+    return collection_summary(root, episodes, done, len(todo), stats)
 
 
 def _write(root, staging, building, spec, env_cfg, features, task, done, episodes, bounds, progress) -> dict:

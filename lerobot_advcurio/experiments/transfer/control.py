@@ -150,42 +150,10 @@ def evaluate_control(
     }
 
 
-class GoalPerEpisode:
-    """An ``EnvPolicy`` planning with ``goal_distance`` towards a fresh push task every episode, for
-    collection (``data.collect``): ``reset_options(seed)`` makes the task of that seed
-    (``make_push_tasks`` with ``distance``) and gives the collector its reset options (the gripper
-    start pose); ``reset(seed)``, after the collector's reset, sets the task's goal image. The
-    frames are the push-to-goal rollouts the control evaluates."""
-
-    def __init__(self, policy, env, distance: float):
-        self.policy, self.env, self.distance = policy, env, distance
-        self._task: PushTask | None = None
-
-    def reset_options(self, seed: int) -> dict:
-        self._task = make_push_tasks(self.env, 1, seed=int(seed), distance=self.distance)[0]
-        return self._task.reset_options
-
-    def reset(self, seed: int | None = None) -> None:
-        if self._task is None or self._task.seed != int(seed):
-            raise RuntimeError("GoalPerEpisode.reset(seed) needs reset_options(seed) before the env's reset")
-        device = next(self.policy.policy.parameters()).device
-        self.policy.reset(seed=seed)
-        self.policy.policy.set_goal(goal_tensor(goal_image(self.env, self._task), device))
-
-    def __call__(self, observation):
-        return self.policy(observation)
-
-
-class ScriptedPushPerEpisode:
-    """The push task of every episode's seed, solved by a fixed procedure, no model: the held-out
-    ``task`` set that is the same bytes whichever model runs the experiment.
-
-    ``reset_options(seed)`` makes the task of that seed (``make_push_tasks`` with ``distance``: the
-    scene, the gripper low behind the object) and gives the collector its reset options; each step
-    then moves the commanded gripper pose in a straight line towards the pose the goal image shows
-    (the object pushed ``distance`` along it), at most one action unit per step on each axis, and
-    holds it there. No noise: the episode is a function of its seed.
-    """
+class _PushTaskPerEpisode:
+    """A fresh push task every episode, for collection (``data.collect``): ``reset_options(seed)``
+    makes the task of that seed (``make_push_tasks`` with ``distance``) and gives the collector its
+    reset options (the gripper start pose); ``reset(seed)`` comes after the collector's reset."""
 
     def __init__(self, env, distance: float):
         self.env, self.distance = env, distance
@@ -197,7 +165,33 @@ class ScriptedPushPerEpisode:
 
     def reset(self, seed: int | None = None) -> None:
         if self._task is None or self._task.seed != int(seed):
-            raise RuntimeError("ScriptedPushPerEpisode.reset(seed) needs reset_options(seed) before the env's reset")
+            raise RuntimeError(f"{type(self).__name__}.reset(seed) needs reset_options(seed) before the env's reset")
+
+
+class GoalPerEpisode(_PushTaskPerEpisode):
+    """An ``EnvPolicy`` planning with ``goal_distance`` towards each episode's push task: ``reset(seed)``
+    sets the task's goal image. The frames are the push-to-goal rollouts the control evaluates."""
+
+    def __init__(self, policy, env, distance: float):
+        super().__init__(env, distance)
+        self.policy = policy
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        device = next(self.policy.policy.parameters()).device
+        self.policy.reset(seed=seed)
+        self.policy.policy.set_goal(goal_tensor(goal_image(self.env, self._task), device))
+
+    def __call__(self, observation):
+        return self.policy(observation)
+
+
+class ScriptedPushPerEpisode(_PushTaskPerEpisode):
+    """Each episode's push task solved by a fixed procedure, no model: the held-out ``task`` set that
+    is the same bytes whichever model runs the experiment. Each step moves the commanded gripper pose
+    in a straight line towards the pose the goal image shows (the object pushed ``distance`` along
+    it), at most one action unit per step on each axis, and holds it there. No noise: the episode is
+    a function of its seed."""
 
     def __call__(self, observation) -> np.ndarray:
         from lerobot_advcurio.sim.spec import XYZ_PER_UNIT
