@@ -231,9 +231,11 @@ def test_sigint_while_the_dataset_is_written_resumes_to_the_uninterrupted_datase
     cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while time.time() < deadline and not list(building.glob("dataset/*")):  # the write phase has begun
-        time.sleep(0.002)
-    time.sleep(0.5)  # a few episodes into it (LeRobot buffers their metadata)
+    # three episodes into the write phase (LeRobot then holds their metadata in its buffer): the
+    # fourth episode's frames have started to land
+    while time.time() < deadline and not list(building.glob("dataset/images/*/episode-000003")):
+        assert proc.poll() is None, "the collection ended before the write phase was seen"
+        time.sleep(0.001)
     os.kill(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode != 0
