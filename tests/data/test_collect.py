@@ -229,7 +229,16 @@ def test_sigint_while_the_dataset_is_written_resumes_to_the_uninterrupted_datase
     building = tmp_path / "ds.building"
     args = ["--domain=A", "--episodes=30", "--repo_id=local/test", f"--root={root}", "--seed=3"]  # video: on
     cmd = [sys.executable, "-m", "lerobot_advcurio.cli.collect", "--progress=false", *args]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child takes SIGINT as a terminal's Ctrl-C would, whatever this process ignores (an ignored
+    # signal is inherited, and a Python started with SIGINT ignored keeps ignoring it)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 120
     # three episodes into the write phase (LeRobot then holds their metadata in its buffer): the
     # fourth episode's frames have started to land
