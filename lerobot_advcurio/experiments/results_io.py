@@ -71,7 +71,7 @@ def provenance() -> dict:
     cpu_model, flags = platform.processor() or platform.machine(), []
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name") and cpu_model in ("", platform.processor(), platform.machine()):
+            if line.startswith("model name"):  # the first core's (the flags line follows it)
                 cpu_model = line.split(":", 1)[1].strip()
             if line.startswith("flags"):
                 wanted = ("avx2", "avx512f", "avx512_bf16", "avx512_vnni", "avx_vnni", "amx_tile", "amx_bf16")
