@@ -57,13 +57,61 @@ def test_help_lists_each_flag_once(capsys):
     from lerobot_advcurio.cli.evaluate import EvaluateConfig
 
     with pytest.raises(SystemExit) as exit_info:
-        parse(EvaluateConfig, "advcurio-evaluate", ["--help"])
+        parse(EvaluateConfig, "advcurio-evaluate", ["--help_all"])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
     options = text[text.index("options:") :]
     flags = re.findall(r"^  (--[\w.]+)", options, flags=re.MULTILINE)
     assert "--dataset" in flags and "--dataset.repo_id" in flags
     assert len(flags) == len(set(flags)), flags
+
+
+# each advcurio CLI: its config class, and a mistyped flag with the valid one it should suggest
+CLIS = {
+    "benchmark": ("BenchmarkConfig", "--repeatss=2", "--repeats"),
+    "collect": ("CollectConfig", "--progresss=false", "--progress"),
+    "convert_robonet": ("ConvertRoboNetConfig", "--progresss=false", "--progress"),
+    "evaluate": ("EvaluateConfig", "--progresss=false", "--progress"),
+    "experiment": ("ExperimentConfig", "--presett=tiny", "--preset"),
+    "state_experiment": ("StateExperimentConfig", "--progresss=false", "--progress"),
+    "state_explore": ("StateExploreConfig", "--progresss=false", "--progress"),
+}
+
+
+@pytest.mark.parametrize("module", CLIS)
+def test_help_gives_every_flag_once_with_what_it_does_and_its_default(module, capsys):
+    import dataclasses
+    import importlib
+    import re
+
+    cli = importlib.import_module(f"lerobot_advcurio.cli.{module}")
+    config = getattr(cli, CLIS[module][0])
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    entries = re.findall(r"^  (--[\w.*]+)  \(default: ([^)]*)\)\n((?:      .*\n)*)", text + "\n", flags=re.MULTILINE)
+    names = [e[0].removesuffix(".*").removeprefix("--") for e in entries]
+    fields = [f.name for f in dataclasses.fields(config) if f.init]
+    assert names == fields, f"--help lists {names}, the config has {fields}"
+    undocumented = [n for n, (_, _, doc) in zip(names, entries, strict=True) if not doc.strip()]
+    assert not undocumented, f"flags without a line in --help: {undocumented}"
+    assert len(text.splitlines()) < 200, "--help should fit a screen or two"
+
+
+@pytest.mark.parametrize("module", CLIS)
+def test_a_mistyped_flag_is_one_line_naming_the_closest_valid_one(module, capsys):
+    import importlib
+
+    cli = importlib.import_module(f"lerobot_advcurio.cli.{module}")
+    _, typo, meant = CLIS[module]
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main([typo])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    prog = "advcurio-" + module.replace("_", "-")
+    assert err.count("\n") == 0, err
+    assert err == f"{prog}: error: unknown flag {typo.split('=')[0]}; did you mean {meant}?", err
 
 
 @pytest.mark.slow

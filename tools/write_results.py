@@ -48,7 +48,7 @@ def main(argv: list[str]) -> int:
     elif kind == "transfer":
         from lerobot_advcurio.experiments.transfer.report import update_readme
     elif kind == "state":
-        from lerobot_advcurio.experiments.state.report import update_readme
+        from lerobot_advcurio.experiments.state.results_block import update_readme
     elif kind == "curiosity-checks":
         from lerobot_advcurio.experiments.transfer.curiosity_checks import update_readme
     else:

@@ -9,7 +9,14 @@ from __future__ import annotations
 
 def _row(section: str, goal: str, measured: float | None, target: float, higher_is_better: bool) -> dict:
     met = None if measured is None else (measured >= target if higher_is_better else measured <= target)
-    return {"section": section, "goal": goal, "measured": measured, "target": target, "met": met}
+    return {
+        "section": section,
+        "goal": goal,
+        "measured": measured,
+        "target": target,
+        "direction": ">=" if higher_is_better else "<=",
+        "met": met,
+    }
 
 
 def goal_rows(results: dict) -> list[dict]:
@@ -152,11 +159,12 @@ def goal_table(results: dict) -> str:
     if not rows:
         return "no goals measured"
     width = max(len(f"{r['section']}  {r['goal']}") for r in rows)
-    lines = [f"{'goal':<{width}}  {'measured':>9}  {'target':>7}  met"]
+    lines = [f"{'goal':<{width}}  {'measured':>9}  {'target':>10}  met"]
     for r in rows:
         measured = "-" if r["measured"] is None else f"{r['measured']:.3g}"
         met = {True: "yes", False: "NO", None: "-"}[r["met"]]
-        lines.append(f"{r['section'] + '  ' + r['goal']:<{width}}  {measured:>9}  {r['target']:>7.3g}  {met}")
+        target = f"{r['direction']} {r['target']:.3g}"
+        lines.append(f"{r['section'] + '  ' + r['goal']:<{width}}  {measured:>9}  {target:>10}  {met}")
     met = sum(r["met"] is True for r in rows)
     lines.append(f"{met} of {len(rows)} goals met")
     return "\n".join(lines)

@@ -76,7 +76,9 @@ SECTIONS = ("env", "collect", "train", "planning", "collect_curious", "experimen
 
 @dataclass
 class BenchmarkConfig:
-    """Args:
+    """What `advcurio-benchmark` times (the sections) and how often; goals are ratios within one run.
+
+    Args:
     only: comma-separated sections to run (``env``, ``collect``, ``train``, ``planning``,
         ``collect_curious``, ``experiment``, ``contended``, ``rollout``); empty = all.
     output: write the results as JSON to this file as well as printing them.
@@ -395,9 +397,9 @@ def bench_planning(cfg: BenchmarkConfig) -> dict:
         "threads": torch.get_num_threads(),
         "matmul_gflops": _matmul_gflops(device),
         "cem": "200 samples x 3 iterations, 10 elites, H=10, 48x64, chunk 64, context encoded once",
-        "workers": AdvCurioConfig().cem_workers_for(device),
+        "workers": AdvCurioConfig(device=str(device)).cem_workers_for(device),
         "default_precision": {
-            preset: "bf16" if AdvCurioConfig(preset=preset).planning_bf16(device) else "fp32"
+            preset: "bf16" if AdvCurioConfig(preset=preset, device=str(device)).planning_bf16(device) else "fp32"
             for preset in ("tiny", "small", "paper")
         },
     }

@@ -18,7 +18,17 @@ from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 
-from lerobot_advcurio.cli._cli import ENVIRONMENT, SIZE_HINT, fail, os_error, parse, size_flags
+from lerobot_advcurio.cli._cli import (
+    ENVIRONMENT,
+    SIZE_HINT,
+    as_interrupt,
+    fail,
+    interrupted_status,
+    os_error,
+    parse,
+    size_flags,
+    stop_cleanly_on_sigterm,
+)
 from lerobot_advcurio.data.lerobot_io import PushError
 
 POLICIES = ("random", "curious", "scripted")
@@ -359,6 +369,16 @@ def _staged_episodes(root) -> int:
         return 0
 
 
+def _interrupted(cfg: CollectConfig, e: KeyboardInterrupt) -> None:
+    staged = _staged_episodes(cfg.resolved()[1])
+    kept = f"{staged} episode(s) are staged" if staged else "nothing was staged yet"
+    fail(
+        "advcurio-collect",
+        f"interrupted: {kept}; rerun the same command with --resume=true to go on",
+        interrupted_status(e),
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     from lerobot.utils.import_utils import register_third_party_plugins
 
@@ -371,14 +391,13 @@ def main(argv: list[str] | None = None) -> None:
         size_flags(sys.argv[1:] if argv is None else argv),
         hints={"image_size": SIZE_HINT},
     )
+    stop_cleanly_on_sigterm()
     try:
         summary = run(cfg)
     except (CollectionError, PushError) as e:
         fail("advcurio-collect", str(e), 2 if isinstance(e, CollectionError) else 3)
-    except KeyboardInterrupt:  # Ctrl-C: what is kept and how to go on, in one line
-        staged = _staged_episodes(cfg.resolved()[1])
-        kept = f"{staged} episode(s) are staged" if staged else "nothing was staged yet"
-        fail("advcurio-collect", f"interrupted: {kept}; rerun the same command with --resume=true to go on", 130)
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: what is kept and how to go on, in one line
+        _interrupted(cfg, e)
     except OSError as e:  # disk full, read-only --root, ...: staged episodes stay, nothing half-written does
         root = cfg.resolved()[1].resolve()
         staged = _staged_episodes(root)
@@ -394,6 +413,10 @@ def main(argv: list[str] | None = None) -> None:
             ),
             ENVIRONMENT,
         )
+    except Exception as e:  # an interrupt that surfaced as another error (during an import, say)
+        if (interrupt := as_interrupt(e)) is None:
+            raise
+        _interrupted(cfg, interrupt)
     earlier = summary.get("staged_before") or 0
     new = f"{summary.get('new_episodes', 0)} new episodes" + (
         f" (+{earlier} staged by an earlier run)" if earlier else ""

@@ -38,13 +38,16 @@ class EvalDatasetConfig:
 
 @dataclass
 class EvaluateConfig:
-    """Args:
+    """What `advcurio-evaluate` scores: a checkpoint on a held-out dataset, or D against M's true error.
+
+    Args:
     policy_path: saved advcurio policy (``.../checkpoints/last/pretrained_model``); required.
     dataset: held-out LeRobotDataset (``repo_id`` and local ``root``).
     output: JSON file for the metrics (default: next to nothing, only printed); written whole or not at all.
     batch_size: windows per forward pass (>= 1).
     stride: score every ``stride``-th window (1 = all; >= 1).
     device: torch device.
+    progress: show a tqdm progress bar over the windows.
     mode: ``prediction`` (held-out dataset metrics) or ``oracle`` (D's realism vs M's true error in
         the sim; needs no dataset).
     domain / replans / candidates / seed / episode_length: the oracle check's sim domain, number of

@@ -23,9 +23,19 @@ folder): fix that and rerun the same command.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-from lerobot_advcurio.cli._cli import ENVIRONMENT, fail, one_line, os_error, parse
+from lerobot_advcurio.cli._cli import (
+    ENVIRONMENT,
+    as_interrupt,
+    fail,
+    interrupted_status,
+    one_line,
+    os_error,
+    parse,
+    stop_cleanly_on_sigterm,
+)
 from lerobot_advcurio.experiments.transfer.experiment import Experiment, ExperimentConfig, ExperimentError
 
 PROG = "advcurio-experiment"
@@ -40,11 +50,42 @@ def _finished_stages(output_dir: str) -> bool:
         return False
 
 
+def _asks_help(argv: list[str] | None) -> bool:
+    args = sys.argv[1:] if argv is None else argv
+    return "--help" in args or "-h" in args
+
+
+def _interrupted(output_dir: str, e: KeyboardInterrupt) -> None:
+    kept = (
+        "finished stages are kept; rerun the same command to go on"
+        if _finished_stages(output_dir)
+        else "no stage had finished; rerun the same command to start again"
+    )
+    fail(PROG, f"interrupted: {kept}", interrupted_status(e))
+
+
+def preset_help() -> str:
+    """``--preset``'s help, from the presets themselves: each one's scale and the designs it has."""
+    from lerobot_advcurio.experiments.transfer.models import MODELS_DESIGNS
+    from lerobot_advcurio.experiments.transfer.presets import DESIGNS, EXPERIMENT_PRESETS
+
+    parts = []
+    for name, p in EXPERIMENT_PRESETS.items():
+        designs = ["arms"] + [d for d, table in (("decisive", DESIGNS), ("models", MODELS_DESIGNS)) if name in table]
+        parts.append(
+            f"`{name}`: {p.model_preset} model, {p.pretrain_steps} pretraining steps on {p.domain_a_episodes} "
+            f"domain-A episodes, {len(p.seeds)} seed(s), CEM {p.cem_samples}x{p.cem_iterations} "
+            f"(designs: {', '.join(designs)})"
+        )
+    return "the experiment's size. " + "; ".join(parts) + ". Times per preset: docs/cli.md."
+
+
 def main(argv: list[str] | None = None) -> None:
     from lerobot_advcurio.data.collect import CollectionError
     from lerobot_advcurio.data.folders import FolderError
 
-    cfg = parse(ExperimentConfig, PROG, argv)
+    cfg = parse(ExperimentConfig, PROG, argv, flag_help={"preset": preset_help()} if _asks_help(argv) else None)
+    stop_cleanly_on_sigterm()
     try:
         if cfg.design not in ("arms", "decisive", "models"):
             raise ExperimentError(f"--design must be arms, decisive or models, got {cfg.design!r}")
@@ -77,6 +118,8 @@ def main(argv: list[str] | None = None) -> None:
         else:
             experiment = Experiment(cfg)
         result = experiment.run()
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: one line, what is kept, how to go on
+        _interrupted(cfg.output_dir, e)
     except ExperimentError as e:
         fail(PROG, one_line(e))
     except (CollectionError, FolderError) as e:  # a stage's collection refused its folder or its input
@@ -93,6 +136,10 @@ def main(argv: list[str] | None = None) -> None:
             ),
             ENVIRONMENT,
         )
+    except Exception as e:  # an interrupt that surfaced as another error (during an import, say)
+        if (interrupt := as_interrupt(e)) is None:
+            raise
+        _interrupted(cfg.output_dir, interrupt)
     print(f"report: {result['report']}  metrics: {result['metrics']}")
 
 

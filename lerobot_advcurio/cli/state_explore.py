@@ -45,6 +45,7 @@ class StateExploreConfig(ExploreSettings):
         eval_steps: real-env steps of each exploitation evaluation.
         cell_size: ant maze cell size (m).
         coverage_every: record the coverage curve every this many steps.
+        check_size: transitions of each utility check before a refit (0: no checks).
         output: write the run's metrics here (JSON); default: print only.
         progress: show a tqdm progress bar.
     """

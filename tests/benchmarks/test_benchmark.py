@@ -1,6 +1,7 @@
 """advcurio-benchmark's measurement helpers: variants a goal compares are timed in turn."""
 
 import json
+import re
 import time
 
 import pytest
@@ -99,7 +100,11 @@ def test_the_goal_table_says_met_or_not_per_goal():
         "tiny: training step GFLOP/s / fp32 matmul": False,
         "small: training step GFLOP/s / fp32 matmul": True,
     }
-    assert goal_table(results).endswith("6 of 10 goals met")
+    table = goal_table(results)
+    assert table.endswith("6 of 10 goals met")
+    # each target says which way is better
+    assert re.search(r"env  sim steps/s \(resets included\) +250 +>= 300 +NO", table), table
+    assert re.search(r"tiny: L1 \+ GAN / L1 only, time +1\.3 +<= 1\.35 +yes", table), table
 
 
 def test_cli_unknown_section_exits_2_with_one_line_naming_the_valid_ones(tmp_path, capsys):

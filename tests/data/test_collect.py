@@ -221,10 +221,23 @@ def test_curious_collection_at_another_frame_size_than_the_checkpoint_s(tmp_path
     assert not list(tmp_path.glob("big.*"))  # no staging or build folder left
 
 
+# where a collection is when Ctrl-C comes: the files that show the phase has begun
+PHASES = {
+    # three episodes staged, the rest still being collected
+    "collecting": lambda root: len(list(root.with_name(root.name + ".partial").glob("ep_*.npz"))) >= 3,
+    # three episodes into the write phase (LeRobot then holds their metadata in its buffer): the fourth
+    # episode's frames have started to land
+    "writing": lambda root: bool(list(root.with_name(root.name + ".building").glob("dataset/images/*/episode-000003"))),
+}
+
+
 @pytest.mark.slow
-def test_sigint_while_the_dataset_is_written_resumes_to_the_uninterrupted_dataset(tmp_path):
-    """Ctrl-C in the write phase: the cleanup must leave nothing that the resume refuses (LeRobot's
-    metadata finaliser used to flush into the deleted build folder and recreate it unmarked)."""
+@pytest.mark.parametrize("phase", list(PHASES))
+def test_sigint_resumes_to_the_uninterrupted_dataset(tmp_path, phase):
+    """Ctrl-C while collecting or while the dataset is written: one line saying what is kept, and the
+    resume gives the uninterrupted dataset. In the write phase the cleanup must leave nothing that the
+    resume refuses (LeRobot's metadata finaliser used to flush into the deleted build folder and
+    recreate it unmarked)."""
     root = tmp_path / "ds"
     building = tmp_path / "ds.building"
     args = ["--domain=A", "--episodes=30", "--repo_id=local/test", f"--root={root}", "--seed=3"]  # video: on
@@ -242,12 +255,12 @@ def test_sigint_while_the_dataset_is_written_resumes_to_the_uninterrupted_datase
     deadline = time.time() + 120
     # three episodes into the write phase (LeRobot then holds their metadata in its buffer): the
     # fourth episode's frames have started to land
-    while time.time() < deadline and not list(building.glob("dataset/images/*/episode-000003")):
-        assert proc.poll() is None, "the collection ended before the write phase was seen"
+    while time.time() < deadline and not PHASES[phase](root):
+        assert proc.poll() is None, f"the collection ended before the {phase} phase was seen"
         time.sleep(0.001)
     os.kill(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode != 0
+    assert proc.returncode == 130, err[-2000:]
     assert not (root / "meta" / "info.json").exists()  # nothing half-written in place
     assert not building.exists() or (building / ".advcurio-owned").is_file()  # nothing unmarked left
     assert "Traceback" not in err and "--resume=true" in err, err[-2000:]

@@ -22,6 +22,15 @@ import torch.nn.functional as F
 METHODS = ("adversarial", "max", "tvax", "jdrx", "perx", "random")
 PROACTIVE = ("adversarial", "max", "tvax")  # planned in the imagined MDP
 REACTIVE = ("jdrx", "perx")  # rewarded after the fact, on real transitions
+# one line per method, for reports
+DESCRIPTIONS = {
+    "adversarial": "ours: plans where a discriminator finds the ensemble's predictions least realistic (-log D)",
+    "max": "MAX: plans where the ensemble members disagree most (Jensen-Renyi divergence)",
+    "tvax": "plans where the members' mean predictions vary most (trajectory variance)",
+    "jdrx": "reactive: rewards real transitions by the members' disagreement (JRD), after the fact",
+    "perx": "reactive: rewards real transitions by the ensemble's prediction error, after the fact",
+    "random": "uniform random actions (no model)",
+}
 
 
 def gaussian_renyi2_entropy(var: torch.Tensor) -> torch.Tensor:
@@ -99,6 +108,7 @@ def reactive_reward(method: str, world, s: torch.Tensor, a: torch.Tensor, s_next
 
 
 __all__ = [
+    "DESCRIPTIONS",
     "METHODS",
     "PROACTIVE",
     "REACTIVE",

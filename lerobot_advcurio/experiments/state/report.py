@@ -19,8 +19,9 @@ import json
 import math
 from pathlib import Path
 
-from lerobot_advcurio.experiments.results_io import mean_se, replace_block, write_json
+from lerobot_advcurio.experiments.results_io import mean_se, write_json
 from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
+from lerobot_advcurio.experiments.state.objectives import DESCRIPTIONS
 
 SMALL_K = 4  # "small K": K <= 4
 LARGE_K = 16  # the paper: MAX ahead at K >= 16
@@ -304,6 +305,27 @@ def utility_check_lines(checks: dict, ks: list) -> list[str]:
     return lines
 
 
+def _duration(seconds: float) -> str:
+    if seconds < 60:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 3600 else f"{seconds / 3600:.2f} h"
+
+
+def _toy_banner(p: StatePreset) -> list[str]:
+    """A sweep of one seed says so before any table: it shows that every method runs, not which is better."""
+    if len(p.seeds) >= 2:
+        return []
+    explore = dict(p.explore)
+    warmup = explore.get("warmup_steps")
+    steps = ", ".join(f"{env} {n}" for env, n in p.steps)
+    after = f", the first {warmup} of them random for every method" if warmup else ""
+    return [
+        f"**A toy sweep: one seed and {steps} steps{after}.** It shows that every method and env runs "
+        "end to end; its numbers are not evidence and no verdict below can be other than inconclusive.",
+        "",
+    ]
+
+
 def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -> dict:
     runs = collect_runs(out, p)
     agg = aggregate(runs, p)
@@ -328,6 +350,11 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
         "",
         f"{len(runs)} runs: envs {', '.join(p.envs)}; methods {', '.join(p.methods)}; K in {ks}; "
         f"seeds {list(p.seeds)}; steps {dict(p.steps)}. Mean ± standard error over seeds.",
+        "",
+        *_toy_banner(p),
+        "Methods:",
+        "",
+        *[f"- `{method}`: {DESCRIPTIONS[method]}" for method in p.methods],
         "",
     ]
     for env, table_set in agg["scores"].items():
@@ -396,8 +423,8 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     lines += ["## Figures", ""] + [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
     lines += [
         "",
-        f"Time: {metrics['runs_total_seconds'] / 3600:.2f} h summed over the runs; this invocation "
-        f"{sweep_seconds:.0f} s (a resumed sweep skips finished runs).",
+        f"Time: {_duration(metrics['runs_total_seconds'])} summed over the runs; this invocation "
+        f"{_duration(sweep_seconds)} (a resumed sweep skips finished runs).",
     ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return {
@@ -408,92 +435,11 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
     }
 
 
-README_START = "<!-- state-results:start (written by `python tools/write_results.py state`) -->"
-README_END = "<!-- state-results:end -->"
-
-
-def readme_block(m: dict) -> str:
-    """The block of ``docs/results.md`` for a state sweep's metrics.json (nothing typed by hand; its
-    link is relative to ``docs/``)."""
-    ks = [str(k) for k in m["ensemble_sizes"]]
-    lines = [
-        f"From `advcurio-state-experiment --preset={m['preset']}` ({m['runs']} runs, seeds {m['seeds']}, "
-        f"{m['runs_total_seconds'] / 3600:.1f} h of runs, {m['sweep_seconds'] / 60:.0f} min of sweep on 2 CPU cores; "
-        f"mean ± standard error across seeds; verdicts yes / no only beyond 2 SE; "
-        f"full report with compute tables: [report.md](results/state_{m['preset']}/report.md)).",
-        "",
-        "| env / metric | method | " + " | ".join(f"K={k}" for k in ks) + " |",
-        "|---|---|" + "---|" * len(ks),
-    ]
-    for env, table_set in m["scores"].items():
-        for metric, table in table_set.items():
-            for method, row in table.items():
-                lines.append(f"| {env} {metric} | {method} | " + " | ".join(_fmt(row[k]) for k in ks) + " |")
-    lines += [
-        "",
-        f"The paper's claim, adversarial curiosity ahead of MAX at small K (K ≤ {SMALL_K}) and MAX ahead at "
-        f"K ≥ {LARGE_K}; cells are adversarial − MAX:",
-        "",
-        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
-        "|---|" + "---|" * (len(ks) + 2),
-    ]
-    for key, c in m["claim"].items():
-        cells = [
-            f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
-            for k in ks
-        ]
-        lines.append(
-            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
-        )
-    checks = m.get("utility_check", {})
-    if checks:
-        lines += [
-            "",
-            "Does the utility track the model's true error? Spearman rho on held-out real transitions "
-            "(mean over each run's checks; mean ± SE over seeds) and D's AUC at the last check:",
-            "",
-            "| env | method | "
-            + " | ".join(f"rho K={k}" for k in ks)
-            + " | "
-            + " | ".join(f"D AUC K={k}" for k in ks)
-            + " |",
-            "|---|---|" + "---|" * (2 * len(ks)),
-        ]
-        for env, table in checks.items():
-            for method in ("adversarial", "max", "tvax"):
-                row = table.get(method)
-                if row is None:
-                    continue
-                cells = [_rho_cell(row[k], "rho") if k in row else "-" for k in ks]
-                cells += [_fmt(row[k]["d_auc_last"], 2) if k in row else "-" for k in ks]
-                lines.append(f"| {env} | {method} | " + " | ".join(cells) + " |")
-    wall = {
-        method: {k: sum(m["compute"][env][method][k]["wall_s"] for env in m["compute"]) for k in ks}
-        for method in m["methods"]
-    }
-    lines += [
-        "",
-        "Exploration wall-clock per run (s, both envs summed, this machine):",
-        "",
-        "| method | " + " | ".join(f"K={k}" for k in ks) + " |",
-        "|---|" + "---|" * len(ks),
-    ]
-    lines += [f"| {method} | " + " | ".join(f"{wall[method][k]:.0f}" for k in ks) + " |" for method in m["methods"]]
-    return "\n".join(lines)
-
-
-def update_readme(readme: Path, metrics_path: Path) -> None:
-    """Replace the state-sweep block of ``readme`` (``docs/results.md``) with the rendering of ``metrics_path``."""
-    replace_block(readme, README_START, README_END, readme_block(json.loads(Path(metrics_path).read_text())))
-
-
 __all__ = [
     "aggregate",
     "check_claim",
     "claim_verdict",
     "collect_runs",
     "plot",
-    "readme_block",
-    "update_readme",
     "write_report",
 ]

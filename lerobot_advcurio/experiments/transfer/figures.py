@@ -144,7 +144,7 @@ def prediction_panel(rows: dict[str, np.ndarray], path: Path, title: str = "") -
     for name, pred in models.items():
         l2 = float(np.square(pred - truth).mean())
         labelled.append((f"{name}\nprediction", pred, None, None))
-        labelled.append((f"{name}\n|error|, L2 {l2:.4f}", errors[name], "magma", None))
+        labelled.append((f"{name}\n|error|, this window's L2 {l2:.4f}", errors[name], "magma", None))
     im = None
     for r, (label, frames, cmap, titles) in enumerate(labelled):
         for t in range(cols):

@@ -207,8 +207,7 @@ class ExperimentConfig:
     """``advcurio-experiment`` settings.
 
     Args:
-        preset: ``tiny`` (a test: minutes), ``small`` (2 CPU cores, under an hour; the README's
-            results) or ``paper`` (the paper's scale, for a GPU).
+        preset: the experiment's size (``--help`` lists each preset from its settings).
         output_dir: everything goes here; rerunning with the same folder resumes.
         seeds: override the preset's seeds (each seed repeats steps 2-4).
         sample_counts: override the preset's N values (episodes per arm used for fine-tuning).
@@ -217,10 +216,10 @@ class ExperimentConfig:
             ``advcurio-convert-robonet``) instead of collecting domain-A sim data.
         device: torch device for training, collection and evaluation (``cuda`` on a GPU).
         progress: tqdm progress bars (per training step, with an ETA; per collected episode).
-        design: ``arms`` (the four arms at every N, three held-out sets, control, oracle) or
+        design: ``arms`` (the four arms at every N, three held-out sets, control, oracle),
             ``decisive`` (the pre-registered curious-vs-random comparison at one N, with its
-            sanity row and a fine-tune budget chosen on validation data: ``transfer.decisive``;
-            presets ``tiny``, ``quick``, ``small``).
+            sanity row and a fine-tune budget chosen on validation data) or ``models`` (the
+            decisive comparison repeated over pretrained models, each model a unit of its own).
         preregistration: with ``--design=decisive``, write the run's pre-registration to this file
             and exit (commit it before the run).
         pretrain_seed: ``--seed`` of the pretraining (initial weights, data order, draws).

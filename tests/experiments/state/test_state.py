@@ -427,9 +427,14 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
     assert (out / "figures" / "ant_coverage_vs_ensemble.png").stat().st_size > 0
     report = (out / "report.md").read_text()
     assert "The paper's claim" in report and "Compute per method and K" in report
+    # a one-seed sweep says what it is before any table, bolds no verdict, and explains each method
+    assert report.index("**A toy sweep: one seed") < report.index("## half_cheetah")
+    assert "**yes**" not in report and "**no**" not in report
+    assert all(f"- `{method}`: " in report for method in metrics["methods"])
+    assert "Time: 0.00 h" not in report
     assert set(metrics["compute"]["half_cheetah"]["max"]) == {"1", "2"}
     assert set(metrics["scores"]["half_cheetah"]) == {"running", "flipping"}
-    from lerobot_advcurio.experiments.state.report import README_END, README_START, readme_block, update_readme
+    from lerobot_advcurio.experiments.state.results_block import README_END, README_START, readme_block, update_readme
 
     block = readme_block(metrics)  # the README's rendering: every method and both claim columns
     for method in metrics["methods"]:
@@ -449,7 +454,7 @@ def test_state_experiment_tiny_preset_end_to_end(tmp_path, capsys):
 
 def test_readme_state_block_is_the_rendering_of_the_committed_sweep():
     from lerobot_advcurio.experiments.results_io import read_block
-    from lerobot_advcurio.experiments.state.report import README_END, README_START, readme_block
+    from lerobot_advcurio.experiments.state.results_block import README_END, README_START, readme_block
 
     root = ROOT
     metrics = json.loads((root / "docs/results/state_small/metrics.json").read_text())

@@ -363,6 +363,19 @@ def test_one_seed_se_is_over_the_paired_windows(one_seed):
     assert "one seed only" in (out / "report.md").read_text()
 
 
+def test_a_one_seed_report_opens_with_a_toy_banner_and_bolds_no_verdict(one_seed, two_seeds):
+    out, m = one_seed
+    verdicts = [
+        c["l2"]["verdict"] for arms in m["prediction"]["interaction"]["improvement_pct"].values() for c in arms.values()
+    ]
+    assert {"yes", "no"} & set(verdicts), "the fixture should hold a yes or a no to hide"
+    report = (out / "report.md").read_text()
+    assert report.index("**A toy run: one seed.**") < report.index("## Rules fixed before the run")
+    assert "**yes**" not in report and "**no**" not in report
+    two = (two_seeds[0] / "report.md").read_text()
+    assert "A toy run" not in two and ("**yes**" in two or "**no**" in two)  # seeds: verdicts stand out
+
+
 def test_missing_metrics_are_reported_as_na(two_seeds, one_seed):
     out, m = two_seeds
     # the random held-out set has no annotations: object and contact L2 are n/a there

@@ -117,6 +117,10 @@ def _ci(r: dict) -> str:
 def report_lines(m: dict, preregistration: str | None) -> list[str]:
     d, s, p = m["design"], m["sanity"], m["primary"]
     lines = [f"# Do curious data beat random data? (`{m['preset']}`, decisive design)", ""]
+
+    def bold(verdict: str) -> str:  # a one-seed preview sets no verdict in bold
+        return verdict if len(m["seeds"]) == 1 else f"**{verdict}**"
+
     if len(m["seeds"]) == 1:
         lines += [
             "**One seed: a preview.** The interval over seeds needs two or more; every verdict below is "
@@ -131,7 +135,7 @@ def report_lines(m: dict, preregistration: str | None) -> list[str]:
         "Random data at 2N against random data at N, same budget; per seed the paired % difference of "
         "full-frame L2 averaged over the three held-out sets (positive = 2N has lower error).",
         "",
-        f"- {_ci(s)}: **{s['verdict']}**"
+        f"- {_ci(s)}: {bold(s['verdict'])}"
         + ("" if s["verdict"] == "yes" else " (the primary cannot be read as evidence)"),
         "",
         "## Primary: curious N against random N",
@@ -139,7 +143,7 @@ def report_lines(m: dict, preregistration: str | None) -> list[str]:
         f"Rule: yes if the interval's lower bound > 0; no if its upper bound < +{d['margin_pct']:g} % (no useful gain); "
         "otherwise inconclusive.",
         "",
-        f"- {_ci(p)}: **{p['verdict']}**",
+        f"- {_ci(p)}: {bold(p['verdict'])}",
         "",
         f"Fine-tune budget (chosen on validation data): {m['budget']['steps']} steps ({m['budget']['rule']}); "
         "mean validation L2 by steps: "

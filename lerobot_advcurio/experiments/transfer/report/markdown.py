@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 from lerobot_advcurio.experiments.transfer.report.stats import (
     AIM_CONTROL_TASKS,
@@ -78,6 +79,16 @@ def render_markdown(m: dict) -> str:
         "",
         f"Reproduce: `{m['command']}`",
         "",
+        *(
+            [
+                "**A toy run: one seed.** It shows that every stage runs end to end. Its standard errors are "
+                "over the windows (or tasks) of that one seed, not over seeds, so no verdict below is evidence "
+                "and none is set in bold. Results need the seeds of a pre-registered run.",
+                "",
+            ]
+            if len(seeds) < 2
+            else []
+        ),
         "## Rules fixed before the run",
         "",
         *[f"{i}. {rule.format(sets=', '.join(m['heldout_sets']))}" for i, rule in enumerate(RULES, 1)],
@@ -91,7 +102,7 @@ def render_markdown(m: dict) -> str:
             "names it."
         ),
         f"Budgets identical for all arms ({', '.join(m['arms'])}), as each fine-tune's train_config.json "
-        f"recorded them: **{'yes' if m['budgets_equal'] else 'NO'}**."
+        f"recorded them: {'yes' if m['budgets_equal'] else '**NO**'}."
         + "".join(f"\n- {line}" for line in m.get("budget_mismatches", [])[:10]),
         "",
         "## Setup",
@@ -102,7 +113,7 @@ def render_markdown(m: dict) -> str:
         f"(batch {g('pretrain_batch_size')}) on {g('domain_a_episodes')} domain-A episodes. CEM {g('cem_samples')} "
         f"samples × {g('cem_iterations')} iterations, {g('cem_elites')} elites, replanning every "
         f"{g('replan_interval')} steps. Held-out windows start every {g('eval_stride') or 1} frame(s). "
-        f"Total wall time {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
+        f"Wall time before the report {m['timings_s'].get('total_before_report', math.nan) / 60:.1f} min.",
         "",
         _cut_line(seeds, ns, s),
         "",
@@ -336,4 +347,10 @@ def render_markdown(m: dict) -> str:
         *[f"| {k} | {v:.0f} |" for k, v in m["timings_s"].items()],
         "",
     ]
-    return "\n".join(lines)
+    text = "\n".join(lines)
+    if len(seeds) < 2:  # one seed: the verdicts stay, but none in bold
+        text = _VERDICT_CELL.sub(r"| \1", text)
+    return text
+
+
+_VERDICT_CELL = re.compile(r"\| \*\*(yes|no)\*\*(?= \|)")

@@ -135,7 +135,9 @@ def write_results(
     figures.gripper_force_hist(forces, fig_dir / "gripper_force_hist.png")
     for heldout, rows in (examples or {}).items():
         name = f"figures/predictions_{heldout}.png"
-        figures.prediction_panel(rows, out / name, title=f"held-out set `{heldout}`")
+        figures.prediction_panel(
+            rows, out / name, title=f"held-out set `{heldout}`: one window (the tables average every window)"
+        )
         m["figures"]["predictions"][heldout] = name
     write_json(out / "metrics.json", m)
     (out / "report.md").write_text(render_markdown(m))
