@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
@@ -81,6 +81,10 @@ class CollectConfig:
             contact flag, for the held-out metrics: ``meta/advcurio_annotations.npz`` inside the
             dataset (``data.annotations``), not a LeRobot feature, so no policy reads it. Costs one
             segmentation render per frame. On in the held-out recipes.
+        tags: extra tags of the dataset card (besides `lerobot`, `advcurio`, `curiosity` for curious
+            data and the env); the card (`README.md` beside the dataset) is written with every
+            collection and pushed with it.
+        private: with ``push_to_hub``, create the Hub repository private (none: the Hub's default).
     """
 
     env: EnvConfig | None = None
@@ -107,6 +111,8 @@ class CollectConfig:
     online_batch_size: int = 8
     online_pretrain_share: float = 0.0
     heldout_annotations: bool = False
+    tags: list[str] = field(default_factory=list)
+    private: bool | None = None
 
     def resolved(self) -> tuple[str, Path]:
         source = self.env.type if self.env is not None else self.domain.lower()
@@ -120,12 +126,36 @@ class CollectConfig:
 def policy_id(cfg: CollectConfig) -> str:
     """What the resume check compares: the policy and, for ``curious``, its checkpoint (by content,
     not by path: the dataset records this and a push publishes it) and CEM budget."""
+    from lerobot_advcurio.data.card import planner_settings
     from lerobot_advcurio.data.collect import checkpoint_id
 
     if cfg.policy != "curious":
         return cfg.policy
     ckpt = checkpoint_id(cfg.policy_path) if cfg.policy_path else None
-    return f"curious:{ckpt}:samples={cfg.cem_samples}:iterations={cfg.cem_iterations}"
+    p = planner_settings(cfg.policy_path, cfg.cem_samples, cfg.cem_iterations) if cfg.policy_path else {}
+    return f"curious:{ckpt}:samples={p.get('cem_samples')}:iterations={p.get('cem_iterations')}"
+
+
+def made_with(cfg: CollectConfig, summary: dict) -> dict:
+    """How the dataset was made, for its record and card (``data.card.collection_record``)."""
+    from lerobot_advcurio.data.card import collection_record
+
+    env = None
+    if cfg.env is not None:
+        from lerobot_advcurio.data.env_collect import env_settings
+
+        env = (cfg.env.type, json.loads(env_settings(cfg.env)))
+    return collection_record(
+        cfg.policy,
+        episodes=summary.get("episodes", cfg.episodes),
+        episode_length=cfg.episode_length,
+        seed=cfg.seed,
+        sim_domain=None if env else cfg.domain,
+        env=env,
+        policy_path=cfg.policy_path if cfg.policy == "curious" else None,
+        cem=(cfg.cem_samples, cfg.cem_iterations),
+        summary=summary,
+    )
 
 
 def check_online(cfg: CollectConfig) -> None:
@@ -179,6 +209,7 @@ def build_policy(cfg: CollectConfig, task: str | None = None):
             raise CollectionError("--policy=scripted leaves the gripper to autograsp; it needs --autograsp=true")
         return None  # made with the envs it reads (run)
     path = check_policy_path(cfg)
+    from lerobot_advcurio.data.card import apply_cem_overrides
     from lerobot_advcurio.policy.runner import EnvPolicy, load_policy
     from lerobot_advcurio.sim.domains import get_domain
 
@@ -188,11 +219,7 @@ def build_policy(cfg: CollectConfig, task: str | None = None):
         raise CollectionError(f"cannot load --policy_path {path}: {e}") from None
     if policy.config.type != "advcurio":
         raise CollectionError(f"--policy=curious needs an advcurio checkpoint, {path} is {policy.config.type!r}")
-    if cfg.cem_samples is not None:
-        policy.config.cem_samples = cfg.cem_samples
-        policy.config.cem_elites = min(policy.config.cem_elites, cfg.cem_samples)
-    if cfg.cem_iterations is not None:
-        policy.config.cem_iterations = cfg.cem_iterations
+    apply_cem_overrides(policy.config, cfg.cem_samples, cfg.cem_iterations)
     return EnvPolicy(policy, pre, post, task=get_domain(cfg.domain).task if task is None else task)
 
 
@@ -346,17 +373,29 @@ def run(cfg: CollectConfig) -> dict:
 
 def _published(summary: dict, cfg: CollectConfig, repo_id: str, root: Path) -> dict:
     """The summary of a finished collection, pushed to the Hub first with ``--push_to_hub``."""
+    from lerobot_advcurio.data.card import record_made_with, write_card
+
     summary["repo_id"] = repo_id
+    if not summary.get("up_to_date") or cfg.push_to_hub:  # a resume with nothing to do writes nothing
+        record_made_with(root, made_with(cfg, summary))
+        write_card(root, repo_id, cfg.tags)
     if cfg.push_to_hub:
-        push(repo_id, root)
+        push(repo_id, root, cfg)
         summary["pushed"] = True
     return summary
 
 
-def push(repo_id: str, root: Path) -> None:
+def push(repo_id: str, root: Path, cfg: CollectConfig) -> None:
+    from lerobot_advcurio.data.card import card_arguments, read_made_with
     from lerobot_advcurio.data.lerobot_io import push_dataset
 
-    push_dataset(repo_id, root, retry_hint="push it later with --resume=true --push_to_hub=true")
+    push_dataset(
+        repo_id,
+        root,
+        retry_hint="push it later with --resume=true --push_to_hub=true",
+        private=cfg.private,
+        **card_arguments(read_made_with(root), cfg.tags),
+    )
 
 
 def _staged_episodes(root) -> int:

@@ -67,21 +67,31 @@ def save_episode(ds) -> None:
 
 
 def finalize(ds) -> None:
-    """``ds.finalize()`` (which may encode the last videos), this thread's scheduling policy kept."""
+    """``ds.finalize()`` (which may encode the last videos), this thread's scheduling policy kept;
+    then the frame folders LeRobot's image writer left empty once the videos were encoded go (an
+    empty ``images/`` tree, which QA tools report)."""
     with policy_kept():
         ds.finalize()
+    images = Path(ds.root) / "images"
+    if images.is_dir():
+        for folder in sorted((p for p in images.rglob("*") if p.is_dir()), key=lambda p: -len(p.parts)):
+            if not any(folder.iterdir()):
+                folder.rmdir()
+        if not any(images.iterdir()):
+            images.rmdir()
 
 
 class PushError(RuntimeError):
     """Uploading a finished local dataset to the hub failed; the local dataset is complete."""
 
 
-def push_dataset(repo_id: str, root, retry_hint: str) -> None:
-    """``LeRobotDataset.push_to_hub`` with a one-line error (offline, no token, no permission, ...)."""
+def push_dataset(repo_id: str, root, retry_hint: str, private: bool | None = None, **card) -> None:
+    """``LeRobotDataset.push_to_hub`` with a one-line error (offline, no token, no permission, ...).
+    ``card``: the card's tags, license and template fields (``data.card.card_arguments``)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     try:
-        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub()
+        LeRobotDataset(repo_id, root=root, video_backend=video_backend()).push_to_hub(private=private, **card)
     except Exception as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise PushError(

@@ -216,5 +216,5 @@ def test_num_envs_flag(tmp_path, capsys):
     assert exc.value.code == 2 and err == ["advcurio-collect: error: --num_envs must be >= 1, got 0"]
     assert not (tmp_path / "bad").exists() and not (tmp_path / "bad.partial").exists()
     main([*flags, f"--root={tmp_path / 'two'}", "--num_envs=2"])
-    run([BinArmEnv("B", episode_length=STEPS)], RandomPolicy(11), tmp_path / "one", episodes=2, spec=spec("random"))
+    main([*flags, f"--root={tmp_path / 'one'}", "--num_envs=1"])  # the card and record included
     assert files(tmp_path / "two") == files(tmp_path / "one")
