@@ -33,7 +33,8 @@ def main(argv: list[str]) -> int:
     out, study_json = Path(argv[0]), Path(argv[1])
     from lerobot_advcurio.experiments.runner import Stage
     from lerobot_advcurio.experiments.transfer.decisive import DecisiveExperiment, choose_budget
-    from lerobot_advcurio.experiments.transfer.presets import VALIDATION_B_SEED, VALIDATION_EVAL_SEED, ExperimentConfig
+    from lerobot_advcurio.experiments.transfer.presets import ExperimentConfig
+    from lerobot_advcurio.experiments.transfer.seeds import VALIDATION_B_SEED, VALIDATION_EVAL_SEED, validation_seed
     from lerobot_advcurio.experiments.transfer.stages import collection, evaluation, training
 
     cfg = ExperimentConfig(
@@ -79,7 +80,7 @@ def main(argv: list[str]) -> int:
 
     def run(draw: int, episodes: int) -> dict:
         name = f"study_random_{draw}"
-        collection.collect(exp, name, "B", "random", 2 * N, first_episode_seed=VALIDATION_B_SEED + 1000 * draw)
+        collection.collect(exp, name, "B", "random", 2 * N, first_episode_seed=validation_seed(draw))
         folder = out / "study" / f"draw{draw}_n{episodes}"
         seed = VALIDATION_B_SEED + draw
         args = training.finetune_args(exp, exp.dataset(name), episodes, TOP, seed=seed, save_freq=EVERY)

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot_advcurio.cli._cli import ENVIRONMENT, fail, os_error, parse
+from lerobot_advcurio.experiments.transfer.seeds import ORACLE_SEED
 
 MODES = ("prediction", "oracle")
-ORACLE_SEED = 800_000  # experiments.transfer.oracle.ORACLE_SEED (not imported: it would load torch for --help)
 
 
 @dataclass

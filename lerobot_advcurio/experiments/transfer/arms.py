@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from lerobot_advcurio.experiments.transfer.presets import B_SEED_BASE, ExperimentPreset, cem_overrides
+from lerobot_advcurio.experiments.transfer.presets import ExperimentPreset, cem_overrides
+from lerobot_advcurio.experiments.transfer.seeds import arm_seed
 
 
 @dataclass
@@ -151,7 +152,7 @@ def arm_budgets(p: ExperimentPreset, arms: tuple[Arm, ...]) -> dict[str, dict]:
         arm.name: {
             "episodes_per_seed": p.n_max,
             "episode_length": p.episode_length,
-            "episode_seeds": {s: [B_SEED_BASE + 1000 * s, B_SEED_BASE + 1000 * s + p.n_max - 1] for s in p.seeds},
+            "episode_seeds": {s: [arm_seed(s), arm_seed(s) + p.n_max - 1] for s in p.seeds},
             "sample_counts": list(p.sample_counts),
             "finetune_steps": p.finetune_steps,
             "finetune_batch_size": p.finetune_batch_size,

@@ -47,6 +47,7 @@ from lerobot_advcurio.experiments.transfer.presets import (
     ExperimentError,
     reproducibility_flags,
 )
+from lerobot_advcurio.experiments.transfer.seeds import validation_seed
 from lerobot_advcurio.experiments.transfer.stages import evaluation, training
 
 REPO_ROOT = Path(__file__).resolve().parents[3]  # a fixed budget's source is a committed file
@@ -157,7 +158,7 @@ class DecisiveExperiment(Experiment):
         name = f"validation_random_{v}"
         from lerobot_advcurio.experiments.transfer.stages.collection import collect
 
-        collect(self, name, "B", "random", 2 * d.n, first_episode_seed=VALIDATION_B_SEED + 1000 * v)
+        collect(self, name, "B", "random", 2 * d.n, first_episode_seed=validation_seed(v))
         data = self.dataset(name)
         out = self.out / "validation" / f"run_{v}"
         seed = VALIDATION_B_SEED + v

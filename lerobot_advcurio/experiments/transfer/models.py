@@ -46,8 +46,8 @@ class ModelsDesign:
         unit: what each unit runs (its N, margin, oracle), with a fixed budget and the scripted task set.
         pretrain_seeds: one per model, in the order the units run.
         seeds_per_model: fine-tune seeds per model.
-        first_seed: the first fine-tune seed (seeds stay below 600: their domain-B episodes
-            ``B_SEED_BASE + 1000 seed`` must stay below the push-task scenes at 700000).
+        first_seed: the first fine-tune seed (every seed's domain-B ranges must stay apart from the
+            fixed ones: ``seeds.overlaps``, checked when the config resolves).
         train_threads: torch threads of every training stage, fixed.
         sigma_between_pct / sigma_within_pct: the variance components the size comes from, measured
             on ``sd_sources`` (a test recomputes them).

@@ -26,9 +26,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from lerobot_advcurio.experiments.transfer.seeds import ORACLE_SEED
 from lerobot_advcurio.planning.cem import tie_rate
-
-ORACLE_SEED = 800_000  # held-out contexts: disjoint from collection (100_000+) and control (900_000) seeds
 
 
 def _frame(observation: dict) -> torch.Tensor:

@@ -13,12 +13,12 @@ from lerobot_advcurio.experiments.runner import Stage
 from lerobot_advcurio.experiments.transfer import layout
 from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS
 from lerobot_advcurio.experiments.transfer.presets import (
-    B_SEED_BASE,
     DOMAIN_A_HELDOUT_SEED,
     HELDOUT_SEEDS,
     RUNS,
     VALIDATION_EVAL_SEED,
 )
+from lerobot_advcurio.experiments.transfer.seeds import arm_seed
 from lerobot_advcurio.experiments.transfer.stages import collection, evaluation, training
 
 
@@ -369,7 +369,7 @@ def decisive_plan(ex) -> list[Stage]:
     )
     heldout = tuple(f"heldout_{h}" for h in HELDOUT_SETS)
     for seed in p.seeds:
-        first = B_SEED_BASE + 1000 * seed
+        first = arm_seed(seed)
         for arm, episodes in (("random", 2 * d.n), ("curious", d.n)):
             plan.append(
                 Stage(

@@ -14,13 +14,18 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-B_SEED_BASE = 100_000  # domain-B arm collection seeds: B_SEED_BASE + 1000 * seed + episode
-# held-out domain-B sets: disjoint from every arm's seeds and from each other (< 10_000 episodes each)
-HELDOUT_SEEDS = {"random": 900_000, "interaction": 910_000, "task": 920_000}
-CONTROL_SEED = HELDOUT_SEEDS["random"]
-CONTROL_TASK_SEED = 700_000  # push-to-goal task scenes: CONTROL_TASK_SEED + 1000 * seed + task
-VALIDATION_TASK_SEED = 950_000  # the scenes that calibrate the push task (never evaluated on)
-DOMAIN_A_HELDOUT_SEED = 500_000  # held-out domain-A episodes (domain A collects from seed 0)
+from lerobot_advcurio.experiments.transfer.seeds import (  # noqa: F401 - the seed scheme's names, here too
+    B_SEED_BASE,
+    CONTROL_SEED,
+    CONTROL_TASK_SEED,
+    DOMAIN_A_HELDOUT_SEED,
+    HELDOUT_SEEDS,
+    VALIDATION_B_SEED,
+    VALIDATION_EVAL_SEED,
+    VALIDATION_TASK_SEED,
+    overlaps,
+)
+
 CALIBRATION_BAND = (0.2, 0.6)  # pretrained-only success wanted from the calibrated push task
 # What domain-A data must hold to pretrain the model that is then fine-tuned on the domain-B sim data
 # (collected at 48 x 64 with the sim's 5-D state and action: see Experiment.collect)
@@ -268,6 +273,11 @@ class ExperimentConfig:
         p = dataclasses.replace(p, **over)
         if not p.seeds or len(set(p.seeds)) != len(p.seeds) or min(p.seeds) < 0:
             raise ExperimentError(f"--seeds must be distinct non-negative integers, got {list(p.seeds)}")
+        if clash := overlaps(p):  # a fine-tune's episodes on an evaluation scene, or two sets sharing one
+            raise ExperimentError(
+                f"--seeds={list(p.seeds)}: domain-B episode seeds would meet ({clash[0]}); choose seeds whose "
+                "ranges stay apart (0 to 99 always do: experiments.transfer.seeds)"
+            )
         if not p.sample_counts or min(p.sample_counts) < 1:
             raise ExperimentError(f"--sample_counts must be positive integers, got {list(p.sample_counts)}")
         for name in ("pretrain_steps", "finetune_steps"):
@@ -347,31 +357,9 @@ def check_domain_a_features(root: Path) -> None:
             )
 
 
-def heldout_seed_ranges(p: ExperimentPreset) -> dict[str, list[int]]:
-    """First and last episode seed of every held-out set, arm collection and task range (for the
-    report, and for the test that they are disjoint)."""
-    ranges = {
-        f"heldout_{name}": [seed, seed + (p.control_episodes if name == "random" else p.heldout_episodes) - 1]
-        for name, seed in HELDOUT_SEEDS.items()
-    }
-    for s in p.seeds:
-        ranges[f"arms_seed{s}"] = [B_SEED_BASE + 1000 * s, B_SEED_BASE + 1000 * s + p.n_max - 1]
-        ranges[f"control_tasks_seed{s}"] = [
-            CONTROL_TASK_SEED + 1000 * s,
-            CONTROL_TASK_SEED + 1000 * s + p.control_tasks - 1,
-        ]
-    ranges["validation_tasks"] = [VALIDATION_TASK_SEED, VALIDATION_TASK_SEED + p.validation_tasks - 1]
-    return ranges
-
-
 # ----------------------------------------------------------------------------------------------
 # the decisive design (``transfer.decisive``)
 
-# validation: fine-tune data from these episode seeds (+ 1000 v + i), evaluated on episodes from
-# VALIDATION_EVAL_SEED; disjoint from the arms (100_000 + 1000 s), the held-out sets (900_000+),
-# the push-task scenes (700_000+, 950_000+) and the oracle's contexts (800_000+)
-VALIDATION_B_SEED = 960_000
-VALIDATION_EVAL_SEED = 975_000
 COLLECTIONS = ("random", "curious")  # the two arms that collect; random is fine-tuned at N and at 2 N
 RUNS = ("random_n", "random_2n", "curious_n")  # the three fine-tunes of every seed
 SCHEDULES = ("constant", "cosine")

@@ -193,13 +193,11 @@ def test_every_arm_gets_the_same_budget(tiny_four_arm):
 def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(preset):
     """The rules fixed before a run: every held-out set's seeds (and the validation and task
     scenes) are disjoint from every arm's, with five seeds too; held-out stages precede the arms."""
-    from lerobot_advcurio.experiments.transfer.oracle import ORACLE_SEED
-    from lerobot_advcurio.experiments.transfer.presets import heldout_seed_ranges
+    from lerobot_advcurio.experiments.transfer.seeds import seed_ranges
 
     cfg = ExperimentConfig(preset=preset, seeds=[0, 1, 2, 3, 4], output_dir="unused")
     p = cfg.resolve()
-    ranges = heldout_seed_ranges(p)
-    ranges["oracle"] = [ORACLE_SEED, ORACLE_SEED + max(p.oracle_replans, 32) - 1]
+    ranges = seed_ranges(p)
     names = sorted(ranges)
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
@@ -209,6 +207,23 @@ def test_heldout_sets_come_from_disjoint_seeds_and_before_any_arm_collects(prese
     first_arm = min(i for i, name in enumerate(stages) if "_collect_" in name)
     for heldout in ("heldout_random", "heldout_interaction", "heldout_task", "calibrate_control"):
         assert stages.index(heldout) < first_arm, heldout
+
+
+@pytest.mark.parametrize(
+    "seeds,meets",
+    [([800], "heldout_random"), ([860], "validation_runs"), ([700], "oracle"), ([3, 100], "oracle")],
+)
+def test_seeds_whose_episodes_would_meet_another_range_are_refused(seeds, meets):
+    """An experiment seed >= 800 put its domain-B episodes on the held-out sets' seeds (900000+), one
+    >= 860 on the validation runs'; the config refuses them before any stage, in one line."""
+    with pytest.raises(ExperimentError, match=r"domain-B episode seeds would meet") as e:
+        ExperimentConfig(preset="small", seeds=seeds, output_dir="unused").resolve()
+    assert meets in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_committed_model_level_run_s_seeds_stay_apart():
+    ExperimentConfig(preset="small", seeds=list(range(400, 448)), output_dir="unused").resolve()
+    ExperimentConfig(preset="small", seeds=list(range(100)), output_dir="unused").resolve()
 
 
 @pytest.mark.slow

@@ -8,7 +8,8 @@ import time
 from lerobot_advcurio.experiments.results_io import write_json
 from lerobot_advcurio.experiments.transfer import layout
 from lerobot_advcurio.experiments.transfer.arms import Arm
-from lerobot_advcurio.experiments.transfer.presets import B_SEED_BASE, HELDOUT_SEEDS, cem_overrides
+from lerobot_advcurio.experiments.transfer.presets import HELDOUT_SEEDS, cem_overrides
+from lerobot_advcurio.experiments.transfer.seeds import arm_seed
 from lerobot_advcurio.sim.spec import IMAGE_SIZE
 
 
@@ -76,7 +77,7 @@ def collect_arm(ex, seed: int, arm: Arm) -> dict:
     one replan of the arm's planner."""
     flops = replan_flops(ex, arm) if arm.checkpoint is not None else None
     t0 = time.perf_counter()
-    result = collect(ex, f"b_{arm.name}", "B", arm, ex.p.n_max, B_SEED_BASE + 1000 * seed, run_seed=seed)
+    result = collect(ex, f"b_{arm.name}", "B", arm, ex.p.n_max, arm_seed(seed), run_seed=seed)
     compute = {
         "collect_s": time.perf_counter() - t0,
         "planning_s": result["planning_s"],

@@ -10,10 +10,10 @@ from lerobot_advcurio.experiments.results_io import write_json
 from lerobot_advcurio.experiments.transfer import layout
 from lerobot_advcurio.experiments.transfer.presets import (
     CALIBRATION_BAND,
-    CONTROL_TASK_SEED,
     VALIDATION_TASK_SEED,
     cem_overrides,
 )
+from lerobot_advcurio.experiments.transfer.seeds import control_task_seed
 from lerobot_advcurio.sim.spec import IMAGE_SIZE
 
 
@@ -134,7 +134,7 @@ def control(ex, checkpoint: Path, seed: int, path: Path, desc: str) -> dict:
     env = BinArmEnv(domain="B", image_size=IMAGE_SIZE, episode_length=max(steps, 1))
     try:
         tasks = make_push_tasks(
-            env, ex.p.control_tasks, seed=CONTROL_TASK_SEED + 1000 * seed, distance=float(calibration["distance_m"])
+            env, ex.p.control_tasks, seed=control_task_seed(seed), distance=float(calibration["distance_m"])
         )
         result = evaluate_control(env, push_actor(ex, checkpoint), tasks, steps, progress=ex.cfg.progress, desc=desc)
     finally:
