@@ -30,11 +30,6 @@ _CACHE: dict[tuple[str, str, int], tuple[tuple, torch.Tensor]] = {}
 _LOCK = threading.Lock()
 
 
-def cache_bytes() -> int:
-    """Bytes held by the frame cache."""
-    return sum(t.numel() * t.element_size() for _, t in _CACHE.values())
-
-
 def forget(root: str | Path | None = None) -> None:
     """Drop the cached frames of the dataset at ``root`` (all datasets: ``None``)."""
     with _LOCK:
@@ -330,4 +325,4 @@ def _build_windows(cfg, repo_id: str, root: Path, stride: int):
     return ds, windows
 
 
-__all__ = ["CachedFramesDataset", "cache_bytes", "cached_frames_dataset", "dataset_windows", "forget"]
+__all__ = ["CachedFramesDataset", "cached_frames_dataset", "dataset_windows", "forget"]

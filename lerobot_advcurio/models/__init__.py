@@ -19,7 +19,6 @@ from lerobot_advcurio.models.predictor import (
     ContextEncoding,
     FlowPredictor,
     PredictorConfig,
-    count_parameters,
     scheduled_sampling_prob,
     warp,
 )
@@ -33,7 +32,6 @@ __all__ = [
     "PredictorConfig",
     "TrajectoryDiscriminator",
     "call_detached",
-    "count_parameters",
     "discriminator_loss",
     "generator_adversarial_loss",
     "realism",

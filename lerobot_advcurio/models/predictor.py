@@ -573,11 +573,6 @@ def scheduled_sampling_prob(step: int | float, k: float = 900.0) -> float:
     return ez / (1.0 + ez)
 
 
-def count_parameters(module: nn.Module) -> int:
-    """Number of trainable parameters."""
-    return sum(p.numel() for p in module.parameters() if p.requires_grad)
-
-
 __all__ = [
     "PREDICTOR_PRESETS",
     "ContextEncoding",
@@ -587,7 +582,6 @@ __all__ = [
     "GroupNorm32",
     "PredictorConfig",
     "bilinear_upsample_matrix",
-    "count_parameters",
     "make_base_grid",
     "scheduled_sampling_prob",
     "upsample_nearest2x",

@@ -43,10 +43,9 @@ def disagreement(predictions: Tensor) -> Tensor:
     return -var.clamp_min(0).mean(dim=(1, 2, 3, 4))
 
 
-def goal_distance(predictions: Tensor, goal: Tensor, last_only: bool = False) -> Tensor:
+def goal_distance(predictions: Tensor, goal: Tensor) -> Tensor:
     """Mean squared pixel distance of predictions (N, H, 3, h, w) to ``goal`` (N, 3, h, w)."""
-    frames = predictions[:, -1:] if last_only else predictions
-    return (frames.float() - goal[:, None].float()).square().mean(dim=(1, 2, 3, 4))
+    return (predictions.float() - goal[:, None].float()).square().mean(dim=(1, 2, 3, 4))
 
 
 def random_scores(n: int, device: torch.device | str = "cpu", generator: torch.Generator | None = None) -> Tensor:

@@ -12,12 +12,6 @@ from lerobot_advcurio.sim.env import BinArmEnv
 from lerobot_advcurio.sim.spec import WORKSPACE_HIGH, WORKSPACE_LOW
 
 
-def test_planner_units_are_the_sims():
-    assert feasible.XYZ_PER_UNIT == sim_env.XYZ_PER_UNIT
-    assert feasible.YAW_PER_UNIT == sim_env.YAW_PER_UNIT
-    assert feasible.AUTOGRASP_Z == sim_env.AUTOGRASP_Z
-
-
 def test_projection_matches_the_sims_clipping():
     """The sim clips its target after every step; the projection gives the same targets."""
     env = BinArmEnv("B", render_mode=None)

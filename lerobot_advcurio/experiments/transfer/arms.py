@@ -142,7 +142,6 @@ HELDOUT_COLLECTORS: dict[str, Arm] = {
     "task": Arm("task", "the pretrained model's push-to-goal rollouts", task_collector, "pretrained", "goal_distance"),
     "task_scripted": Arm("task_scripted", "the push tasks solved by a straight scripted push", scripted_task_collector),
 }
-DOMAIN_A_COLLECTOR = HELDOUT_COLLECTORS["random"]
 
 
 def arm_budgets(p: ExperimentPreset, arms: tuple[Arm, ...]) -> dict[str, dict]:

@@ -23,7 +23,6 @@ from pathlib import Path
 
 ARMS = ("random", "curious", "curious_online", "disagreement")
 PLANNING_ARMS = ARMS[1:]  # each compared with ARMS[0], the random baseline
-BASELINE = ARMS[0]
 PRETRAINED_ONLY = "pretrained"  # the control row of the pretrained model, fine-tuned on nothing (N = 0)
 HELDOUT_SETS = ("random", "interaction", "task")
 
@@ -85,7 +84,6 @@ def heldout_repo_id(heldout: str) -> str:
 
 __all__ = [
     "ARMS",
-    "BASELINE",
     "HELDOUT_SETS",
     "PLANNING_ARMS",
     "PRETRAINED_ONLY",
