@@ -9,6 +9,8 @@ incomplete beta function, evaluated by its continued fraction).
   the upper bound is below ``margin`` (a pre-registered "no useful gain" bound), else
   ``inconclusive``; fewer than two seeds or no spread at all is ``inconclusive`` (a zero SE says
   the seeds could not differ, not that the effect is certain).
+- :func:`two_se_sign`: the exploratory rule of the non-pre-registered tables: the sign of a mean
+  beyond two standard errors of it, else ``inconclusive``.
 - :func:`holm`: Holm's step-down adjusted p-values for a family of tests.
 - :func:`seeds_for_power`: seeds for a paired difference with SD ``sd`` to detect ``effect`` at 80 %
   power, two-sided 5 %: ((1.96 + 0.84) sd / effect)^2 + 2, rounded up.
@@ -122,6 +124,21 @@ def decide(values: Sequence[float], margin: float = 0.0, level: float = 0.95) ->
     p = min(1.0, 2.0 * t_sf(abs(mean) / se, n - 1))
     verdict = "yes" if low > 0 else "no" if high < margin else "inconclusive"
     return {**out, "low": low, "high": high, "p": p, "verdict": verdict}
+
+
+def two_se_sign(mean: float | None, se: float | None) -> str:
+    """``positive`` if ``mean`` > 2 ``se``, ``negative`` if ``mean`` < -2 ``se``, else ``inconclusive``
+    (also without a standard error or with a zero one, e.g. one seed: nothing then says how far the
+    mean could be off); ``n/a`` without a finite mean."""
+    if mean is None or not math.isfinite(mean):
+        return "n/a"
+    if se is None or not math.isfinite(se) or se <= 0:
+        return "inconclusive"
+    if mean > 2 * se:
+        return "positive"
+    if mean < -2 * se:
+        return "negative"
+    return "inconclusive"
 
 
 def holm(pvalues: dict[str, float | None]) -> dict[str, float | None]:

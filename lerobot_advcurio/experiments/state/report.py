@@ -19,6 +19,7 @@ import json
 import math
 from pathlib import Path
 
+from lerobot_advcurio.experiments.decision import two_se_sign
 from lerobot_advcurio.experiments.results_io import mean_se, write_json
 from lerobot_advcurio.experiments.state.layout import StatePreset, run_path
 from lerobot_advcurio.experiments.state.objectives import DESCRIPTIONS
@@ -85,14 +86,9 @@ def aggregate(runs: dict, p: StatePreset) -> dict:
 
 def sign_verdict(mean: float | None, se: float | None) -> str:
     """``positive`` / ``negative`` where ``mean`` is beyond 2 SE from 0, else ``inconclusive`` (also
-    for a zero SE: no spread says nothing of how far the mean could be off)."""
-    if mean is None or se is None or not math.isfinite(se) or se <= 0:
-        return "inconclusive"
-    if mean - 2 * se > 0:
-        return "positive"
-    if mean + 2 * se < 0:
-        return "negative"
-    return "inconclusive"
+    without a mean: ``decision.two_se_sign``)."""
+    sign = two_se_sign(mean, se)
+    return "inconclusive" if sign == "n/a" else sign
 
 
 def utility_checks(runs: dict, p: StatePreset) -> dict:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lerobot_advcurio.experiments.decision import two_se_sign
 from lerobot_advcurio.experiments.results_io import mean_se
 from lerobot_advcurio.experiments.transfer.prediction import psnr_from_mse
 
@@ -60,13 +61,9 @@ AIM_ENSEMBLE_SIZE = 4
 
 
 def verdict(mean: float | None, se: float | None) -> str:
-    """The verdict rule: "yes" if mean > 2·se, "no" if mean < −2·se, else "inconclusive"
-    ("inconclusive" without a standard error or with a zero one, e.g. one seed: nothing then says
-    how far the mean could be off; "n/a" without a mean)."""
-    if mean is None or not math.isfinite(mean):
-        return "n/a"
-    if se is None or not math.isfinite(se) or se <= 0:
-        return "inconclusive"
+    """The tables' rule (``decision.two_se_sign``): "yes" if mean > 2·se, "no" if mean < −2·se, else
+    "inconclusive" (also without a standard error or with a zero one); "n/a" without a mean."""
+    return {"positive": "yes", "negative": "no"}.get(two_se_sign(mean, se), two_se_sign(mean, se))
     if mean > 2 * se:
         return "yes"
     if mean < -2 * se:
