@@ -259,12 +259,15 @@ class ModelsExperiment:
         if not units:
             raise ExperimentError(f"no unit results in {folder}: run a unit first")
         prereg = self.out / "preregistration.md"
+        study_path = Path(__file__).resolve().parents[3] / self.design.unit.budget_source
+        study = json.loads(study_path.read_text()) if study_path.is_file() else None
         return write_models_results(
             self.out,
             {"design": "models", "preset": self.cfg.preset, **self.design.record()},
             units,
             planned_models=len(self.design.pretrain_seeds),
             preregistration=prereg.read_text() if prereg.is_file() else None,
+            budget_study=study,
         )
 
     # -- the pre-registration --------------------------------------------------------------------

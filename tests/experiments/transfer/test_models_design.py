@@ -111,6 +111,23 @@ def test_the_primary_is_over_model_means_not_over_seeds():
     assert all("p_holm" in r for r in m["secondary"]["rows"].values())
 
 
+@pytest.mark.parametrize(("budget", "short"), [(60, True), (150, False)])
+def test_the_report_says_whether_the_budget_leaves_n_short_of_its_best_and_where_the_units_ran(budget, short):
+    from lerobot_advcurio.experiments.transfer.report.models import report_lines
+
+    design = {"unit": {"margin_pct": 3.0, "budget_steps": budget, "budget_source": "study.json"}}
+    study = {"best_n_steps": 120, "best_2n_steps": 110, "near_min_rule": "within 1 % of the minimum"}
+    units = [_unit(2001 + k, [1.0 + k, 2.0, 3.0], 0.1 * k) for k in range(3)]
+    units[2]["provenance"] = {**units[2]["provenance"], "cpu_model": "other cpu", "cpu_flags": ["avx2"]}
+    m = build_models_metrics(design, units, budget_study=study)
+    assert m["budget_check"]["n_short_of_its_best"] is short
+    text = "\n".join(report_lines(m, planned_models=3))
+    assert ("is not the N arm overfitting" in text) is short and ("partly measures N overfitting" in text) is not short
+    assert "lowest at 120 steps" in text
+    assert "ran on 2 machine classes" in text and "units 2001, 2002" in text and "other cpu (avx2)" in text
+    assert build_models_metrics(design, units[:2])["budget_check"] is None  # no study: no claim
+
+
 @pytest.mark.parametrize(
     ("flags", "phrase"),
     [

@@ -85,7 +85,39 @@ def _spearman_row(x: list[float], y: list[float]) -> dict:
     return {"n": m, "rho": rho, "p": 2 * t_sf(abs(t), m - 2)}
 
 
-def build_models_metrics(design: dict, units: list[dict], preregistration: str | None = None) -> dict:
+def budget_check(design: dict, study: dict | None) -> dict | None:
+    """Whether the fine-tune budget leaves the N arm short of its best validation error (then a 2N
+    gain in the sanity row is not N overfitting), from the budget study the design names."""
+    if not study or study.get("best_n_steps") is None:
+        return None
+    budget = int(design["unit"]["budget_steps"])
+    best = int(study["best_n_steps"])
+    return {
+        "budget_steps": budget,
+        "source": design["unit"]["budget_source"],
+        "rule": study.get("near_min_rule") or study.get("rule"),
+        "best_n_steps": best,
+        "best_2n_steps": study.get("best_2n_steps"),
+        "n_short_of_its_best": budget <= best,
+    }
+
+
+def machines(units: list[dict]) -> list[dict]:
+    """The machine classes the units ran on (CPU model and SIMD flags, torch), with their units."""
+    classes: dict[tuple, list[int]] = {}
+    for u in units:
+        prov = u["provenance"]
+        key = (prov.get("cpu_model"), tuple(prov.get("cpu_flags") or ()), prov.get("torch"))
+        classes.setdefault(key, []).append(u["pretrain_seed"])
+    return [
+        {"cpu_model": cpu, "cpu_flags": list(flags), "torch": torch, "units": seeds}
+        for (cpu, flags, torch), seeds in classes.items()
+    ]
+
+
+def build_models_metrics(
+    design: dict, units: list[dict], preregistration: str | None = None, budget_study: dict | None = None
+) -> dict:
     units = sorted(units, key=lambda u: u["pretrain_seed"])
     margin = float(design["unit"]["margin_pct"])
     model_means = [u["model_mean"] for u in units]
@@ -130,6 +162,8 @@ def build_models_metrics(design: dict, units: list[dict], preregistration: str |
             "family": "Holm over 4: the primary on each held-out set alone, and Spearman(oracle rho, gain) across models",
             "rows": secondary,
         },
+        "budget_check": budget_check(design, budget_study),
+        "machines": machines(units),
         "provenance": [u["provenance"] for u in units],
         "preregistration": preregistration,
     }
@@ -179,6 +213,36 @@ def report_lines(m: dict, planned_models: int) -> list[str]:
             f"{fmt(r['sd_pct'])} | {fmt(r['sanity_pct'], '+.2f')} | {fmt(r['oracle_rho'], '+.3f')} | "
             f"{fmt(r['fingerprint_pretrained_l2'].get('random'), '.6f')} | {str(r['commit'])[:10]} | {r['cpu']} |"
         )
+    b = m.get("budget_check")
+    if b:
+        lines += [
+            "",
+            f"**Budget.** Every arm fine-tunes {b['budget_steps']} steps, fixed before the run from `{b['source']}` "
+            f"({b['rule']}). On those validation data the N arm's error is lowest at {b['best_n_steps']} steps, so at "
+            + (
+                f"{b['budget_steps']} steps N is short of its best, not past it: a 2N gain in the sanity row is "
+                "not the N arm overfitting."
+                if b["n_short_of_its_best"]
+                else f"{b['budget_steps']} steps N is past its best: the sanity row partly measures N overfitting."
+            ),
+        ]
+    classes = m.get("machines", [])
+    if classes:
+        lines += [
+            "",
+            "**Machines.** "
+            + (
+                "Every unit ran on one machine class: "
+                if len(classes) == 1
+                else f"The units ran on {len(classes)} machine classes (a model's bits follow the class): "
+            )
+            + "; ".join(
+                f"{c['cpu_model']} ({', '.join(c['cpu_flags']) or 'no listed SIMD flags'}), torch {c['torch']}"
+                + ("" if len(classes) == 1 else f": units {', '.join(map(str, c['units']))}")
+                for c in classes
+            )
+            + ".",
+        ]
     lines += ["", "**Secondary** (labelled so; " + m["secondary"]["family"] + "):", ""]
     for k, r in m["secondary"]["rows"].items():
         if k == "oracle_rho_vs_gain":
@@ -193,8 +257,10 @@ def report_lines(m: dict, planned_models: int) -> list[str]:
     return lines
 
 
-def write_models_results(out: Path, design: dict, units: list[dict], planned_models: int, preregistration=None) -> dict:
-    metrics = build_models_metrics(design, units, preregistration)
+def write_models_results(
+    out: Path, design: dict, units: list[dict], planned_models: int, preregistration=None, budget_study=None
+) -> dict:
+    metrics = build_models_metrics(design, units, preregistration, budget_study)
     write_json(out / "metrics.json", metrics)
     report = out / "report.md"
     report.write_text("\n".join(report_lines(metrics, planned_models)) + "\n")
