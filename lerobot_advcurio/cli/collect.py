@@ -85,6 +85,8 @@ class CollectConfig:
             data and the env); the card (`README.md` beside the dataset) is written with every
             collection and pushed with it.
         private: with ``push_to_hub``, create the Hub repository private (none: the Hub's default).
+        task: the task text every frame records (LeRobot's ``task``, which language-conditioned
+            policies read); default: the env's own task description, or the sim domain's.
     """
 
     env: EnvConfig | None = None
@@ -113,6 +115,7 @@ class CollectConfig:
     heldout_annotations: bool = False
     tags: list[str] = field(default_factory=list)
     private: bool | None = None
+    task: str | None = None
 
     def resolved(self) -> tuple[str, Path]:
         source = self.env.type if self.env is not None else self.domain.lower()
@@ -259,7 +262,7 @@ def run_env(cfg: CollectConfig) -> dict:
         collect_env,
         env_features,
         env_settings,
-        env_task,
+        frame_task,
         make_vector_env,
     )
 
@@ -286,6 +289,7 @@ def run_env(cfg: CollectConfig) -> dict:
         episode_length=cfg.episode_length,
         video=cfg.video,
         repo_id=repo_id,
+        task=cfg.task,
     )
     spec.validate()
     try:
@@ -294,12 +298,13 @@ def run_env(cfg: CollectConfig) -> dict:
         raise CollectionError(f"cannot make --env.type={cfg.env.type}: {e}; install the env's package") from None
     try:
         features = env_features(cfg.env, vec, cfg.video)
+        task = frame_task(vec, cfg.task, cfg.env.type)
         if cfg.policy == "random":
             policy = UniformRandomPolicy(vec.single_action_space)
         else:
-            env_policy = build_policy(cfg, task=env_task(vec))
+            env_policy = build_policy(cfg, task=task)
             check_checkpoint_features(env_policy.policy.config, features, cfg.env.type)
-            policy = LeRobotEnvPolicy(env_policy, cfg.env, env_task(vec))
+            policy = LeRobotEnvPolicy(env_policy, cfg.env, task)
         summary = collect_env(
             cfg.env, vec, policy, spec, root, cfg.episodes, features, resume=cfg.resume, progress=cfg.progress
         )
@@ -330,6 +335,7 @@ def run(cfg: CollectConfig) -> dict:
         online_update_steps=cfg.online_update_steps if cfg.online_update_every else 0,
         online_pretrain_share=cfg.online_pretrain_share if cfg.online_update_every else 0.0,
         heldout_annotations=cfg.heldout_annotations,
+        task=cfg.task,
     )
     if cfg.num_envs < 1:
         raise CollectionError(f"--num_envs must be >= 1, got {cfg.num_envs}")
@@ -386,7 +392,7 @@ def _published(summary: dict, cfg: CollectConfig, repo_id: str, root: Path) -> d
 
 
 def push(repo_id: str, root: Path, cfg: CollectConfig) -> None:
-    from lerobot_advcurio.data.card import card_arguments, read_made_with
+    from lerobot_advcurio.data.card import dataset_card_arguments
     from lerobot_advcurio.data.lerobot_io import push_dataset
 
     push_dataset(
@@ -394,7 +400,7 @@ def push(repo_id: str, root: Path, cfg: CollectConfig) -> None:
         root,
         retry_hint="push it later with --resume=true --push_to_hub=true",
         private=cfg.private,
-        **card_arguments(read_made_with(root), cfg.tags),
+        **dataset_card_arguments(root, repo_id, cfg.tags)[1],
     )
 
 

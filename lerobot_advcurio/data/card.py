@@ -70,6 +70,9 @@ def description(made_with: dict) -> str:
         lines.append(f"- **How:** random actions ({made_with.get('random_actions')}).")
     else:
         lines.append(f"- **How:** `{kind}` (a scripted policy reading the simulator's object poses).")
+    if "tasks" in made_with:
+        texts = ", ".join(f"`{t}`" if t else "(empty)" for t in made_with["tasks"])
+        lines.append(f"- **Task text of the frames:** {texts}.")
     first, last = made_with.get("episode_seeds", [None, None])
     lines.append(f"- **Seeds:** episode i is seeded with {first} + i (episodes seeded {first} to {last}).")
     bounds = made_with.get("action_bounds", {})
@@ -201,13 +204,23 @@ def record_made_with(root: Path, made_with: dict) -> None:
     _write_atomic(path, json.dumps(record, indent=2))
 
 
-def render_card(root: Path, repo_id: str, extra_tags: list[str] | tuple[str, ...] = ()) -> str:
-    """The card text for the dataset at ``root``, from its record and LeRobot's metadata."""
+def dataset_card_arguments(root: Path, repo_id: str, extra_tags: list[str] | tuple[str, ...] = ()) -> tuple:
+    """LeRobot's metadata of the dataset at ``root`` and the card's arguments from its record (with
+    the task texts the frames record): what both the local card and a push use."""
     from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-    from lerobot.datasets.utils import create_lerobot_dataset_card
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    args = card_arguments(read_made_with(root), extra_tags)
+    made_with = read_made_with(root)
+    if meta.tasks is not None:
+        made_with = {**made_with, "tasks": [str(t) for t in meta.tasks.index]}
+    return meta, card_arguments(made_with, extra_tags)
+
+
+def render_card(root: Path, repo_id: str, extra_tags: list[str] | tuple[str, ...] = ()) -> str:
+    """The card text for the dataset at ``root``, from its record and LeRobot's metadata."""
+    from lerobot.datasets.utils import create_lerobot_dataset_card
+
+    meta, args = dataset_card_arguments(root, repo_id, extra_tags)
     return str(create_lerobot_dataset_card(dataset_info=meta.info, repo_id=repo_id, **args))
 
 

@@ -125,6 +125,7 @@ class CollectionSpec:
     online_update_steps: int = 0
     online_pretrain_share: float = 0.0
     heldout_annotations: bool = False  # per-frame object masks + finger contact (``data.annotations``)
+    task: str | None = None  # the task text every frame records (None: the domain's)
 
     def validate(self) -> None:
         try:
@@ -734,7 +735,7 @@ def _write_episodes(
                     "gripper_force": arrays["gripper_force"][t],
                     "grasped": arrays["grasped"][t],
                     "object_positions": arrays["object_positions"][t],
-                    "task": domain.task,
+                    "task": domain.task if spec.task is None else spec.task,
                 }
             )
         lerobot_io.save_episode(ds)

@@ -23,6 +23,7 @@ resume with other settings (env, policy, seed, ...) is refused before the env st
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -61,6 +62,7 @@ class EnvCollectionSpec:
     episode_length: int
     video: bool
     repo_id: str
+    task: str | None = None  # the task text every frame records (None: the env's own)
 
     def validate(self) -> None:
         if self.seed < 0:
@@ -191,6 +193,19 @@ def observation_frame(obs: dict) -> dict[str, np.ndarray]:
     if "environment_state" in obs:
         out[OBS_ENV_STATE] = np.asarray(obs["environment_state"], dtype=np.float32)[0]
     return out
+
+
+def frame_task(vec, given: str | None, env_type: str) -> str:
+    """The task text the frames record: ``given`` (``--task``), else the env's own; a note on
+    stderr where that is empty (QA tools flag an empty task)."""
+    task = env_task(vec) if given is None else given
+    if not task:
+        print(
+            f"advcurio-collect: note: --env.type={env_type} declares no task text, so every frame records an "
+            "empty task; give one with --task='...'",
+            file=sys.stderr,
+        )
+    return task
 
 
 def env_task(vec) -> str:
@@ -339,7 +354,7 @@ def collect_env(
     todo = [i for i in range(done, episodes) if not (staging / f"ep_{i:06d}.npz").exists()]
     for i in tqdm(todo, desc=f"collect {spec.env_type}", unit="ep", disable=not progress):
         _write_atomic(staging / f"ep_{i:06d}.npz", rollout(vec, policy, spec.seed + i, spec.episode_length))
-    task = env_task(vec)
+    task = env_task(vec) if spec.task is None else spec.task
 
     def write(building: Path) -> dict:
         return _write(root, staging, building, spec, env_cfg, features, task, done, episodes, (low, high), progress)

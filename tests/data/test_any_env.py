@@ -93,6 +93,21 @@ def test_a_random_env_collection_resumes_and_refuses_other_settings(tmp_path, ca
     assert code == 2 and "other settings" in err and "seed" in err
 
 
+def test_an_env_collection_records_the_task_given_and_its_card_says_so(tmp_path, capsys):
+    root = tmp_path / "ds"
+    base = [ENV, "--env.episode_length=4", "--episode_length=4", "--repo_id=local/jointarm_task", f"--root={root}"]
+    code, _, err = collect([*base, "--episodes=1", "--task=reach the red block"], capsys)
+    assert code == 0, err
+    ds = LeRobotDataset("local/jointarm_task", root=root, video_backend="pyav")
+    assert list(ds.meta.tasks.index) == ["reach the red block"]
+    card = (root / "README.md").read_text()
+    assert "`reach the red block`" in card and "- advcurio_jointarm\n" in card and "LeRobot env `advcurio_jointarm`" in card
+    assert "actions outside the bounds" in card and str(tmp_path) not in card
+    # another task is another collection: a resume with it is refused
+    code, _, err = collect([*base, "--episodes=2", "--task=push it", "--resume=true"], capsys)
+    assert code == 2 and "task" in err
+
+
 def _train(data_root: Path, out: Path) -> Path:
     from lerobot_advcurio.policy.training import train
 

@@ -38,6 +38,7 @@ def curious(tmp_path_factory):
         "--repo_id=someone/curious_test",
         f"--root={root}",
         "--tags=[pushing,test]",
+        "--task=push the objects around",
         "--progress=false",
     ]
     collect_cli.main(args)
@@ -65,6 +66,7 @@ def test_the_card_says_how_where_and_with_what_the_data_were_made(curious):
     assert f"{p['cem_samples']} samples x {p['cem_iterations']} iterations, {p['cem_elites']} elites" in card
     assert f"horizon {p['horizon']}, replanning every {p['replan_interval']} steps" in card
     assert made["checkpoint"] in card and "domain B" in card and "seeded 40 to 41" in card
+    assert "Task text of the frames:** `push the objects around`" in card
     assert f"objective `{p['objective']}`" not in card and f"`{p['objective']}` objective" in card
     for tag in ("LeRobot", "advcurio", "curiosity", "advcurio-sim", "pushing", "test"):
         assert f"- {tag}\n" in card, tag
@@ -95,3 +97,12 @@ def test_a_push_uploads_the_card_written_beside_the_dataset(curious, monkeypatch
 def test_no_empty_images_folder_is_left(curious):
     root, _ = curious
     assert not (root / "images").exists() or any(p.is_file() for p in (root / "images").rglob("*"))
+
+
+def test_the_task_flag_sets_the_frames_task(curious):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, _ = curious
+    ds = LeRobotDataset("someone/curious_test", root=root, video_backend="pyav")
+    assert list(ds.meta.tasks.index) == ["push the objects around"]
+    assert ds[0]["task"] == "push the objects around"
