@@ -78,8 +78,9 @@ def description(made_with: dict) -> str:
     bounds = made_with.get("action_bounds", {})
     if bounds:
         lines.append(
-            f"- **Action bounds:** {bounds.get('outside', 'not counted')} commanded actions outside the "
-            f"bounds, {bounds.get('clipped', 'not counted')} clipped to them."
+            f"- **Action bounds** (the env's action space; episodes the last run wrote): "
+            f"{bounds.get('outside', 'not counted')} commanded actions outside them, "
+            f"{bounds.get('at_bounds', 'not counted')} exactly on them (clipped onto the edge)."
         )
     return "\n".join(lines)
 
@@ -164,7 +165,7 @@ def collection_record(
         record["planner"] = planner_settings(policy_path, *cem)
     counts = {
         k: summary[key]
-        for k, key in (("outside", "actions_outside_bounds"), ("clipped", "actions_clipped"))
+        for k, key in (("outside", "actions_outside_bounds"), ("at_bounds", "actions_at_bounds"))
         if key in summary
     }
     if counts:

@@ -375,7 +375,7 @@ def _write(root, staging, building, spec, env_cfg, features, task, done, episode
         robot_type=spec.env_type,
         use_videos=spec.video,
     )
-    frames = outside = 0
+    frames = outside = at_bounds = 0
     low, high = bounds
     with finished_on_error(ds):
         for i in tqdm(range(done, episodes), desc="write dataset", unit="ep", disable=not progress):
@@ -386,7 +386,11 @@ def _write(root, staging, building, spec, env_cfg, features, task, done, episode
             lerobot_io.save_episode(ds)
             a = arrays["action"]
             outside += int(((a < low - 1e-6) | (a > high + 1e-6)).any(axis=1).sum())
+            # on a bound: a command clipped onto the edge (a uniform draw lands there with probability 0)
+            at_bounds += int(
+                (np.isclose(a, low, rtol=0, atol=1e-6) | np.isclose(a, high, rtol=0, atol=1e-6)).any(axis=1).sum()
+            )
             frames += len(a)
         lerobot_io.finalize(ds)
     (building / SPEC_FILE).write_text(json.dumps({"spec": _jsonable(spec)}, indent=2))
-    return {"frames": frames, "actions_outside_bounds": outside}
+    return {"frames": frames, "actions_outside_bounds": outside, "actions_at_bounds": at_bounds}

@@ -81,6 +81,7 @@ def test_a_random_env_collection_resumes_and_refuses_other_settings(tmp_path, ca
     assert code == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["episodes"] == 2 and summary["actions_outside_bounds"] == 0
+    assert summary["actions_at_bounds"] == 0  # uniform draws never land exactly on a bound
     ds = LeRobotDataset("local/jointarm", root=root, video_backend="pyav")
     assert ds.num_episodes == 2 and ds.meta.robot_type == "advcurio_jointarm"
     first = np.asarray(ds.hf_dataset.with_format("numpy")["action"])
@@ -102,7 +103,7 @@ def test_an_env_collection_records_the_task_given_and_its_card_says_so(tmp_path,
     assert list(ds.meta.tasks.index) == ["reach the red block"]
     card = (root / "README.md").read_text()
     assert "`reach the red block`" in card and "- advcurio_jointarm\n" in card and "LeRobot env `advcurio_jointarm`" in card
-    assert "actions outside the bounds" in card and str(tmp_path) not in card
+    assert "commanded actions outside them" in card and "exactly on them" in card and str(tmp_path) not in card
     # another task is another collection: a resume with it is refused
     code, _, err = collect([*base, "--episodes=2", "--task=push it", "--resume=true"], capsys)
     assert code == 2 and "task" in err
@@ -210,6 +211,7 @@ def test_curious_collection_from_the_env_stays_in_the_action_bounds(jointarm_che
     assert code == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["episodes"] == 2 and summary["actions_outside_bounds"] == 0
+    assert 0 <= summary["actions_at_bounds"] <= 16  # planned commands clipped onto an edge: counted
     actions = np.asarray(LeRobotDataset("local/jointarm_curious", root=root).hf_dataset.with_format("numpy")["action"])
     assert np.all(actions >= jointarm.ACTION_LOW - 1e-5) and np.all(actions <= jointarm.ACTION_HIGH + 1e-5)
     assert actions[:, :4].std() > 0  # it planned motions, not a constant
