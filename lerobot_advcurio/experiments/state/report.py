@@ -182,6 +182,25 @@ def claim_verdict(c: dict, which: str) -> str:
     return "**yes**" if sign == claimed else "**no**"
 
 
+def claim_table(claims: dict, ks: list, digits: int) -> list[str]:
+    """The claim's table: adversarial − MAX per K (mean ± SE, ``digits`` decimals) and both verdicts."""
+    lines = [
+        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
+        "|---|" + "---|" * (len(ks) + 2),
+    ]
+    for key, c in claims.items():
+        cells = [
+            f"{c['by_k'][str(k)]['adversarial_minus_max']:+.{digits}f} ± {c['by_k'][str(k)]['se']:.{digits}f}"
+            if str(k) in c["by_k"]
+            else "-"
+            for k in ks
+        ]
+        lines.append(
+            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
+        )
+    return lines
+
+
 def plot(agg: dict, p: StatePreset, figures: Path) -> list[str]:
     import matplotlib
 
@@ -377,19 +396,8 @@ def write_report(out: Path, p: StatePreset, preset: str, sweep_seconds: float) -
         f"Claim: adversarial curiosity ahead of MAX at small K (here K <= {SMALL_K}), MAX ahead at "
         f"K >= {LARGE_K}. Difference = adversarial − MAX (mean ± combined SE).",
         "",
-        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
-        "|---|" + "---|" * (len(ks) + 2),
+        *claim_table(agg["claim"], ks, digits=2),
     ]
-    for key, c in agg["claim"].items():
-        cells = [
-            f"{c['by_k'][str(k)]['adversarial_minus_max']:+.2f} ± {c['by_k'][str(k)]['se']:.2f}"
-            if str(k) in c["by_k"]
-            else "-"
-            for k in ks
-        ]
-        lines.append(
-            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
-        )
     lines += ["", *utility_check_lines(agg["utility_check"], ks)]
     lines += [
         "",

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from lerobot_advcurio.experiments.results_io import replace_block
-from lerobot_advcurio.experiments.state.report import LARGE_K, SMALL_K, _fmt, _rho_cell, claim_verdict
+from lerobot_advcurio.experiments.state.report import LARGE_K, SMALL_K, _fmt, _rho_cell, claim_table
 
 README_START = "<!-- state-results:start (written by `python tools/write_results.py state`) -->"
 README_END = "<!-- state-results:end -->"
@@ -35,17 +35,8 @@ def readme_block(m: dict) -> str:
         f"The paper's claim, adversarial curiosity ahead of MAX at small K (K ≤ {SMALL_K}) and MAX ahead at "
         f"K ≥ {LARGE_K}; cells are adversarial − MAX:",
         "",
-        "| env / metric | " + " | ".join(f"K={k}" for k in ks) + " | adversarial ahead, small K | MAX ahead, large K |",
-        "|---|" + "---|" * (len(ks) + 2),
+        *claim_table(m["claim"], ks, digits=1),
     ]
-    for key, c in m["claim"].items():
-        cells = [
-            f"{c['by_k'][k]['adversarial_minus_max']:+.1f} ± {c['by_k'][k]['se']:.1f}" if k in c["by_k"] else "-"
-            for k in ks
-        ]
-        lines.append(
-            f"| {key} | " + " | ".join(cells) + f" | {claim_verdict(c, 'small_k')} | {claim_verdict(c, 'large_k')} |"
-        )
     checks = m.get("utility_check", {})
     if checks:
         lines += [
