@@ -13,10 +13,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
-
-from lerobot.envs.configs import EnvConfig
 
 from lerobot_advcurio.cli._cli import (
     ENVIRONMENT,
@@ -29,101 +26,10 @@ from lerobot_advcurio.cli._cli import (
     size_flags,
     stop_cleanly_on_sigterm,
 )
+from lerobot_advcurio.data.collect_config import CollectConfig
 from lerobot_advcurio.data.lerobot_io import PushError
 
 POLICIES = ("random", "curious", "scripted")
-
-
-@dataclass
-class CollectConfig:
-    """Collection settings (every field is a ``--flag``; ``--config_path=FILE.json`` loads a recipe).
-
-    Args:
-        env: collect from this LeRobot env instead of the sim (``--env.type=<type>`` and its
-            ``--env.*`` fields; any registered type, plugin envs included): ``random`` (uniform in
-            the env's action bounds) or ``curious``, one env, the dataset's features from the env's
-            observation and action spaces (``data.env_collect``). The sim-only flags (``domain``,
-            ``image_size``, ``autograsp``, scripted, annotations, online refit, ``num_envs``) do not apply.
-        domain: sim domain, ``A`` (Sawyer-like) or ``B`` (Baxter-like).
-        policy: ``random`` (RoboNet's Gaussian deltas + autograsp), ``curious`` (the advcurio
-            policy's adversarial-curiosity CEM; needs ``policy_path``) or ``scripted`` (reach,
-            grasp and lift, or push objects across the bin and along its walls, reading the object
-            poses from the sim: ``data.scripted_policy``; needs ``autograsp``).
-        policy_path: pretrained advcurio checkpoint folder (``.../checkpoints/last/pretrained_model``).
-        cem_samples / cem_iterations: override the checkpoint's CEM budget (curious only).
-        device: torch device of the curious policy.
-        episodes: total episodes the dataset should hold (with ``resume`` the missing ones are added).
-        repo_id: LeRobot dataset id, ``user/name``; default ``local/advcurio_<domain>_<policy>``
-            (``local/advcurio_<env type>_<policy>`` with ``env``).
-        root: dataset folder; default ``outputs/datasets/<name>`` (the repo id after its slash).
-        seed: episode ``i`` is seeded with ``seed + i`` (env and policy): same seed, same data; >= 0.
-        video: store the camera as MP4 video (``false``: PNG images).
-        image_size: camera image ``H,W`` (RoboNet: 48,64; also ``48x64`` or ``[48,64]``), multiples of 8 from 8 to
-            1024 pixels per side (the predictor halves a frame three times).
-        episode_length: steps (= frames) per episode (RoboNet: 30); an env may end one earlier.
-        autograsp: RoboNet's autograsp primitive drives the gripper.
-        push_to_hub: upload with ``LeRobotDataset.push_to_hub`` after the local dataset is complete.
-        resume: continue an interrupted collection, or extend a finished dataset to ``episodes``.
-        progress: show tqdm progress bars.
-        num_envs: envs (in this process) that run episodes side by side; the curious policy plans
-            all their contexts in one CEM call per replan. The data do not depend on it (episode
-            ``i`` is the same whatever env runs it and whatever runs next to it), so a resume may
-            use another value. With ``online_update_every``, an episode starts only when the
-            episodes its refit trains on are done (the refits happen at the same episode counts).
-        online_update_every: curious only: refit M and D on the episodes collected so far every
-            this many episodes (the paper's loop; None: collect with the pretrained model). Each
-            refit's checkpoint goes to ``<root>.refits/refit_<episodes>``; resumable.
-        online_update_steps: training steps per refit.
-        online_batch_size: windows per refit step.
-        online_pretrain_share: share of each refit batch drawn from the pretraining dataset (the
-            one the checkpoint's ``train_config.json`` names), so M and D keep domain A (0: none).
-        heldout_annotations: also store each frame's object mask (MuJoCo segmentation) and finger
-            contact flag, for the held-out metrics: ``meta/advcurio_annotations.npz`` inside the
-            dataset (``data.annotations``), not a LeRobot feature, so no policy reads it. Costs one
-            segmentation render per frame. On in the held-out recipes.
-        tags: extra tags of the dataset card (besides `lerobot`, `advcurio`, `curiosity` for curious
-            data and the env); the card (`README.md` beside the dataset) is written with every
-            collection and pushed with it.
-        private: with ``push_to_hub``, create the Hub repository private (none: the Hub's default).
-        task: the task text every frame records (LeRobot's ``task``, which language-conditioned
-            policies read); default: the env's own task description, or the sim domain's.
-    """
-
-    env: EnvConfig | None = None
-    domain: str = "A"
-    policy: str = "random"
-    policy_path: str | None = None
-    cem_samples: int | None = None
-    cem_iterations: int | None = None
-    device: str = "cpu"
-    episodes: int = 10
-    repo_id: str | None = None
-    root: str | None = None
-    seed: int = 0
-    video: bool = True
-    image_size: tuple[int, int] = (48, 64)
-    episode_length: int = 30
-    autograsp: bool = True
-    push_to_hub: bool = False
-    resume: bool = False
-    progress: bool = True
-    num_envs: int = 1
-    online_update_every: int | None = None
-    online_update_steps: int = 50
-    online_batch_size: int = 8
-    online_pretrain_share: float = 0.0
-    heldout_annotations: bool = False
-    tags: list[str] = field(default_factory=list)
-    private: bool | None = None
-    task: str | None = None
-
-    def resolved(self) -> tuple[str, Path]:
-        source = self.env.type if self.env is not None else self.domain.lower()
-        repo_id = self.repo_id or f"local/advcurio_{source}_{self.policy}"
-        from lerobot_advcurio.data.lerobot_io import default_root
-
-        root = Path(self.root) if self.root else default_root(repo_id)
-        return repo_id, root
 
 
 def policy_id(cfg: CollectConfig) -> str:
@@ -175,27 +81,6 @@ def check_online(cfg: CollectConfig) -> None:
             raise CollectionError(f"--{name} must be >= 1, got {getattr(cfg, name)}")
     if not 0.0 <= cfg.online_pretrain_share < 1.0:
         raise CollectionError(f"--online_pretrain_share must be in [0, 1), got {cfg.online_pretrain_share}")
-
-
-def pretrain_dataset(cfg: CollectConfig) -> tuple[str, Path]:
-    """The dataset the checkpoint was trained on, from its ``train_config.json``."""
-    from lerobot_advcurio.data.collect import CollectionError, is_dataset
-
-    path = Path(cfg.policy_path) / "train_config.json"
-    try:
-        dataset = json.loads(path.read_text())["dataset"]
-        repo_id, root = dataset["repo_id"], Path(dataset["root"])
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        raise CollectionError(
-            f"--online_pretrain_share needs the pretraining dataset, but {path} does not name "
-            "one (dataset.repo_id and dataset.root)"
-        ) from None
-    if not is_dataset(root):
-        raise CollectionError(
-            f"--online_pretrain_share: the pretraining dataset {root} (from {path}) is not "
-            "there; run from the folder it was trained in or copy it back"
-        )
-    return repo_id, root
 
 
 def build_policy(cfg: CollectConfig, task: str | None = None):
@@ -316,6 +201,13 @@ def run_env(cfg: CollectConfig) -> dict:
 def run(cfg: CollectConfig) -> dict:
     from lerobot_advcurio.data.collect import CollectionError, CollectionSpec, collect, prepare
 
+    if cfg.merge_shards:
+        from lerobot_advcurio.data.shards import merge_shards
+
+        repo_id, root = cfg.resolved()
+        return _published(merge_shards(cfg.merge_shards, repo_id, root), cfg, repo_id, root)
+    if cfg.shard:
+        return _sharded(cfg)
     if cfg.env is not None:
         return run_env(cfg)
     check_online(cfg)  # the flags first, then a missing checkpoint, whatever the dataset folder holds
@@ -343,7 +235,7 @@ def run(cfg: CollectConfig) -> dict:
     policy = build_policy(cfg)
     refit = None
     if cfg.online_update_every:
-        from lerobot_advcurio.policy.online import OnlineRefit
+        from lerobot_advcurio.policy.online import OnlineRefit, pretrain_dataset
 
         refit = OnlineRefit(
             policy,
@@ -354,7 +246,7 @@ def run(cfg: CollectConfig) -> dict:
             source=cfg.policy_path,
             progress=cfg.progress,
             pretrain_share=cfg.online_pretrain_share,
-            pretrain_dataset=pretrain_dataset(cfg) if cfg.online_pretrain_share > 0 else None,
+            pretrain_dataset=pretrain_dataset(cfg.policy_path) if cfg.online_pretrain_share > 0 else None,
         )
 
     from lerobot_advcurio.sim.env import BinArmEnv
@@ -377,13 +269,43 @@ def run(cfg: CollectConfig) -> dict:
     return _published(summary, cfg, repo_id, root)
 
 
+def _sharded(cfg: CollectConfig) -> dict:
+    """Shard ``cfg.shard`` of the collection: its block of episodes, seeded as in the whole one."""
+    import dataclasses
+
+    from lerobot_advcurio.data.collect import CollectionError
+    from lerobot_advcurio.data.shards import parse_shard
+
+    if cfg.online_update_every:
+        raise CollectionError(
+            "--shard cannot split an online-refit collection (each refit needs every episode before it)"
+        )
+    try:
+        index, of, first, count = parse_shard(cfg.shard, cfg.episodes)
+    except ValueError as e:
+        raise CollectionError(str(e)) from None
+    _, root = cfg.resolved()
+    root = Path(cfg.root) if cfg.root else root.with_name(f"{root.name}_shard{index}of{of}")  # one folder each
+    block = dataclasses.replace(cfg, shard=None, seed=cfg.seed + first, episodes=count, root=str(root))
+    block._shard = {
+        "index": index,
+        "of": of,
+        "first_episode": first,
+        "collection_seed": cfg.seed,
+        "collection_episodes": cfg.episodes,
+    }
+    return run(block)
+
+
 def _published(summary: dict, cfg: CollectConfig, repo_id: str, root: Path) -> dict:
     """The summary of a finished collection, pushed to the Hub first with ``--push_to_hub``."""
     from lerobot_advcurio.data.card import record_made_with, write_card
 
     summary["repo_id"] = repo_id
-    if not summary.get("up_to_date") or cfg.push_to_hub:  # a resume with nothing to do writes nothing
-        record_made_with(root, made_with(cfg, summary))
+    if cfg.merge_shards:  # the merge wrote its record
+        write_card(root, repo_id, cfg.tags)
+    elif not summary.get("up_to_date") or cfg.push_to_hub:  # a resume with nothing to do writes nothing
+        record_made_with(root, {**made_with(cfg, summary), **({"shard": cfg._shard} if cfg._shard else {})})
         write_card(root, repo_id, cfg.tags)
     if cfg.push_to_hub:
         push(repo_id, root, cfg)
@@ -468,6 +390,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     if summary.get("up_to_date"):
         print(f"{summary['root']} already holds {summary['episodes']} episodes; nothing to do")
+    elif cfg.merge_shards:
+        print(
+            f"merged {summary['shards']} shards into {summary['episodes']} episodes -> {summary['root']} ({summary['repo_id']})"
+        )
     elif cfg.env is not None:
         print(
             f"collected {new} ({summary['episodes']} in total) from env "

@@ -26,6 +26,27 @@ import torch
 from tqdm.auto import tqdm
 
 
+def pretrain_dataset(policy_path: str | Path) -> tuple[str, Path]:
+    """The dataset the checkpoint at ``policy_path`` was trained on, from its ``train_config.json``."""
+    from lerobot_advcurio.data.collect import CollectionError, is_dataset
+
+    path = Path(policy_path) / "train_config.json"
+    try:
+        dataset = json.loads(path.read_text())["dataset"]
+        repo_id, root = dataset["repo_id"], Path(dataset["root"])
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        raise CollectionError(
+            f"--online_pretrain_share needs the pretraining dataset, but {path} does not name "
+            "one (dataset.repo_id and dataset.root)"
+        ) from None
+    if not is_dataset(root):
+        raise CollectionError(
+            f"--online_pretrain_share: the pretraining dataset {root} (from {path}) is not "
+            "there; run from the folder it was trained in or copy it back"
+        )
+    return repo_id, root
+
+
 class OnlineRefit:
     """Refit schedule and state for one collection (see the module docstring)."""
 
