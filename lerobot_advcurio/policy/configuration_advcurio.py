@@ -83,6 +83,24 @@ def _flat_names(names) -> tuple[str, ...] | None:
     return tuple(str(n) for n in names)
 
 
+def semantics_example(state_names, action_names) -> str:
+    """An example of the semantics flags for a dataset with these names: absolute targets where every
+    action name is a ``.pos``, else delta motion; a gripper flag only where an action name says grip."""
+    names = list(state_names or ())[:3] or ["state_0", "state_1"]
+    actions = list(action_names or ())
+    absolute = bool(actions) and all(str(a).endswith(".pos") for a in actions)
+    parts = [
+        f"--policy.action_mode={'absolute' if absolute else 'delta'}",
+        f"--policy.position_features='[{','.join(names)}]'",
+    ]
+    if not absolute:
+        parts.append(f"--policy.motion_per_action='[{','.join(['0.01'] * len(names))}]'")
+    grip = next((i for i, a in enumerate(actions) if "grip" in str(a).lower()), None)
+    if grip is not None and grip >= len(names):
+        parts += [f"--policy.gripper_index={grip}", "--policy.gripper_range='[1,0]'"]
+    return " ".join(parts)
+
+
 @PreTrainedConfig.register_subclass("advcurio")
 @dataclass
 class AdvCurioConfig(PreTrainedConfig):
@@ -373,8 +391,8 @@ class AdvCurioConfig(PreTrainedConfig):
                 logger.warning(
                     "advcurio: the dataset's state/action names are not the sim's, so planned actions are "
                     "only bounded to the data's action range; declare them to keep targets in a workspace, "
-                    "e.g. --policy.action_mode=absolute --policy.position_features='[joint1.pos,joint2.pos]' "
-                    "--policy.gripper_index=5 --policy.gripper_range='[1,0]'"
+                    "e.g. %s (with your robot's values)",
+                    semantics_example(self.state_names, self.action_names),
                 )
         self.check_semantics(check_action_dims)
 

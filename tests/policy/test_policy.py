@@ -551,3 +551,17 @@ def test_the_environment_decides_what_auto_precision_means_on_a_cpu(monkeypatch)
     monkeypatch.setenv("ADVCURIO_CEM_BF16", "maybe")
     with pytest.raises(ValueError, match="ADVCURIO_CEM_BF16"):
         tiny_config().planning_bf16("cpu")
+
+
+def test_the_semantics_warning_gives_an_example_that_fits_the_data():
+    """The warning for names the plugin does not know suggests flags for that data: delta motion for
+    numbered 4-D delta actions (no gripper flag), absolute targets with the gripper for a joint arm."""
+    from lerobot_advcurio.policy.configuration_advcurio import semantics_example
+
+    numbered = semantics_example([f"state_{i}" for i in range(4)], [f"action_{i}" for i in range(4)])
+    assert "--policy.action_mode=delta" in numbered and "motion_per_action='[0.01,0.01,0.01]'" in numbered
+    assert "gripper" not in numbered
+    joints = ["shoulder_pan.pos", "shoulder_lift.pos", "elbow.pos", "wrist.pos", "roll.pos", "gripper.pos"]
+    arm = semantics_example(joints, joints)
+    assert "--policy.action_mode=absolute" in arm and "--policy.gripper_index=5" in arm
+    assert "motion_per_action" not in arm
