@@ -27,4 +27,26 @@ def announce(error: Exception) -> None:
         print(f"{prog}: error: {' '.join(str(error).split())}", file=sys.stderr, flush=True)
 
 
-__all__ = ["announce", "stock_program"]
+def refuse(error: Exception) -> None:
+    """Raise ``error``; under a stock LeRobot tool, print it as one line and exit 2 instead (the
+    tool would print a traceback whose last line is the reason)."""
+    if stock_program() is not None:
+        announce(error)
+        raise SystemExit(2) from None
+    raise error
+
+
+def mismatch_advice(trained_dim: int) -> str:
+    """What to do about a checkpoint of ``trained_dim``-D actions, worded for the running command."""
+    prog = stock_program() or ""
+    if any(word in prog for word in ("eval", "rollout", "record", "server")):
+        return (
+            f"use it with an env or robot of {trained_dim}-D actions (the one its training data came from), "
+            "or train a policy on this env's data"
+        )
+    if "train" in prog:
+        return "fine-tune on data with the same action space (RoboNet data: advcurio-convert-robonet --target_adim)"
+    return "collect or evaluate with the robot or env it was trained on"
+
+
+__all__ = ["announce", "mismatch_advice", "refuse", "stock_program"]

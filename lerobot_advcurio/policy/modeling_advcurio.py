@@ -49,6 +49,7 @@ from lerobot_advcurio.planning import cem_plan, curiosity, disagreement, goal_di
 from lerobot_advcurio.planning.cem import Problem, cem_plan_each
 from lerobot_advcurio.planning.feasible import autograsp_grip, project_motion
 from lerobot_advcurio.policy.configuration_advcurio import AdvCurioConfig
+from lerobot_advcurio.stock_cli import mismatch_advice, refuse
 from lerobot_advcurio.threads import claim as claim_threads
 
 logger = logging.getLogger(__name__)
@@ -248,15 +249,19 @@ class AdvCurioPolicy(PreTrainedPolicy):
                 ckpt_dim = json.loads(ckpt_cfg.read_text()).get("output_features", {}).get(ACTION_KEY, {})
                 ckpt_dim = (ckpt_dim.get("shape") or [None])[0]
             if ckpt_dim is not None and ckpt_dim != model.config.action_dim:
-                raise ValueError(
-                    f"action dimension mismatch: the checkpoint {Path(model_file).parent} was trained with "
-                    f"{ckpt_dim}-D actions but this dataset/config has {model.config.action_dim}-D actions; "
-                    "fine-tune on data with the same action space (or convert it, e.g. --target_adim)"
+                refuse(
+                    ValueError(
+                        f"action dimension mismatch: the checkpoint {Path(model_file).parent} was trained with "
+                        f"{ckpt_dim}-D actions but this env/dataset has {model.config.action_dim}-D actions; "
+                        + mismatch_advice(ckpt_dim)
+                    )
                 )
             diff = sorted(set(saved) ^ set(own)) or [k for k in own if saved[k] != own[k]]
-            raise ValueError(
-                f"checkpoint {model_file} does not fit this policy (preset/image size/widths differ), "
-                f"first mismatching tensors: {diff[:3]}"
+            refuse(
+                ValueError(
+                    f"checkpoint {model_file} does not fit this policy (preset/image size/widths differ), "
+                    f"first mismatching tensors: {diff[:3]}"
+                )
             )
         device = "cpu" if map_location in (None, "mps") else map_location
         missing, unexpected = model.load_state_dict(load_file(model_file, device=str(device)), strict=False)

@@ -102,7 +102,11 @@ def test_an_env_collection_records_the_task_given_and_its_card_says_so(tmp_path,
     ds = LeRobotDataset("local/jointarm_task", root=root, video_backend="pyav")
     assert list(ds.meta.tasks.index) == ["reach the red block"]
     card = (root / "README.md").read_text()
-    assert "`reach the red block`" in card and "- advcurio_jointarm\n" in card and "LeRobot env `advcurio_jointarm`" in card
+    assert (
+        "`reach the red block`" in card
+        and "- advcurio_jointarm\n" in card
+        and "LeRobot env `advcurio_jointarm`" in card
+    )
     assert "commanded actions outside them" in card and "exactly on them" in card and str(tmp_path) not in card
     # another task is another collection: a resume with it is refused
     code, _, err = collect([*base, "--episodes=2", "--task=push it", "--resume=true"], capsys)

@@ -401,6 +401,22 @@ def test_bad_inputs_give_clear_errors(data_a8, tmp_path):
         AdvCurioPolicy.from_pretrained(tmp_path / "ckpt", config=cfg4)
 
 
+def test_a_checkpoint_of_another_action_space_is_one_line_in_a_stock_tool(data_a8, tmp_path, monkeypatch, capsys):
+    """Under lerobot-eval (a wrong env for the checkpoint) the mismatch is one line with advice for
+    that command, and the tool exits 2 instead of printing a traceback."""
+    meta = LeRobotDataset("local/a", root=data_a8, video_backend="pyav").meta
+    make_policy(tiny_config(), ds_meta=meta).save_pretrained(tmp_path / "ckpt")
+    cfg4 = AdvCurioConfig.from_pretrained(tmp_path / "ckpt")
+    cfg4.output_features = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
+    monkeypatch.setattr(sys, "argv", ["lerobot-eval", "--policy.path=x"])
+    with pytest.raises(SystemExit) as e:
+        AdvCurioPolicy.from_pretrained(tmp_path / "ckpt", config=cfg4)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("lerobot-eval: error: action dimension mismatch"), err
+    assert "env or robot of 5-D actions" in err and "target_adim" not in err
+
+
 def test_non_finite_loss_raises_before_any_step(data_a8):
     ds, policy, pre, _ = setup(data_a8, tiny_config())
     batch = batch_of([ds[i] for i in (5, 6)], pre)
