@@ -296,10 +296,9 @@ class AdvCurioConfig(PreTrainedConfig):
         try:
             self._check()
         except ValueError as e:  # under lerobot-train & co. draccus would hide the reason
-            from lerobot_advcurio.stock_cli import announce
+            from lerobot_advcurio.stock_cli import refuse
 
-            announce(e)
-            raise
+            refuse(e)
 
     def _check(self) -> None:
         if self.preset not in POLICY_PRESETS:
@@ -343,10 +342,9 @@ class AdvCurioConfig(PreTrainedConfig):
         try:
             self._resolve_semantics(state_names, action_names, check_action_dims)
         except ValueError as e:  # lerobot-train's traceback would bury the reason
-            from lerobot_advcurio.stock_cli import announce
+            from lerobot_advcurio.stock_cli import refuse
 
-            announce(e)
-            raise
+            refuse(e)
 
     def _resolve_semantics(self, state_names, action_names, check_action_dims: bool) -> None:
         """Fill the action semantics left at None from the dataset's feature names (see

@@ -199,10 +199,9 @@ def check_domain(name: str) -> None:
     try:
         get_domain(name)
     except ValueError as e:
-        from lerobot_advcurio.stock_cli import announce
+        from lerobot_advcurio.stock_cli import refuse
 
-        announce(e)
-        raise
+        refuse(e)
 
 
 def get_domain(name: str) -> DomainSpec:

@@ -598,13 +598,18 @@ def test_image_size_takes_the_same_forms_in_every_command(module, form):
             ["--env.type=advcurio", "--env.domain=C", "--policy.type=advcurio"],
             "error: unknown domain 'C': valid domains are A, B",
         ),
+        (
+            "lerobot_train",
+            ["--policy.type=advcurio", "--policy.action_mode=delta", "--dataset.repo_id=local/x"],
+            "error: action_mode=delta needs --policy.motion_per_action (state units per action unit)",
+        ),
     ],
-    ids=["train-preset", "eval-domain"],
+    ids=["train-preset", "eval-domain", "train-semantics"],
 )
 @pytest.mark.slow
 def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message):
-    """Through lerobot-train / lerobot-eval a refused value reaches the user as the plugin's one line,
-    before draccus' own report (which hides the reason or buries it in a traceback)."""
+    """Through lerobot-train / lerobot-eval a refused value reaches the user as the plugin's one line
+    and the tool exits 2 (draccus' own report hid the reason or buried it in a traceback)."""
     proc = subprocess.run(
         [sys.executable, "-m", f"lerobot.scripts.{tool}", *flags],
         capture_output=True,
@@ -613,9 +618,10 @@ def test_stock_lerobot_tools_print_the_plugins_reason_first(tool, flags, message
         cwd=ROOT,
         check=False,
     )
-    assert proc.returncode != 0
+    assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith(("WARNING", "INFO"))]
     assert lines and lines[0].endswith(message) and "lerobot" in lines[0].split(":")[0], proc.stderr[-2000:]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
 
 
 def test_collect_names_a_missing_checkpoint_before_the_dataset_folder(tmp_path, capsys):
