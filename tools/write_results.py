@@ -9,7 +9,8 @@
     python tools/write_results.py models small docs/results/models_small
 
 ``models PRESET FOLDER`` writes FOLDER/metrics.json and FOLDER/report.md of a model-level run from
-the unit files committed in FOLDER/units (and its FOLDER/preregistration.md), nothing else.
+the unit files committed in FOLDER/units (and its FOLDER/preregistration.md), nothing else, and the
+README's model-level block where README.md has its markers.
 
 Each block sits between its ``<!-- ...:start -->`` / ``<!-- ...:end -->`` markers; a test pins every
 block to its metrics file, so rerun this after committing new metrics.
@@ -34,10 +35,15 @@ def main(argv: list[str]) -> int:
     if len(argv) == 3 and argv[0] == "models":  # a model-level run's analysis, from its committed units
         from lerobot_advcurio.experiments.transfer.models import ModelsExperiment
         from lerobot_advcurio.experiments.transfer.presets import ExperimentConfig
+        from lerobot_advcurio.experiments.transfer.report.models import README_START, update_readme
 
         folder = Path(argv[2])
         run = ModelsExperiment(ExperimentConfig(preset=argv[1], design="models", output_dir=str(folder)))
-        print(json.dumps(run.analyse(folder / "units")["primary"]))
+        result = run.analyse(folder / "units")
+        readme = Path(__file__).resolve().parents[1] / "README.md"
+        if README_START in readme.read_text():  # the README's block, where it has one
+            update_readme(readme, Path(result["metrics"]), len(run.design.pretrain_seeds))
+        print(json.dumps(result["primary"]))
         return 0
     if len(argv) != 3 or argv[0] not in ("decisive", "transfer", "state", "curiosity-checks", "curiosity-summary"):
         print(f"usage:\n{USAGE}", file=sys.stderr)

@@ -192,3 +192,25 @@ def test_the_analysis_of_committed_units_reads_only_the_unit_files(tmp_path):
     (tmp_path / "units" / "model_9.json").write_text(json.dumps(_unit(9, [1.0], 0.0)))
     with pytest.raises(ExperimentError, match="is not a unit of this design"):
         tool.main(["models", "tiny", str(tmp_path)])
+
+
+def test_the_readme_block_renders_the_model_level_metrics_and_says_an_early_stop():
+    from lerobot_advcurio.experiments.transfer.report.models import readme_block
+
+    design = {"unit": {"margin_pct": 3.0, "budget_steps": 60, "budget_source": "s.json", "n": 2}}
+    units = [_unit(2001 + k, [1.0 + k, 2.0, 3.0 + k], 0.1 * k) for k in range(4)]
+    m = build_models_metrics(design, units)
+    block = readme_block(m, planned_models=4)
+    p = m["primary"]
+    assert f"{p['mean']:+.2f} % (95 % CI {p['low']:+.2f} .. {p['high']:+.2f}" in block
+    assert f"**{p['verdict']}**" in block and "then over 4 models, fine-tuned 60 steps" in block
+    assert f"sigma_between {m['variance_components']['sigma_between']:.2f} %" in block
+    assert "early stop" not in block and "early stop" in readme_block(m, planned_models=16)
+    ROOT_README = REPO / "README.md"
+    from lerobot_advcurio.experiments.results_io import read_block
+    from lerobot_advcurio.experiments.transfer.report.models import README_END, README_START
+
+    committed = REPO / "docs" / "results" / "models_small" / "metrics.json"
+    if README_START in ROOT_README.read_text():  # the committed run's block is its metrics' rendering
+        metrics = json.loads(committed.read_text())
+        assert read_block(ROOT_README, README_START, README_END) == readme_block(metrics, 16).strip()

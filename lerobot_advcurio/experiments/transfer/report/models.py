@@ -16,12 +16,13 @@ provenance), files out: ``metrics.json`` (schema ``models-1``) and ``report.md``
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 from pathlib import Path
 
 from lerobot_advcurio.experiments.decision import decide, holm, t_sf
-from lerobot_advcurio.experiments.results_io import write_json
+from lerobot_advcurio.experiments.results_io import replace_block, write_json
 from lerobot_advcurio.experiments.transfer.layout import HELDOUT_SETS
 from lerobot_advcurio.experiments.transfer.report.decisive import per_seed
 
@@ -257,6 +258,42 @@ def report_lines(m: dict, planned_models: int) -> list[str]:
     return lines
 
 
+README_START = "<!-- models-results:start (written by `python tools/write_results.py models`) -->"
+README_END = "<!-- models-results:end -->"
+
+
+def readme_block(m: dict, planned_models: int) -> str:
+    """The README's summary of a model-level run, from its metrics.json alone."""
+    c, p, s = m["variance_components"], m["primary"], m["sanity"]
+    done = len(m["models"])
+    n = m["design"]["unit"]["n"]
+    seeds = sorted({len(r["seeds"]) for r in m["per_model"]})
+
+    def fmt(x, spec=".2f"):
+        return "n/a" if x is None else format(x, spec)
+
+    lines = [
+        f"Pre-registered primary endpoint: curious vs random domain-B data at N = {n} episodes, per pretrained "
+        f"model the mean over its {'/'.join(map(str, seeds))} fine-tune seeds of the paired % difference of "
+        f"held-out L2, then over {done} models"
+        + ("" if done == planned_models else f" (of {planned_models} pre-registered: an early stop)")
+        + f", fine-tuned {m['design']['unit']['budget_steps']} steps.",
+        "",
+        f"- Sanity, random 2N vs N: {_row(s)}.",
+        f"- Primary, curious vs random: {_row(p)}.",
+        f"- Spread: sigma_between {fmt(c['sigma_between'])} % across models, sigma_within "
+        f"{fmt(c['sigma_within'])} % across seeds of one model (ICC {fmt(c['icc'])}); "
+        f"{m['positive_models']} of {done} models have a positive mean.",
+    ]
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, metrics_path: Path, planned_models: int) -> None:
+    """Replace the model-level block of ``readme`` with the rendering of ``metrics_path``."""
+    m = json.loads(Path(metrics_path).read_text())
+    replace_block(readme, README_START, README_END, readme_block(m, planned_models))
+
+
 def write_models_results(
     out: Path, design: dict, units: list[dict], planned_models: int, preregistration=None, budget_study=None
 ) -> dict:
@@ -270,8 +307,12 @@ def write_models_results(
 __all__ = [
     "SCHEMA",
     "UNIT_SCHEMA",
+    "README_END",
+    "README_START",
     "build_models_metrics",
+    "readme_block",
     "unit_record",
+    "update_readme",
     "variance_components",
     "write_models_results",
 ]
