@@ -206,6 +206,14 @@ def test_the_readme_block_renders_the_model_level_metrics_and_says_an_early_stop
     assert f"**{p['verdict']}**" in block and "then over 4 models, fine-tuned 60 steps" in block
     assert f"sigma_between {m['variance_components']['sigma_between']:.2f} %" in block
     assert "early stop" not in block and "early stop" in readme_block(m, planned_models=16)
+    # the primary is evidence only where the sanity row says yes (the pre-registered rule)
+    assert ("Not evidence" in block) is (m["sanity"]["verdict"] != "yes")
+    m["sanity"]["verdict"] = "inconclusive"
+    from lerobot_advcurio.experiments.transfer.report.models import report_lines
+
+    assert "Not evidence" in readme_block(m, 4) and "**Not evidence:**" in "\n".join(report_lines(m, 4))
+    m["sanity"]["verdict"] = "yes"
+    assert "Not evidence" not in readme_block(m, 4) + "\n".join(report_lines(m, 4))
     ROOT_README = REPO / "README.md"
     from lerobot_advcurio.experiments.results_io import read_block
     from lerobot_advcurio.experiments.transfer.report.models import README_END, README_START

@@ -199,6 +199,7 @@ def report_lines(m: dict, planned_models: int) -> list[str]:
         f"**Primary** (per model the mean over its seeds of the paired % difference, curious N against "
         f"random N, the three held-out sets averaged; then over models): {_row(p)}",
         "",
+        *([f"{NOT_EVIDENCE}", ""] if m["sanity"]["verdict"] != "yes" else []),
         f"Variance components (model as the group): sigma_between {fmt(c['sigma_between'])} %, "
         f"sigma_within {fmt(c['sigma_within'])} % per seed, ICC {fmt(c['icc'])}; "
         f"{m['positive_models']} of {done} models have a positive mean.",
@@ -258,6 +259,11 @@ def report_lines(m: dict, planned_models: int) -> list[str]:
     return lines
 
 
+# the pre-registered rule: the primary is read as evidence only where the sanity row says yes
+NOT_EVIDENCE = (
+    "**Not evidence:** the sanity row (random 2N against random N) is not *yes*, so by the pre-registered "
+    "rule the primary's verdict is not read as evidence: the run did not show that it can see data."
+)
 README_START = "<!-- models-results:start (written by `python tools/write_results.py models`) -->"
 README_END = "<!-- models-results:end -->"
 
@@ -280,7 +286,8 @@ def readme_block(m: dict, planned_models: int) -> str:
         + f", fine-tuned {m['design']['unit']['budget_steps']} steps.",
         "",
         f"- Sanity, random 2N vs N: {_row(s)}.",
-        f"- Primary, curious vs random: {_row(p)}.",
+        f"- Primary, curious vs random: {_row(p)}."
+        + ("" if s["verdict"] == "yes" else f" {NOT_EVIDENCE.replace('**Not evidence:** the', 'Not evidence: the')}"),
         f"- Spread: sigma_between {fmt(c['sigma_between'])} % across models, sigma_within "
         f"{fmt(c['sigma_within'])} % across seeds of one model (ICC {fmt(c['icc'])}); "
         f"{m['positive_models']} of {done} models have a positive mean.",
