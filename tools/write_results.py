@@ -9,8 +9,8 @@
     python tools/write_results.py models small docs/results/models_small
 
 ``models PRESET FOLDER`` writes FOLDER/metrics.json and FOLDER/report.md of a model-level run from
-the unit files committed in FOLDER/units (and its FOLDER/preregistration.md), nothing else, and the
-README's model-level block where README.md has its markers.
+the unit files committed in FOLDER/units (and its FOLDER/preregistration.md), nothing else; for a
+folder under docs/results, also the README's model-level block where README.md has its markers.
 
 Each block sits between its ``<!-- ...:start -->`` / ``<!-- ...:end -->`` markers; a test pins every
 block to its metrics file, so rerun this after committing new metrics.
@@ -40,8 +40,10 @@ def main(argv: list[str]) -> int:
         folder = Path(argv[2])
         run = ModelsExperiment(ExperimentConfig(preset=argv[1], design="models", output_dir=str(folder)))
         result = run.analyse(folder / "units")
-        readme = Path(__file__).resolve().parents[1] / "README.md"
-        if README_START in readme.read_text():  # the README's block, where it has one
+        repo = Path(__file__).resolve().parents[1]
+        readme = repo / "README.md"
+        committed = folder.resolve().is_relative_to(repo / "docs" / "results")  # a committed run's folder
+        if committed and README_START in readme.read_text():  # then the README's block, where it has one
             update_readme(readme, Path(result["metrics"]), len(run.design.pretrain_seeds))
         print(json.dumps(result["primary"]))
         return 0

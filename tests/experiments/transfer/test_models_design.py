@@ -186,7 +186,9 @@ def test_the_analysis_of_committed_units_reads_only_the_unit_files(tmp_path):
     (tmp_path / "units").mkdir()
     for k, ps in enumerate(MODELS_DESIGNS["tiny"].pretrain_seeds):
         (tmp_path / "units" / f"model_{ps}.json").write_text(json.dumps(_unit(ps, [1.0 + k, 2.0 + k], 0.1 * k)))
+    readme = (REPO / "README.md").read_bytes()
     assert tool.main(["models", "tiny", str(tmp_path)]) == 0
+    assert (REPO / "README.md").read_bytes() == readme  # a folder outside docs/results leaves the README alone
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["models"] == [2001, 2002] and metrics["primary"]["mean"] == pytest.approx(2.0)  # (1.5 + 2.5) / 2
     (tmp_path / "units" / "model_9.json").write_text(json.dumps(_unit(9, [1.0], 0.0)))
